@@ -1,0 +1,69 @@
+"""`EdgeBatch`: n candidate edges (start pose + primitive) on one terrain, with lazily computed features."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from joulepath.lattice import Lattice
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.terrain.heightmap import HeightMap
+from joulepath.terrain.pointcloud import PointCloud
+
+if TYPE_CHECKING:
+    from joulepath.features.grid import EdgeFeatures
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """A terrain as both representations the pipeline needs: the cloud (features) and the map (physics)."""
+
+    cloud: PointCloud
+    heightmap: HeightMap
+    name: str = "terrain"
+
+
+@dataclass(eq=False)
+class EdgeBatch:
+    """n edges on one terrain.
+
+    Attributes
+    ----------
+    poses : (n, 3) float64
+        Start poses (x [m], y [m], yaw [rad]).
+    primitives : (n,) int64
+        Primitive ids into ``lattice``.
+    terrain : Terrain
+    lattice : Lattice
+    spec : RoverSpec
+    """
+
+    poses: np.ndarray
+    primitives: np.ndarray
+    terrain: Terrain
+    lattice: Lattice = field(default_factory=Lattice)
+    spec: RoverSpec = field(default_factory=default_spec)
+
+    def __post_init__(self) -> None:
+        self.poses = np.asarray(self.poses, dtype=np.float64).reshape(-1, 3)
+        self.primitives = np.asarray(self.primitives, dtype=np.int64).reshape(-1)
+        if self.poses.shape[0] != self.primitives.shape[0]:
+            raise ValueError(f"{self.poses.shape[0]} poses but {self.primitives.shape[0]} primitives")
+
+    def __len__(self) -> int:
+        return self.poses.shape[0]
+
+    @property
+    def curvatures(self) -> np.ndarray:
+        """(n,) float curvature [1/m] of each edge."""
+        return self.lattice.curvature(self.primitives)
+
+    @cached_property
+    def features(self) -> EdgeFeatures:
+        """Wheel-trace grids and safety-check results, computed once for all n edges."""
+        from joulepath.features.grid import edge_features
+
+        return edge_features(self.terrain.cloud, self.poses, self.primitives, self.lattice, self.spec)
