@@ -10,20 +10,10 @@ import numpy as np
 
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec, default_spec
-from joulepath.terrain.heightmap import HeightMap
-from joulepath.terrain.pointcloud import PointCloud
+from joulepath.terrain.bundle import Terrain
 
 if TYPE_CHECKING:
     from joulepath.features.grid import EdgeFeatures
-
-
-@dataclass(frozen=True)
-class Terrain:
-    """A terrain as both representations the pipeline needs: the cloud (features) and the map (physics)."""
-
-    cloud: PointCloud
-    heightmap: HeightMap
-    name: str = "terrain"
 
 
 @dataclass(eq=False)
