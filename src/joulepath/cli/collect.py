@@ -1,0 +1,121 @@
+"""`joulepath collect`: simulate primitives over a terrain into a Parquet dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    Task,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+from rich.text import Text
+
+from joulepath.cli import app, console
+from joulepath.errors import DatasetError
+
+
+class _RateColumn(ProgressColumn):
+    """Samples per second averaged over Rich's speed window."""
+
+    def render(self, task: Task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text("– samples/s" if speed is None else f"{speed:.2f} samples/s", style="progress.data.speed")
+
+
+@app.command()
+def collect(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Dataset directory to create (or complete with --resume).")],
+    terrain: Annotated[
+        Path | None, typer.Option("--terrain", "-t", help="Terrain file (any format joulepath reads).")
+    ] = None,
+    trajectories: Annotated[
+        int | None, typer.Option("--trajectories", "-n", help="Number of samples to collect.")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", "-s", help="Seed the poses and primitives are drawn from.")
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", "-w", help="Simulator processes (local; default 1) or Ray actors (default: all)"),
+    ] = None,
+    backend: Annotated[str, typer.Option("--backend", help="local (process pool) or ray.")] = "local",
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Keep the finished shards in --out and simulate the rest.")
+    ] = False,
+    shard_size: Annotated[int, typer.Option("--shard-size", help="Samples per Parquet shard.")] = 256,
+    timestep: Annotated[
+        float | None, typer.Option("--timestep", help="Physics step [s] (default: the rover spec's).")
+    ] = None,
+    resolution: Annotated[
+        float | None,
+        typer.Option("--resolution", help="Rasterisation cell [m] for point-cloud terrains (default: load_terrain's)."),
+    ] = None,
+    ray_address: Annotated[
+        str | None, typer.Option("--ray-address", help="Ray cluster to join (default: $RAY_ADDRESS, else local).")
+    ] = None,
+) -> None:
+    """Drive random primitives over a terrain in the simulator and write them as a Parquet dataset."""
+    from joulepath.sim.collect import collect as run_collect
+
+    if backend not in ("local", "ray"):
+        raise DatasetError(f"--backend must be 'local' or 'ray', got {backend!r}")
+    if workers is None and backend == "local":
+        workers = 1
+    columns = (
+        TextColumn("[bold]collect"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        _RateColumn(),
+        TextColumn("elapsed"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=console, transient=False, speed_estimate_period=60.0) as bar:
+        task = bar.add_task("collect", total=None)
+        first = {"done": None}
+
+        def progress(done: int, total: int) -> None:
+            if first["done"] is None:  # shards kept by --resume: shown as done, not counted in the rate
+                first["done"] = done
+                bar.reset(task, total=total, completed=done)
+            else:
+                bar.update(task, completed=done, total=total)
+
+        summary = run_collect(
+            terrain,
+            out,
+            trajectories,
+            seed,
+            workers=workers,
+            backend=backend,
+            resume=resume,
+            shard_size=shard_size,
+            timestep=timestep,
+            resolution=resolution,
+            progress=progress,
+            ray_address=ray_address,
+        )
+
+    table = Table(title=f"{summary.out}: {summary.n_trajectories} samples in {summary.n_shards} shards")
+    table.add_column("status")
+    table.add_column("samples", justify="right")
+    table.add_column("share", justify="right")
+    for status, count in summary.status_counts.items():
+        style = "green" if status == "ok" else ("red" if count else "dim")
+        table.add_row(Text(status, style=style), str(count), f"{100.0 * count / summary.n_trajectories:.1f} %")
+    console.print(table)
+    rate = f"{summary.samples_per_s:.2f} samples/s" if summary.samples_run else "nothing left to simulate"
+    console.print(
+        f"simulated {summary.samples_run} samples ({summary.shards_run} shards, {summary.shards_kept} kept from "
+        f"before) in {summary.elapsed_s:.1f} s: {rate}"
+    )
