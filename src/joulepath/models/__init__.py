@@ -1,0 +1,58 @@
+"""Energy models behind one interface: `Conv1DEnergyModel`, `RampModel`, `SimulatorModel`; `load_model`."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from joulepath.errors import ModelFileError
+from joulepath.models.base import EnergyModel, EnergyPrediction
+from joulepath.models.check import check_energy_model
+from joulepath.models.conv1d import Conv1DEnergyModel
+from joulepath.models.ramp import Heuristic, RampModel
+from joulepath.models.sim import SimulatorModel
+
+if TYPE_CHECKING:
+    from joulepath.rover import RoverSpec
+
+SHIPPED = {"conv1d": "conv1d.ckpt", "conv1d+": "conv1d-plus.ckpt", "ramp": "ramp.json"}
+"""Shipped model names → files in ``joulepath/models/shipped/``."""
+MODEL_NAMES = (*SHIPPED, "sim")
+
+__all__ = ["MODEL_NAMES", "SHIPPED", "Conv1DEnergyModel", "EnergyModel", "EnergyPrediction", "Heuristic",
+           "RampModel", "SimulatorModel", "check_energy_model", "load_model", "shipped_path"]
+
+
+def shipped_path(name: str) -> Path:
+    """Path of a shipped model's file (which may not exist yet)."""
+    return Path(str(resources.files("joulepath.models").joinpath("shipped", SHIPPED[name])))
+
+
+def load_model(name_or_path: str | Path, spec: RoverSpec | None = None) -> EnergyModel:
+    """A ready model from a shipped name (``conv1d``, ``conv1d+``, ``ramp``, ``sim``) or a ``.ckpt``/``.json`` path.
+
+    Raises
+    ------
+    ModelFileError
+        Unknown name, missing or corrupt file, a file made for another rover spec, or a shipped model that is
+        not installed.
+    """
+    key = str(name_or_path)
+    if key == "sim":
+        return SimulatorModel(spec=spec)
+    if key in SHIPPED:
+        path = shipped_path(key)
+        if not path.is_file():
+            raise ModelFileError(
+                f"shipped model {key!r} is not installed ({path} is missing); train one with `joulepath train` "
+                "(or `joulepath fit-ramp`) and pass its path")
+    else:
+        path = Path(key)
+    if path.suffix == ".json":
+        return RampModel.load(path, spec=spec)
+    if path.suffix in (".ckpt", ".pt", ".pth"):
+        return Conv1DEnergyModel.load(path, spec=spec)
+    if not path.exists():
+        raise ModelFileError(f"{key}: no such model file, and not one of the model names {', '.join(MODEL_NAMES)}")
+    raise ModelFileError(f"{path}: unknown model file type {path.suffix!r} (expected .ckpt or .json)")

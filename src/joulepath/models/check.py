@@ -1,0 +1,45 @@
+"""`check_energy_model`: the contract every `EnergyModel` must honour (like Gymnasium's ``check_env``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from joulepath.features.edges import EdgeBatch
+from joulepath.models.base import EnergyModel, EnergyPrediction
+from joulepath.models.data import subset_edges
+
+
+def check_energy_model(model: EnergyModel, edges: EdgeBatch, *, rtol: float = 1e-5, atol: float = 1e-4) -> None:
+    """Raise AssertionError unless ``model`` predicts well-formed energies for ``edges`` (n ≥ 2).
+
+    Checks: the result is an `EnergyPrediction` of two (n,) float arrays; every value is finite and ≥ 0;
+    predicting the same batch twice gives identical values (determinism); predicting the first half and the
+    second half separately gives the whole batch's values within ``rtol``/``atol`` [J] (batch invariance — a
+    planner batches 9 successors, an evaluation thousands); an empty batch gives empty arrays.
+    """
+    n = len(edges)
+    assert n >= 2, "check_energy_model needs at least 2 edges"
+    assert isinstance(getattr(model, "name", None), str), "an EnergyModel needs a str `name`"
+    p = model.predict(edges)
+    assert isinstance(p, EnergyPrediction), f"predict returned {type(p).__name__}, not EnergyPrediction"
+    for label, a in (("energy_consumed", p.energy_consumed), ("energy_recovered", p.energy_recovered)):
+        a = np.asarray(a)
+        assert a.shape == (n,), f"{label} has shape {a.shape}, expected ({n},)"
+        assert np.issubdtype(a.dtype, np.floating), f"{label} has dtype {a.dtype}, expected float"
+        assert np.isfinite(a).all(), f"{label} has {int((~np.isfinite(a)).sum())} non-finite values"
+        assert (a >= 0).all(), f"{label} has negative values (min {a.min():.4g} J)"
+    q = model.predict(edges)
+    assert np.array_equal(p.energy_consumed, q.energy_consumed) and np.array_equal(
+        p.energy_recovered, q.energy_recovered), "predicting the same edges twice gave different energies"
+    k = n // 2
+    a, b = model.predict(subset_edges(edges, slice(0, k))), model.predict(subset_edges(edges, slice(k, n)))
+    for label, whole, parts in (
+        ("energy_consumed", p.energy_consumed, np.concatenate([a.energy_consumed, b.energy_consumed])),
+        ("energy_recovered", p.energy_recovered, np.concatenate([a.energy_recovered, b.energy_recovered])),
+    ):
+        err = np.abs(whole - parts)
+        assert np.all(err <= atol + rtol * np.abs(whole)), (
+            f"{label}: predicting the batch in two parts differs from the whole by up to {err.max():.3g} J")
+    e = model.predict(subset_edges(edges, slice(0, 0)))
+    assert np.asarray(e.energy_consumed).shape == (0,) and np.asarray(e.energy_recovered).shape == (0,), (
+        "an empty batch must give empty predictions")

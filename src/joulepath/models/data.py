@@ -1,0 +1,267 @@
+"""Datasets as arrays for training and evaluation: rows of a collected dataset plus their edge features.
+
+Which rows are used
+-------------------
+* ``read_dataset`` returns only rows whose simulation finished with ``status == "ok"``; faulted rollouts
+  (tip-over, stall, off the map, …) have no meaningful driving energy and are never used.
+* Rows that fail the geometric safety check (``EdgeFeatures.traversable`` false) are **dropped** from training
+  and evaluation: the planner prunes those edges before it asks a model for their energy (paper III-A), so a
+  model is never queried there, and their grids may hold unfilled cells. The number dropped is reported.
+
+Feature cache
+-------------
+Computing grids is the slow part (≈ thousands of edges/s), so ``load_dataset`` caches the features in
+``<dataset>/features-<key>.npz``; ``key`` hashes the manifest, the rover spec, the lattice, the features module's
+source and the number of rows, so any change recomputes them. Delete the file to force it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from joulepath.errors import DatasetError
+from joulepath.features.edges import EdgeBatch
+from joulepath.lattice import Lattice
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.terrain.bundle import Terrain
+
+FEATURE_FIELDS = ("grids", "pitch", "roll", "residual", "n_points", "traversable")
+"""Features kept in the cache (what the models need)."""
+FEATURE_CHUNK = 4096
+"""Edges per ``edge_features`` call while building a dataset's features."""
+
+
+@dataclass(frozen=True)
+class FeatureArrays:
+    """The subset of ``EdgeFeatures`` the models read (same names, same shapes), e.g. from the feature cache."""
+
+    grids: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    residual: np.ndarray
+    n_points: np.ndarray
+    traversable: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.grids.shape[0])
+
+    def take(self, index: np.ndarray) -> FeatureArrays:
+        return FeatureArrays(**{f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)})
+
+
+def edges_with_features(poses: np.ndarray, primitives: np.ndarray, terrain: Terrain, features: Any,
+                        lattice: Lattice | None = None, spec: RoverSpec | None = None) -> EdgeBatch:
+    """An EdgeBatch whose ``features`` are already known (so nothing is recomputed from the cloud)."""
+    edges = EdgeBatch(poses, primitives, terrain, lattice or Lattice(), spec or default_spec())
+    edges.__dict__["features"] = features  # pre-fills the cached_property
+    return edges
+
+
+def take_features(features: Any, index: np.ndarray) -> Any:
+    """Rows ``index`` of an EdgeFeatures-like object (its ``take`` or, for any dataclass, each array field)."""
+    if hasattr(features, "take"):
+        return features.take(index)
+    if dataclasses.is_dataclass(features):
+        n = len(features.grids)
+        return dataclasses.replace(features, **{
+            f.name: getattr(features, f.name)[index] for f in dataclasses.fields(features)
+            if isinstance(getattr(features, f.name), np.ndarray) and getattr(features, f.name).shape[:1] == (n,)})
+    raise TypeError(f"cannot subset features of type {type(features).__name__}")
+
+
+def subset_edges(edges: EdgeBatch, index: np.ndarray) -> EdgeBatch:
+    """Edges ``index`` (int array or slice) of a batch; already computed features are sliced, not recomputed."""
+    idx = np.arange(len(edges))[index] if isinstance(index, slice) else np.asarray(index)
+    sub = EdgeBatch(edges.poses[idx], edges.primitives[idx], edges.terrain, edges.lattice, edges.spec)
+    if "features" in edges.__dict__:
+        sub.__dict__["features"] = take_features(edges.__dict__["features"], idx)
+    return sub
+
+
+@dataclass
+class DatasetArrays:
+    """One dataset's usable rows as arrays.
+
+    Attributes
+    ----------
+    name : str
+        Dataset directory name.
+    poses : (n, 3) float64
+        Start poses (x, y, yaw).
+    primitives : (n,) int64
+    curvature : (n,) float64 [1/m]
+    speed : (n,) float64 [m/s]
+    energy_consumed, energy_recovered : (n,) float64 [J]
+    end_poses : (n, 3) float64
+        Achieved end poses.
+    features : FeatureArrays
+    terrain : Terrain
+    n_rows : int
+        Rows read (status "ok") before dropping untraversable ones.
+    n_untraversable : int
+        Rows dropped by the safety check.
+    """
+
+    name: str
+    poses: np.ndarray
+    primitives: np.ndarray
+    curvature: np.ndarray
+    speed: np.ndarray
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    end_poses: np.ndarray
+    features: FeatureArrays
+    terrain: Terrain
+    lattice: Lattice
+    spec: RoverSpec
+    n_rows: int = 0
+    n_untraversable: int = 0
+
+    def __len__(self) -> int:
+        return int(self.poses.shape[0])
+
+    def take(self, index: np.ndarray) -> DatasetArrays:
+        """Rows ``index`` (int or bool array)."""
+        return dataclasses.replace(
+            self, poses=self.poses[index], primitives=self.primitives[index], curvature=self.curvature[index],
+            speed=self.speed[index], energy_consumed=self.energy_consumed[index],
+            energy_recovered=self.energy_recovered[index], end_poses=self.end_poses[index],
+            features=self.features.take(index))
+
+    def edges(self) -> EdgeBatch:
+        """All rows as an EdgeBatch with their cached features."""
+        return edges_with_features(self.poses, self.primitives, self.terrain, self.features, self.lattice, self.spec)
+
+
+def _features_key(dirpath: Path, n_rows: int, lattice: Lattice, spec: RoverSpec) -> str:
+    from joulepath.features import grid as grid_module
+
+    manifest = (dirpath / "manifest.json").read_bytes()
+    blob = json.dumps({
+        "manifest": hashlib.sha256(manifest).hexdigest(),
+        "n_rows": n_rows,
+        "spec": spec.hash,
+        "lattice": [lattice.length, lattice.max_curvature, lattice.n],
+        "features_source": hashlib.sha256(inspect.getsource(grid_module).encode()).hexdigest(),
+        "fields": FEATURE_FIELDS,
+    }, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def compute_features(terrain: Terrain, poses: np.ndarray, primitives: np.ndarray, lattice: Lattice,
+                     spec: RoverSpec, chunk: int = FEATURE_CHUNK,
+                     progress: Callable[[int, int], None] | None = None) -> FeatureArrays:
+    """Features of n edges, computed ``chunk`` edges at a time; ``progress(done, total)`` after each chunk."""
+    from joulepath.features.grid import edge_features
+
+    n = poses.shape[0]
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in FEATURE_FIELDS}
+    for i in range(0, n, chunk):
+        f = edge_features(terrain.cloud, poses[i:i + chunk], primitives[i:i + chunk], lattice, spec)
+        for k in FEATURE_FIELDS:
+            parts[k].append(np.asarray(getattr(f, k)))
+        if progress is not None:
+            progress(min(i + chunk, n), n)
+    if n == 0:
+        return FeatureArrays(np.zeros((0, 32, 8), np.float32), *(np.zeros(0) for _ in range(3)),
+                             np.zeros(0, np.int64), np.zeros(0, bool))
+    return FeatureArrays(**{k: np.concatenate(v) for k, v in parts.items()})
+
+
+def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: Lattice | None = None,
+                 cache: bool = True, drop_untraversable: bool = True,
+                 progress: Callable[[int, int], None] | None = None) -> DatasetArrays:
+    """Read a collected dataset and its edge features (cached next to it, see module docstring).
+
+    Raises
+    ------
+    DatasetError
+        Missing/inconsistent dataset (from ``read_dataset``) or no usable rows.
+    """
+    from joulepath.sim.collect import dataset_terrain, read_dataset
+
+    path = Path(path)
+    spec = spec or default_spec()
+    lattice = lattice or Lattice()
+    table = read_dataset(path)
+    col = {c: table.column(c).to_numpy() for c in
+           ("x", "y", "yaw", "primitive", "curvature", "speed", "energy_consumed", "energy_recovered",
+            "end_x", "end_y", "end_yaw")}
+    status = np.asarray(table.column("status").to_pylist(), dtype=object)
+    ok = status == "ok"
+    poses = np.stack([col["x"], col["y"], col["yaw"]], axis=1)[ok]
+    prims = col["primitive"].astype(np.int64)[ok]
+    n = poses.shape[0]
+    if n == 0:
+        raise DatasetError(f"dataset {path} has no rows with status ok")
+    terrain = dataset_terrain(path)
+    feats: FeatureArrays | None = None
+    cache_file = path / f"features-{_features_key(path, n, lattice, spec)}.npz"
+    if cache and cache_file.is_file():
+        try:
+            with np.load(cache_file) as z:
+                feats = FeatureArrays(**{k: z[k] for k in FEATURE_FIELDS})
+            if len(feats) != n:
+                feats = None
+        except (OSError, KeyError, ValueError):
+            feats = None
+    if feats is None:
+        feats = compute_features(terrain, poses, prims, lattice, spec, progress=progress)
+        if cache:
+            try:
+                tmp = cache_file.with_suffix(".tmp.npz")
+                np.savez(tmp, **{k: getattr(feats, k) for k in FEATURE_FIELDS})
+                tmp.replace(cache_file)
+            except OSError:
+                pass  # read-only dataset: recompute next time
+    data = DatasetArrays(
+        name=path.resolve().name, poses=poses, primitives=prims, curvature=col["curvature"][ok],
+        speed=col["speed"][ok], energy_consumed=col["energy_consumed"][ok],
+        energy_recovered=col["energy_recovered"][ok],
+        end_poses=np.stack([col["end_x"], col["end_y"], col["end_yaw"]], axis=1)[ok],
+        features=feats, terrain=terrain, lattice=lattice, spec=spec, n_rows=n)
+    if drop_untraversable:
+        keep = np.asarray(feats.traversable, bool) & np.isfinite(feats.grids).all(axis=(1, 2))
+        data = data.take(np.flatnonzero(keep))
+        data.n_untraversable = int(n - keep.sum())
+    if len(data) == 0:
+        raise DatasetError(f"dataset {path}: all {n} rows fail the safety check; nothing to train or evaluate on")
+    return data
+
+
+def chord_inclination(data: DatasetArrays) -> tuple[np.ndarray, np.ndarray]:
+    """Inclination θ [deg] and 3-D length d [m] of the chord from each start pivot to its achieved end pivot.
+
+    Heights come from the dataset terrain's height map (the physics ground), as the planner's heuristic
+    ``H = (G·θ + β)·d`` sees a node and its goal.
+    """
+    hm = data.terrain.heightmap
+    z0 = _height(hm, data.poses[:, 0], data.poses[:, 1])
+    z1 = _height(hm, data.end_poses[:, 0], data.end_poses[:, 1])
+    horiz = np.hypot(data.end_poses[:, 0] - data.poses[:, 0], data.end_poses[:, 1] - data.poses[:, 1])
+    dz = z1 - z0
+    return np.degrees(np.arctan2(dz, horiz)), np.hypot(horiz, dz)
+
+
+def _height(hm: Any, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    if hasattr(hm, "height"):
+        return np.asarray(hm.height(x, y), dtype=np.float64)
+    # Bilinear fallback on the HeightMap convention z[i, j] at (origin + (j, i)·res).
+    fx = (np.asarray(x) - hm.origin[0]) / hm.resolution
+    fy = (np.asarray(y) - hm.origin[1]) / hm.resolution
+    ny, nx = hm.z.shape
+    j = np.clip(np.floor(fx).astype(int), 0, nx - 2)
+    i = np.clip(np.floor(fy).astype(int), 0, ny - 2)
+    tx, ty = np.clip(fx - j, 0, 1), np.clip(fy - i, 0, 1)
+    z = hm.z
+    return ((1 - tx) * (1 - ty) * z[i, j] + tx * (1 - ty) * z[i, j + 1]
+            + (1 - tx) * ty * z[i + 1, j] + tx * ty * z[i + 1, j + 1])
