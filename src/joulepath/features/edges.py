@@ -57,3 +57,13 @@ class EdgeBatch:
         from joulepath.features.grid import edge_features
 
         return edge_features(self.terrain.cloud, self.poses, self.primitives, self.lattice, self.spec)
+
+    @property
+    def grids(self) -> np.ndarray:
+        """(n, 32, 8) float32 wheel-trace grids (``features.grids``)."""
+        return self.features.grids
+
+    @property
+    def traversable(self) -> np.ndarray:
+        """(n,) bool result of the safety check (``features.traversable``)."""
+        return self.features.traversable

@@ -1,0 +1,603 @@
+"""Wheel-trace grids and the geometric safety check of lattice edges, vectorised over many edges.
+
+An *edge* is a start pose ``(x, y, yaw)`` plus a primitive (a constant-curvature arc, ``joulepath.lattice``).
+Its *swath* is the strip of ground the rover sweeps: arc length ``s ∈ [−wheelbase/2, −wheelbase/2 + 2.0 m)``
+(rear axle at the start to front axle at the end) and signed lateral offset ``d ∈ (−0.375, 0.375] m``
+(positive = left of the path), measured exactly in the arc's own coordinates (polar coordinates around the
+turning centre; a straight line is the limit κ → 0).
+
+For every edge :func:`edge_features` returns
+
+* a plane fitted by least squares to all swath points, as pitch, roll and RMS residual, and the safety flags;
+* the 32 × 8 wheel-trace grid: cell means on 6.25 cm × 6.25 cm cells (32 rows along ``s``, 12 lateral cells of
+  which the central 4 are dropped), empty cells filled by linear interpolation, elevations relative to the
+  fitted plane's height at the start pivot.
+
+The exact definition is in ``docs/features.md``. All work is done with flat numpy arrays over the candidate
+points of all edges at once (no Python loop over edges).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from joulepath.lattice import Lattice, arc_poses
+from joulepath.rover import RoverSpec
+from joulepath.terrain.index import GridIndex
+from joulepath.terrain.pointcloud import PointCloud
+
+CELL = 0.0625
+"""Grid cell size [m], along the arc and laterally."""
+N_ROWS = 32
+"""Rows along the arc: 32 × 6.25 cm = 2.0 m = arc length 1.375 m + wheelbase 0.625 m."""
+N_LATERAL = 12
+"""Lateral cells of the full swath (0.75 m), before the central band is dropped."""
+N_CENTRAL = 4
+"""Central lateral cells dropped from the grid (0.25 m under the belly)."""
+N_COLS = N_LATERAL - N_CENTRAL
+"""Columns of the returned grid: cols 0–3 left band (outermost first), cols 4–7 right band (innermost first)."""
+HALF_WIDTH = N_LATERAL * CELL / 2.0
+"""Half width of the swath [m]."""
+
+# Safety-check flags (bit mask in EdgeFeatures.flags).
+FLAG_PITCH = 1
+"""|pitch| > spec.limits.max_pitch."""
+FLAG_ROLL = 2
+"""|roll| > spec.limits.max_roll."""
+FLAG_RESIDUAL = 4
+"""RMS residual > spec.limits.max_residual."""
+FLAG_BELLY = 8
+"""A central-band point lies more than spec.geometry.belly_clearance above the fitted plane."""
+FLAG_STEP = 16
+"""A wheel band rises or drops more than ``max_step`` within 2 rows (12.5 cm) along the arc."""
+FLAG_NO_DATA = 32
+"""A wheel band has a gap longer than ``max_gap`` along the arc without a single point (or the edge is off the map)."""
+
+FLAG_NAMES = {
+    FLAG_PITCH: "pitch",
+    FLAG_ROLL: "roll",
+    FLAG_RESIDUAL: "residual",
+    FLAG_BELLY: "belly",
+    FLAG_STEP: "step",
+    FLAG_NO_DATA: "no_data",
+}
+
+_INDEX_CELL = 0.0625
+"""Bucket size [m] of the spatial index built over the cloud."""
+_N_SUB = 4
+"""Pieces per swath along s for the candidate query (must be a power of two dividing N_ROWS)."""
+_ROW_SHIFT = int(np.log2(N_ROWS // _N_SUB))
+_CHUNK = 4096
+"""Edges processed per internal chunk (bounds memory: ~1k candidates per edge)."""
+
+
+@dataclass(frozen=True)
+class EdgeFeatures:
+    """Features and safety-check results of n edges.
+
+    Attributes
+    ----------
+    grids : (n, 32, 8) float32
+        Wheel-trace grids [m], relative to ``reference_z``. Row 0 is the rear axle at the start.
+    pitch : (n,) float64
+        Pitch [rad] of the fitted plane along the edge's chord heading; > 0 = uphill in the direction of travel.
+    roll : (n,) float64
+        Roll [rad] of the fitted plane about the (pitched) chord heading; > 0 = left side higher.
+    residual : (n,) float64
+        RMS vertical distance [m] of the swath points from the fitted plane.
+    n_points : (n,) int64
+        Cloud points inside the swath.
+    traversable : (n,) bool
+        ``flags == 0``.
+    flags : (n,) int64
+        Bit mask of the failed checks (``FLAG_*`` constants of this module).
+    reference_z : (n,) float64
+        Absolute height [m] of the fitted plane at the start pivot; ``grids`` are relative to it.
+    coverage : (n,) float64
+        Fraction of the 32 × 8 band cells that held at least one point (the rest were interpolated).
+    max_belly : (n,) float64
+        Highest central-band point above the fitted plane [m] (−inf where the central band is empty).
+    max_step : (n,) float64
+        Largest rise or drop [m] within 12.5 cm along either wheel band of the (filled) grid.
+    """
+
+    grids: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    residual: np.ndarray
+    n_points: np.ndarray
+    traversable: np.ndarray
+    flags: np.ndarray
+    reference_z: np.ndarray
+    coverage: np.ndarray
+    max_belly: np.ndarray
+    max_step: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.grids.shape[0])
+
+    def take(self, index: np.ndarray) -> EdgeFeatures:
+        """The features of a subset of edges, ``index`` an int or boolean array over the n edges."""
+        return EdgeFeatures(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    @staticmethod
+    def concatenate(parts: list[EdgeFeatures]) -> EdgeFeatures:
+        """Features of several batches, one after the other."""
+        if not parts:
+            return _empty_features()
+        names = [f.name for f in fields(EdgeFeatures)]
+        return EdgeFeatures(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in names})
+
+    def reasons(self, i: int) -> list[str]:
+        """Names of the checks edge ``i`` failed (empty when traversable)."""
+        return [name for bit, name in FLAG_NAMES.items() if int(self.flags[i]) & bit]
+
+
+def edge_features(
+    cloud: PointCloud | np.ndarray,
+    poses: np.ndarray,
+    primitives: np.ndarray,
+    lattice: Lattice,
+    spec: RoverSpec,
+    *,
+    max_step: float | None = None,
+    max_gap: float = 0.25,
+    chunk: int = _CHUNK,
+) -> EdgeFeatures:
+    """Wheel-trace grids and safety checks of n edges.
+
+    Parameters
+    ----------
+    cloud : PointCloud or (N, 3) float
+        Terrain points [m]. For a ``PointCloud`` the spatial index is built once and cached on the object.
+    poses : (n, 3) float
+        Start poses (x [m], y [m], yaw [rad]) of the rover's pivot.
+    primitives : (n,) int
+        Primitive ids into ``lattice``.
+    lattice : Lattice
+    spec : RoverSpec
+        Supplies the wheelbase (where the swath starts), the limits and the belly clearance.
+    max_step : float, optional
+        Largest rise or drop [m] allowed within 12.5 cm along a wheel band; default ``spec.geometry.wheel_radius``.
+        ``numpy.inf`` disables the check.
+    max_gap : float
+        Longest stretch [m] along the arc that a wheel band may have without a single point (0.25 m = 4 rows).
+    chunk : int
+        Edges per internal batch.
+
+    Returns
+    -------
+    EdgeFeatures
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
+    if poses.shape[0] != primitives.shape[0]:
+        raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+    n = poses.shape[0]
+    if n == 0:
+        return _empty_features()
+    data = cloud_data(cloud)
+    curvature = lattice.curvature(primitives)
+    step = spec.geometry.wheel_radius if max_step is None else float(max_step)
+    gap_rows = int(np.floor(max_gap / CELL + 1e-9))
+    chunk = max(int(chunk), 1)
+    parts = [
+        _features_chunk(data, poses[i : i + chunk], curvature[i : i + chunk], lattice.length, spec, step, gap_rows)
+        for i in range(0, n, chunk)
+    ]
+    return parts[0] if len(parts) == 1 else EdgeFeatures.concatenate(parts)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Cloud preparation (cached)
+
+
+@dataclass(frozen=True, eq=False)
+class CloudData:
+    """A cloud prepared for swath queries: its GridIndex and bucket-ordered, centred float32 coordinates.
+
+    Attributes
+    ----------
+    index : GridIndex
+        Over the cloud's xy; ``index.order`` is the identity because the coordinates below are already in
+        bucket order.
+    x, y, z : (N,) float32
+        Coordinates minus ``centre`` [m], in bucket order. Centring keeps float32 exact to ~1e-7 of the map's
+        extent (0.1 mm on a 1 km map) even for georeferenced coordinates.
+    centre : (3,) float64
+        Mean of the points [m].
+    """
+
+    index: GridIndex
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    centre: np.ndarray
+
+
+def cloud_data(cloud: PointCloud | np.ndarray) -> CloudData:
+    """Prepare ``cloud`` (PointCloud or (N, 3) float) for :func:`edge_features`; cached on a PointCloud."""
+    cached = getattr(cloud, "_joulepath_cloud_data", None)
+    if isinstance(cached, CloudData):
+        return cached
+    points = cloud.points if isinstance(cloud, PointCloud) else np.asarray(cloud, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+        raise ValueError(f"cloud must be a non-empty (N, 3) array of points, got shape {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise ValueError("cloud holds non-finite coordinates")
+    index = GridIndex(points[:, :2], cell=_INDEX_CELL)
+    centre = points.mean(axis=0)
+    ordered = points[index.order] - centre
+    x, y, z = (np.ascontiguousarray(ordered[:, i], dtype=np.float32) for i in range(3))
+    index.order = np.arange(points.shape[0], dtype=np.int64)
+    data = CloudData(index=index, x=x, y=y, z=z, centre=centre)
+    if isinstance(cloud, PointCloud):
+        object.__setattr__(cloud, "_joulepath_cloud_data", data)  # a cache on a frozen dataclass, not state
+    return data
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Swath geometry
+
+
+def swath_quads(
+    poses: np.ndarray, curvature: np.ndarray, s_start: float, n_sub: int = _N_SUB
+) -> tuple[np.ndarray, np.ndarray]:
+    """Quadrilaterals that, grown by ``pad``, cover each swath piece.
+
+    Parameters
+    ----------
+    poses : (n, 3) float
+    curvature : (n,) float [1/m]
+    s_start : float
+        Arc length [m] where the swath starts (−wheelbase/2); the swath is ``N_ROWS * CELL`` long.
+    n_sub : int
+        Pieces along s.
+
+    Returns
+    -------
+    quads : (n, n_sub, 4, 2) float
+        Corners (left start, left end, right end, right start) of each piece [m].
+    pad : (n,) float
+        Sagitta [m] of the outer boundary arc over one piece, (1/|κ| + w)(1 − cos(|κ| Δs / 2)): every swath point
+        lies within ``pad`` of its piece's quadrilateral (radial sides are straight, the inner arc bulges less).
+    """
+    length = N_ROWS * CELL
+    s = s_start + np.linspace(0.0, length, n_sub + 1)
+    c = arc_poses(poses, curvature, s)  # (n, n_sub + 1, 3)
+    normal = np.stack([-np.sin(c[..., 2]), np.cos(c[..., 2])], axis=-1)
+    left = c[..., :2] + HALF_WIDTH * normal
+    right = c[..., :2] - HALF_WIDTH * normal
+    quads = np.stack([left[:, :-1], left[:, 1:], right[:, 1:], right[:, :-1]], axis=2)
+    ak = np.abs(curvature)
+    radius = np.where(ak > 0, 1.0 / np.where(ak > 0, ak, 1.0) + HALF_WIDTH, 0.0)
+    pad = radius * (1.0 - np.cos(ak * length / n_sub / 2.0)) + 1e-6
+    return quads, pad
+
+
+def _swath_runs(index: GridIndex, quads: np.ndarray, pad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of buckets covering each swath piece, one run per (edge, piece, bucket row): a scan-line cover.
+
+    Parameters
+    ----------
+    index : GridIndex
+    quads : (n, p, 4, 2) float
+        Piece corners [m] (from `swath_quads`), in order around the quadrilateral.
+    pad : (n,) float
+        Growth [m] of every quadrilateral.
+
+    Returns
+    -------
+    first, length : (r,) int64
+        Positions ``first … first + length − 1`` (in bucket order) of the run's candidate points.
+    code : (r,) int64
+        ``edge * p + piece`` of each run (non-decreasing).
+
+    Notes
+    -----
+    The x-range of (quadrilateral ∩ band ya ≤ y ≤ yb) is the x-range of its sides clipped to the band. Each side
+    is written x = x_P + (y − y_P)·m; a horizontal side (m = 0) is covered by its neighbours' end points. The
+    computation runs in float32 relative to each piece's first bucket, so it stays exact to ~1e-7 m.
+    """
+    n, p = quads.shape[:2]
+    cell = index.cell
+    nx, ny = index.shape
+    f32 = np.float32
+    q = (quads - index.lo).reshape(n * p, 4, 2)
+    g = np.repeat(pad, p) + 1e-4
+    ymin = q[:, :, 1].min(axis=1) - g
+    ymax = q[:, :, 1].max(axis=1) + g
+    ox = np.floor((q[:, :, 0].min(axis=1) - g) / cell)
+    oy = np.floor(ymin / cell)
+    nrow = (np.floor(ymax / cell) - oy).astype(np.int64) + 1
+    r_max = int(nrow.max())
+    # Side-major layout (4, N, R) so the reductions over the 4 sides are element-wise.
+    px = (q[:, :, 0] - (ox * cell)[:, None]).astype(f32).T[:, :, None]
+    py = (q[:, :, 1] - (oy * cell)[:, None]).astype(f32).T[:, :, None]
+    qx, qy = np.roll(px, -1, axis=0), np.roll(py, -1, axis=0)
+    dy = qy - py
+    slope = np.where(dy != 0, (qx - px) / np.where(dy != 0, dy, f32(1.0)), f32(0.0))
+    ey0 = np.minimum(py, qy)
+    ey1 = np.maximum(py, qy)
+    g32 = g.astype(f32)[:, None]
+    ya = np.arange(r_max, dtype=f32) * f32(cell) - g32  # (N, R)
+    yb = ya + (f32(cell) + 2 * g32)
+    xmin = np.full(ya.shape, np.inf, dtype=f32)
+    xmax = np.full(ya.shape, -np.inf, dtype=f32)
+    hit = np.zeros(ya.shape, dtype=bool)
+    for side in range(4):
+        ylo = np.maximum(ya, ey0[side])
+        yhi = np.minimum(yb, ey1[side])
+        valid = ylo <= yhi
+        xlo = px[side] + (ylo - py[side]) * slope[side]
+        xhi = px[side] + (yhi - py[side]) * slope[side]
+        xmin = np.where(valid, np.minimum(xmin, np.minimum(xlo, xhi)), xmin)
+        xmax = np.where(valid, np.maximum(xmax, np.maximum(xlo, xhi)), xmax)
+        hit |= valid
+    xmin -= g32
+    xmax += g32
+    iy = oy.astype(np.int64)[:, None] + np.arange(r_max)
+    use = hit & (np.arange(r_max) < nrow[:, None]) & (iy >= 0) & (iy < ny)
+    code, j = np.nonzero(use)
+    iy = iy[code, j]
+    oxi = ox.astype(np.int64)[code]
+    ix0 = oxi + np.floor(xmin[code, j] / f32(cell)).astype(np.int64)
+    ix1 = oxi + np.floor(xmax[code, j] / f32(cell)).astype(np.int64)
+    inside = (ix1 >= 0) & (ix0 < nx)
+    ix0 = np.clip(ix0, 0, nx - 1)
+    ix1 = np.clip(ix1, 0, nx - 1)
+    base = iy * nx
+    first = index.starts[base + ix0]
+    length = np.where(inside, index.starts[base + ix1 + 1] - first, 0)
+    return first, length, code
+
+
+def arc_coordinates(
+    u: np.ndarray, v: np.ndarray, curvature: np.ndarray, straight: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact arc coordinates of points given in the arc's start frame.
+
+    Parameters
+    ----------
+    u, v : (k,) float
+        The point in the start frame [m]: u forward along the start heading, v to the left.
+    curvature : (k,) float
+        Signed curvature [1/m] (> 0 turns left).
+    straight : (k,) bool, optional
+        ``curvature == 0`` (passed in when already known).
+
+    Returns
+    -------
+    s : (k,) float
+        Arc length [m] of the point's foot on the arc (negative = behind the start).
+    d : (k,) float
+        Signed lateral offset [m] from the arc, > 0 = left of the direction of travel.
+
+    Notes
+    -----
+    In the start frame the turning centre is (0, 1/κ) and the point at arc length s and offset d is
+    ``(0, 1/κ) + (1/κ − d)(sin κs, −cos κs)``, so ``κs = atan2(κu, 1 − κv)`` and ``1 − κd = |(κu, 1 − κv)|``;
+    ``d = (2v − κ(u² + v²)) / (1 + |(κu, 1 − κv)|)`` is the cancellation-free form. At κ = 0 this gives
+    ``s = u, d = v`` (the straight line). Valid for |d| < 1/|κ| (0.375 m < 0.877 m for this lattice) and
+    |κs| < π.
+    """
+    if straight is None:
+        straight = curvature == 0.0
+    ku = curvature * u
+    w = 1.0 - curvature * v
+    phi = np.arctan2(ku, w)
+    s = np.where(straight, u, phi / np.where(straight, 1.0, curvature))
+    d = (v + v - curvature * (u * u + v * v)) / (1.0 + np.sqrt(ku * ku + w * w))
+    return s, d
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Per-chunk computation
+
+
+def _segment_sum(values: np.ndarray, starts: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """Sums of consecutive segments of ``values`` (k,) starting at ``starts`` (n,); 0 where not ``present``."""
+    if values.size == 0:
+        return np.zeros(starts.shape[0])
+    return np.where(present, np.add.reduceat(values, np.minimum(starts, values.size - 1)), 0.0)
+
+
+def _features_chunk(
+    data: CloudData,
+    poses: np.ndarray,
+    curvature: np.ndarray,
+    arc_length: float,
+    spec: RoverSpec,
+    max_step: float,
+    gap_rows: int,
+) -> EdgeFeatures:
+    n = poses.shape[0]
+    s_start = -spec.geometry.wheelbase / 2.0
+    f32 = np.float32
+
+    # 1. Candidates: scan-line runs of buckets under each swath piece, edge-major.
+    quads, pad = swath_quads(poses, curvature, s_start)
+    first, length, code = _swath_runs(data.index, quads, pad)
+    pos = np.repeat(first, length) + _ragged_arange(length)
+    ccode = np.repeat(code, length)
+    edge = ccode >> int(np.log2(_N_SUB))
+    piece = ccode & (_N_SUB - 1)
+
+    # 2. Exact arc coordinates (float32, in the start frame); keep each point once, in the piece that owns its row.
+    px = (poses[:, 0] - data.centre[0]).astype(f32)
+    py = (poses[:, 1] - data.centre[1]).astype(f32)
+    c0 = np.cos(poses[:, 2]).astype(f32)
+    s0 = np.sin(poses[:, 2]).astype(f32)
+    k32 = curvature.astype(f32)
+    dx = data.x[pos] - px[edge]
+    dy = data.y[pos] - py[edge]
+    ce, se = c0[edge], s0[edge]
+    u = ce * dx + se * dy
+    v = ce * dy - se * dx
+    s, d = arc_coordinates(u, v, k32[edge], (k32 == 0.0)[edge])
+    row = ((s - f32(s_start)) * f32(1.0 / CELL) + f32(64.0)).astype(np.int64) - 64  # floor for s ≥ s_start − 4 m
+    lat = ((f32(HALF_WIDTH) - d) * f32(1.0 / CELL) + f32(64.0)).astype(np.int64) - 64
+    keep = np.flatnonzero(((row >> _ROW_SHIFT) == piece) & (lat >= 0) & (lat < N_LATERAL))
+    edge, row, lat = edge[keep], row[keep], lat[keep]
+    u = u[keep].astype(np.float64)
+    v = v[keep].astype(np.float64)
+    z = data.z[pos[keep]].astype(np.float64)
+
+    # 3. Plane z = z̄ + gu (u − ū) + gv (v − v̄) per edge by least squares, from centred moments. `edge` is
+    #    non-decreasing, so per-edge sums are segment sums (np.add.reduceat).
+    count = np.bincount(edge, minlength=n)
+    present = count > 0
+    starts = np.concatenate([[0], np.cumsum(count)[:-1]])
+    safe = np.maximum(count, 1).astype(np.float64)
+    ubar = _segment_sum(u, starts, present) / safe
+    vbar = _segment_sum(v, starts, present) / safe
+    zbar = _segment_sum(z, starts, present) / safe
+    uc = u - ubar[edge]
+    vc = v - vbar[edge]
+    zc = z - zbar[edge]
+    cuu = _segment_sum(uc * uc, starts, present)
+    cvv = _segment_sum(vc * vc, starts, present)
+    cuv = _segment_sum(uc * vc, starts, present)
+    cuz = _segment_sum(uc * zc, starts, present)
+    cvz = _segment_sum(vc * zc, starts, present)
+    czz = _segment_sum(zc * zc, starts, present)
+    det = cuu * cvv - cuv * cuv
+    ok = (count >= 3) & (det > 1e-9 * np.maximum(cuu * cvv, 1e-300))
+    sdet = np.where(ok, det, 1.0)
+    gu = np.where(ok, (cvv * cuz - cuv * cvz) / sdet, 0.0)
+    gv = np.where(ok, (cuu * cvz - cuv * cuz) / sdet, 0.0)
+    residual = np.sqrt(np.maximum(czz - gu * cuz - gv * cvz, 0.0) / safe)
+    ref_rel = -(gu * ubar + gv * vbar)  # plane height at the start pivot (u = v = 0), relative to z̄
+    reference_z = np.where(present, zbar + ref_rel + data.centre[2], np.nan)
+
+    # Pitch and roll relative to the chord heading (start yaw + κL/2), as the ZYX angles of a body on the plane.
+    half = curvature * arc_length / 2.0
+    ca, sa = np.cos(half), np.sin(half)
+    slope_fwd = gu * ca + gv * sa
+    slope_left = gv * ca - gu * sa
+    pitch = np.arctan(slope_fwd)
+    roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
+
+    # 4. Belly clearance: the highest central-band point above the plane.
+    central = np.flatnonzero((lat >= N_CENTRAL) & (lat < N_LATERAL - N_CENTRAL))
+    ec = edge[central]
+    height = zc[central] - gu[ec] * uc[central] - gv[ec] * vc[central]
+    max_belly = np.full(n, -np.inf)
+    if ec.size:
+        np.maximum.at(max_belly, ec, height)
+
+    # 5. Grid: cell means of the 12 × 32 swath (column-major here: (n, lateral, row)) relative to the reference.
+    flat = (edge * N_LATERAL + lat) * N_ROWS + row
+    cells = n * N_LATERAL * N_ROWS
+    ccount = np.bincount(flat, minlength=cells).reshape(n, N_LATERAL, N_ROWS)
+    csum = np.bincount(flat, zc, minlength=cells).reshape(n, N_LATERAL, N_ROWS)
+    band = np.r_[0:N_CENTRAL, N_LATERAL - N_CENTRAL : N_LATERAL]
+    bcount = ccount[:, band]
+    filled = bcount > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = (csum[:, band] / bcount - ref_rel[:, None, None]).astype(f32)
+    grid = _fill_linear(mean, filled)  # along travel, per column
+    missing = np.isnan(grid)
+    if missing.any():  # whole columns empty: across the columns of each row, then zero (the reference)
+        across = _fill_linear(np.ascontiguousarray(grid.transpose(0, 2, 1)), ~missing.transpose(0, 2, 1))
+        grid = np.nan_to_num(across.transpose(0, 2, 1), nan=0.0)
+    coverage = filled.reshape(n, -1).mean(axis=1)
+
+    # 6. Data gaps along each wheel band and steps along the filled grid.
+    hit = np.stack([filled[:, :N_CENTRAL].any(axis=1), filled[:, N_CENTRAL:].any(axis=1)], axis=1)  # (n, 2, 32)
+    gap = _longest_false_run(hit).max(axis=1)
+    profile = np.stack([grid[:, :N_CENTRAL].mean(axis=1), grid[:, N_CENTRAL:].mean(axis=1)], axis=1)  # (n, 2, 32)
+    step = np.abs(profile[:, :, 2:] - profile[:, :, :-2]).max(axis=(1, 2)).astype(np.float64)
+
+    lim = spec.limits
+    flags = (
+        np.where(np.abs(pitch) > lim.max_pitch, FLAG_PITCH, 0)
+        | np.where(np.abs(roll) > lim.max_roll, FLAG_ROLL, 0)
+        | np.where(residual > lim.max_residual, FLAG_RESIDUAL, 0)
+        | np.where(max_belly > spec.geometry.belly_clearance, FLAG_BELLY, 0)
+        | np.where(step > max_step, FLAG_STEP, 0)
+        | np.where((gap > gap_rows) | ~ok, FLAG_NO_DATA, 0)
+    ).astype(np.int64)
+    return EdgeFeatures(
+        grids=np.ascontiguousarray(grid.transpose(0, 2, 1), dtype=f32),
+        pitch=pitch,
+        roll=roll,
+        residual=residual,
+        n_points=count.astype(np.int64),
+        traversable=flags == 0,
+        flags=flags,
+        reference_z=reference_z,
+        coverage=coverage,
+        max_belly=max_belly,
+        max_step=step,
+    )
+
+
+def _fill_linear(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Fill unknown entries by linear interpolation between the nearest known ones along the last axis.
+
+    Entries before the first or after the last known entry of their line take that entry's value; lines with no
+    known entry are NaN.
+
+    Parameters
+    ----------
+    values : (..., m) float
+    known : (..., m) bool
+    """
+    shape = values.shape
+    m = shape[-1]
+    v = values.reshape(-1)
+    kn = known.reshape(-1)
+    i = np.arange(v.size)
+    line0 = i - i % m  # first index of each entry's line
+    prev = np.maximum.accumulate(np.where(kn, i, -1))
+    nxt = np.minimum.accumulate(np.where(kn, i, v.size)[::-1])[::-1]
+    holes = np.flatnonzero(~kn)
+    hp, hn, h0 = prev[holes], nxt[holes], line0[holes]
+    has_prev = hp >= h0
+    has_next = hn < h0 + m
+    vp = v[np.where(has_prev, hp, holes)]
+    vn = v[np.where(has_next, hn, holes)]
+    both = has_prev & has_next
+    t = ((holes - hp) / np.where(both, hn - hp, 1)).astype(v.dtype)
+    fill = np.where(both, vp + t * (vn - vp), np.where(has_prev, vp, np.where(has_next, vn, np.nan)))
+    out = v.copy()
+    out[holes] = fill
+    return out.reshape(shape)
+
+
+def _longest_false_run(flags: np.ndarray) -> np.ndarray:
+    """Length of the longest run of False along the last axis of a bool array (that axis removed)."""
+    m = flags.shape[-1]
+    idx = np.arange(m)
+    last_true = np.maximum.accumulate(np.where(flags, idx, -1), axis=-1)
+    return (idx - last_true).max(axis=-1)
+
+
+def _ragged_arange(lengths: np.ndarray) -> np.ndarray:
+    """Concatenation of arange(l) for each l in ``lengths`` (k,) int."""
+    lengths = np.asarray(lengths, dtype=np.int64)
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offsets = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return np.arange(total, dtype=np.int64) - offsets
+
+
+def _empty_features() -> EdgeFeatures:
+    z = np.zeros(0)
+    return EdgeFeatures(
+        grids=np.zeros((0, N_ROWS, N_COLS), dtype=np.float32),
+        pitch=z,
+        roll=z,
+        residual=z,
+        n_points=np.zeros(0, dtype=np.int64),
+        traversable=np.zeros(0, dtype=bool),
+        flags=np.zeros(0, dtype=np.int64),
+        reference_z=z,
+        coverage=z,
+        max_belly=z,
+        max_step=z,
+    )
