@@ -85,7 +85,10 @@ def _build_net(widths: tuple[int, int, int], fc_units: int, n_extra: int) -> tor
             self.n_extra = n_extra
 
         def forward(self, x: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
-            h = self.flatten(self.stack3(self.stack2(self.stack1(x))))
+            with warnings.catch_warnings():  # see the module-level filter; pytest resets global filters
+                warnings.simplefilter("ignore", UserWarning)
+                h = self.stack1(x)
+            h = self.flatten(self.stack3(self.stack2(h)))
             if self.n_extra:
                 h = torch.cat([h, extra], dim=1)
             return self.fc2(self.relu(self.fc1(h)))

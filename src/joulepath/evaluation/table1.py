@@ -1,0 +1,159 @@
+"""The paper's Table I: per dataset and model, MAE, MSE and R² of consumption, recovery and total (net) energy.
+
+``evaluate_table1(models, datasets)`` predicts every usable row of every dataset with every model and returns a
+`Table1`, which renders as a Rich table, Markdown, the JSON document::
+
+    {"datasets": {NAME: {"samples": n, "models": {MODEL: {"consumption": {"mae", "mse", "r2"},
+                                                          "recovery": {...}, "total": {...}}}}}}
+
+and predicted-vs-true scatter plots (one PNG per dataset).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from joulepath.evaluation.metrics import TARGETS, energy_metrics
+from joulepath.models.base import EnergyModel, EnergyPrediction
+from joulepath.models.data import DatasetArrays, subset_edges
+
+PREDICT_CHUNK = 4096
+"""Edges per ``predict`` call during evaluation."""
+TARGET_TITLES = {"consumption": "Consumption", "recovery": "Recovery", "total": "Total"}
+
+
+@dataclass
+class DatasetResult:
+    """One dataset's truths, every model's predictions and metrics."""
+
+    name: str
+    samples: int
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    predictions: dict[str, EnergyPrediction] = field(default_factory=dict)
+    metrics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+
+
+@dataclass
+class Table1:
+    """Results of several models on several datasets (insertion order kept)."""
+
+    datasets: list[DatasetResult]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"datasets": {d.name: {"samples": d.samples, "models": d.metrics} for d in self.datasets}}
+
+    def write_json(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        return path
+
+    def _best(self, d: DatasetResult) -> dict[str, str]:
+        """Per target, the model with the highest R² on dataset ``d`` (bold in the tables)."""
+        return {t: max(d.metrics, key=lambda m: d.metrics[m][t]["r2"]) for t in TARGETS} if d.metrics else {}
+
+    def to_markdown(self) -> str:
+        head = ["Dataset", "Samples", "Model"] + [f"{TARGET_TITLES[t]} {k}" for t in TARGETS
+                                                  for k in ("MAE", "MSE", "R²")]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 3 + "---:|" * 9]
+        for d in self.datasets:
+            best = self._best(d)
+            for i, (model, m) in enumerate(d.metrics.items()):
+                cells = [d.name if i == 0 else "", str(d.samples) if i == 0 else "", model]
+                for t in TARGETS:
+                    r2 = f"{m[t]['r2']:.3f}"
+                    cells += [f"{m[t]['mae']:.3f}", f"{m[t]['mse']:.3f}",
+                              f"**{r2}**" if best.get(t) == model and len(d.metrics) > 1 else r2]
+                lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines) + "\n"
+
+    def rich_table(self) -> Any:
+        from rich.table import Table
+
+        table = Table(title="Energy estimation results (paper Table I)", show_lines=False)
+        for col in ("Dataset", "Samples", "Model"):
+            table.add_column(col, justify="left" if col != "Samples" else "right")
+        for t in TARGETS:
+            for k in ("MAE", "MSE", "R²"):
+                table.add_column(f"{TARGET_TITLES[t][:4]}. {k}", justify="right")
+        for d in self.datasets:
+            best = self._best(d)
+            for i, (model, m) in enumerate(d.metrics.items()):
+                cells = [d.name if i == 0 else "", str(d.samples) if i == 0 else "", model]
+                for t in TARGETS:
+                    r2 = f"{m[t]['r2']:.3f}"
+                    cells += [f"{m[t]['mae']:.3f}", f"{m[t]['mse']:.3f}",
+                              f"[bold]{r2}[/]" if best.get(t) == model and len(d.metrics) > 1 else r2]
+                table.add_row(*cells, end_section=i == len(d.metrics) - 1)
+        return table
+
+    def plot(self, directory: str | Path) -> list[Path]:
+        """Predicted-vs-true scatter plots, ``DIR/<dataset>.png`` (rows: models; columns: the three targets)."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for d in self.datasets:
+            models = list(d.predictions)
+            fig, axes = plt.subplots(len(models), 3, figsize=(11, 3.4 * len(models)), squeeze=False)
+            truth = {"consumption": d.energy_consumed, "recovery": d.energy_recovered,
+                     "total": d.energy_consumed - d.energy_recovered}
+            for r, model in enumerate(models):
+                p = d.predictions[model]
+                pred = {"consumption": p.energy_consumed, "recovery": p.energy_recovered, "total": p.net}
+                for c, t in enumerate(TARGETS):
+                    ax = axes[r, c]
+                    ax.scatter(truth[t], pred[t], s=3, alpha=0.4, linewidths=0)
+                    lo = float(min(truth[t].min(), pred[t].min()))
+                    hi = float(max(truth[t].max(), pred[t].max()))
+                    ax.plot([lo, hi], [lo, hi], color="k", lw=0.8)
+                    ax.set_title(f"{model} — {TARGET_TITLES[t]} (R² {d.metrics[model][t]['r2']:.3f})", fontsize=9)
+                    ax.set_xlabel("true [J]")
+                    ax.set_ylabel("predicted [J]")
+            fig.suptitle(f"{d.name} ({d.samples} samples)")
+            fig.tight_layout()
+            path = directory / f"{_safe(d.name)}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            paths.append(path)
+        return paths
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name) or "dataset"
+
+
+def predict_dataset(model: EnergyModel, data: DatasetArrays, chunk: int = PREDICT_CHUNK) -> EnergyPrediction:
+    """Predictions of ``model`` for every row of ``data``, ``chunk`` edges per call."""
+    edges = data.edges()
+    parts = [model.predict(subset_edges(edges, slice(i, i + chunk))) for i in range(0, len(edges), chunk)]
+    return EnergyPrediction(np.concatenate([p.energy_consumed for p in parts]),
+                            np.concatenate([p.energy_recovered for p in parts]))
+
+
+def evaluate_table1(models: Mapping[str, EnergyModel], datasets: Sequence[DatasetArrays],
+                    progress: Callable[[str, str], None] | None = None) -> Table1:
+    """Table I for ``models`` (label → model) on ``datasets``; ``progress(dataset, model)`` before each run."""
+    results = []
+    for data in datasets:
+        res = DatasetResult(data.name, len(data), data.energy_consumed, data.energy_recovered)
+        for label, model in models.items():
+            if progress is not None:
+                progress(data.name, label)
+            p = predict_dataset(model, data)
+            res.predictions[label] = p
+            res.metrics[label] = energy_metrics(data.energy_consumed, data.energy_recovered, p.energy_consumed,
+                                                p.energy_recovered)
+        results.append(res)
+    return Table1(results)

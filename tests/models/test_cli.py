@@ -1,0 +1,128 @@
+"""train, fit-ramp, evaluate and export-onnx on a small dataset of a tilted plane (energies from known physics).
+
+The dataset is written in the collect format's columns; `read_dataset` / `dataset_terrain` are replaced by
+readers of this fixture so the test does not depend on running the simulator.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from models_synth import plane_terrain
+from typer.testing import CliRunner
+
+from joulepath.cli import _register, app
+from joulepath.features.grid import edge_features
+from joulepath.lattice import Lattice
+from joulepath.models import RampModel, load_model
+from joulepath.models.data import chord_inclination, load_dataset
+from joulepath.models.ramp import RampCoefficients
+from joulepath.rover import default_spec
+
+TRUE = RampCoefficients(a_g=250.0, a_rr=5.0, a_k=1.0, s=0.5)
+N = 240
+
+
+@pytest.fixture()
+def dataset(tmp_path, monkeypatch):
+    terrain = plane_terrain(size=10.0, slope=0.15)
+    rng = np.random.default_rng(0)
+    poses = np.column_stack([rng.uniform(4, 6, N), rng.uniform(4, 6, N), rng.uniform(-np.pi, np.pi, N)])
+    prims = rng.integers(0, 9, N)
+    lat = Lattice()
+    f = edge_features(terrain.cloud, poses, prims, lat, default_spec())
+    ec, er = RampModel().energies(TRUE, f.pitch, f.roll, lat.curvature(prims))
+    end = lat.end_poses(poses, prims)
+    status = np.array(["ok"] * N, dtype=object)
+    status[:5] = "stall"  # faulted rows are never used
+    table = pa.table({
+        "sample_id": np.arange(N), "terrain": ["plane"] * N, "x": poses[:, 0], "y": poses[:, 1], "yaw": poses[:, 2],
+        "primitive": prims.astype(np.int8), "curvature": lat.curvature(prims), "speed": np.full(N, 0.2),
+        "energy_consumed": ec, "energy_recovered": er, "status": list(status), "end_x": end[:, 0],
+        "end_y": end[:, 1], "end_yaw": end[:, 2]})
+    d = tmp_path / "plane"
+    d.mkdir()
+    (d / "manifest.json").write_text(json.dumps({"config": {"terrain": "plane.npy"}}))
+    import joulepath.sim.collect as collect
+
+    monkeypatch.setattr(collect, "read_dataset", lambda path, **kw: table)
+    monkeypatch.setattr(collect, "dataset_terrain", lambda path, **kw: terrain)
+    return d
+
+
+def test_load_dataset_caches_features_and_drops_faults(dataset):
+    a = load_dataset(dataset)
+    assert len(a) + a.n_untraversable == N - 5
+    caches = list(dataset.glob("features-*.npz"))
+    assert len(caches) == 1
+    calls = []
+    b = load_dataset(dataset, progress=lambda done, total: calls.append(done))
+    assert calls == []  # served from the cache
+    np.testing.assert_array_equal(a.features.grids, b.features.grids)
+    theta, d = chord_inclination(a)
+    # Nominal arc chords on a 15 % plane: |inclination| ≤ atan(0.15); 3-D length = L·sinc(κL/2) / cos θ.
+    assert np.all(np.abs(theta) <= np.degrees(np.arctan(0.15)) + 1e-6)
+    half = a.curvature * 1.375 / 2
+    horiz = 1.375 * np.sinc(half / np.pi)
+    np.testing.assert_allclose(d, horiz / np.cos(np.radians(theta)), rtol=1e-9)
+
+
+def test_fit_ramp_train_evaluate_export(dataset, tmp_path):
+    _register()
+    runner = CliRunner()
+    ramp = tmp_path / "ramp.json"
+    r = runner.invoke(app, ["fit-ramp", "--data", str(dataset), "--out", str(ramp)])
+    assert r.exit_code == 0, r.output
+    m = load_model(ramp)
+    assert m.coef_.a_g == pytest.approx(TRUE.a_g, rel=0.01) and m.coef_.a_rr == pytest.approx(TRUE.a_rr, rel=0.05)
+    data = load_dataset(dataset)
+    theta, d = chord_inclination(data)
+    assert np.all(m.heuristic_(theta, d) <= data.energy_consumed - data.energy_recovered + 1e-9)
+    assert "G_up" in r.output
+
+    ckpt = tmp_path / "m.ckpt"
+    r = runner.invoke(app, ["train", "--data", str(dataset), "--out", str(ckpt), "--epochs", "3", "--lr", "1e-3",
+                            "--fraction", "0.5", "--variant", "conv1d+"])
+    assert r.exit_code == 0, r.output
+    c = load_model(ckpt)
+    assert c.variant == "conv1d+" and c.metadata_["n_samples"] == round(0.5 * len(data))
+    assert c.metadata_["epochs"] == 3 and c.metadata_["seed"] == 0 and "date" in c.metadata_
+    assert "val loss" in r.output
+
+    out_json, out_md, plots = tmp_path / "t.json", tmp_path / "t.md", tmp_path / "plots"
+    r = runner.invoke(app, ["evaluate", "--model", str(ramp), "--model", str(ckpt), "--data", str(dataset),
+                            "--json", str(out_json), "--markdown", str(out_md), "--plots", str(plots)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out_json.read_text())
+    assert list(doc) == ["datasets"] and list(doc["datasets"]) == ["plane"]
+    entry = doc["datasets"]["plane"]
+    assert entry["samples"] == len(data) and set(entry["models"]) == {"ramp", "m"}
+    for model in entry["models"].values():
+        assert set(model) == {"consumption", "recovery", "total"}
+        assert all(set(v) == {"mae", "mse", "r2"} for v in model.values())
+    assert entry["models"]["ramp"]["total"]["r2"] > 0.999  # the data came from this physics
+    assert "| plane |" in out_md.read_text()
+    assert (plots / "plane.png").stat().st_size > 1000
+
+    onnx_path = tmp_path / "m.onnx"
+    r = runner.invoke(app, ["export-onnx", "--model", str(ckpt), "--out", str(onnx_path)])
+    assert r.exit_code == 0, r.output
+    rel = float(r.output.split("max relative difference")[1].split(")")[0])
+    assert rel <= 1e-4
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "joulepath.cli", "evaluate", "--model", str(tmp_path / "x.ckpt"),
+                        "--data", str(tmp_path)], capture_output=True, text=True)
+    if "No module named joulepath.cli.__main__" in p.stderr:
+        p = subprocess.run([str(__import__("pathlib").Path(sys.executable).parent / "joulepath"), "evaluate",
+                            "--model", str(tmp_path / "x.ckpt"), "--data", str(tmp_path)],
+                           capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "model file not found" in p.stderr and p.stderr.strip().count("\n") == 0
