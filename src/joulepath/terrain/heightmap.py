@@ -1,13 +1,23 @@
-"""`HeightMap`: elevations on a regular grid."""
+"""`HeightMap`: elevations on a regular grid, with bilinear height/gradient queries, no-data fill and statistics."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 
+from joulepath.errors import TerrainFileError
 
-@dataclass(frozen=True)
+FillPolicy = Literal["linear", "nearest", "raise"]
+
+ROUGHNESS_WINDOW = 0.5
+"""Default side [m] of the square window of the local plane fit behind `HeightMap.roughness` (about a wheel track)."""
+
+_EDGE_TOL = 1e-9  # in cells: queries this close outside the last cell centre still count as inside
+
+
+@dataclass(frozen=True, eq=False)
 class HeightMap:
     """Elevations on a regular grid.
 
@@ -22,12 +32,15 @@ class HeightMap:
         (x, y) [m] of the centre of cell (0, 0).
     crs : str or None
         Coordinate reference system (WKT or "EPSG:…") when the map came from a georeferenced file.
+    offset : (3,) float
+        (x, y, z) [m] subtracted by `recentred`; world coordinates are local coordinates + offset.
     """
 
     z: np.ndarray
     resolution: float
     origin: tuple[float, float] = (0.0, 0.0)
     crs: str | None = field(default=None, compare=False)
+    offset: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), compare=False)
 
     def __post_init__(self) -> None:
         z = np.asarray(self.z, dtype=np.float64)
@@ -36,10 +49,14 @@ class HeightMap:
         if not (self.resolution > 0 and np.isfinite(self.resolution)):
             raise ValueError(f"resolution must be positive, got {self.resolution}")
         object.__setattr__(self, "z", z)
+        object.__setattr__(self, "resolution", float(self.resolution))
         object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
+        object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
 
+    # ------------------------------------------------------------------ geometry
     @property
     def shape(self) -> tuple[int, int]:
+        """(ny, nx) number of rows (y) and columns (x)."""
         return self.z.shape  # type: ignore[return-value]
 
     @property
@@ -48,3 +65,232 @@ class HeightMap:
         ny, nx = self.z.shape
         x0, y0 = self.origin
         return (x0, y0, x0 + (nx - 1) * self.resolution, y0 + (ny - 1) * self.resolution)
+
+    @property
+    def x(self) -> np.ndarray:
+        """(nx,) float x [m] of the column centres."""
+        return self.origin[0] + self.resolution * np.arange(self.z.shape[1])
+
+    @property
+    def y(self) -> np.ndarray:
+        """(ny,) float y [m] of the row centres."""
+        return self.origin[1] + self.resolution * np.arange(self.z.shape[0])
+
+    @property
+    def nodata(self) -> np.ndarray:
+        """(ny, nx) bool: cells without data (NaN)."""
+        return np.isnan(self.z)
+
+    def cell_centres(self, *, drop_nodata: bool = True) -> np.ndarray:
+        """(k, 3) float x, y, z [m] of the cell centres (row-major), without the no-data cells unless asked."""
+        xx, yy = np.meshgrid(self.x, self.y)
+        pts = np.stack([xx.ravel(), yy.ravel(), self.z.ravel()], axis=1)
+        return pts[np.isfinite(pts[:, 2])] if drop_nodata else pts
+
+    # ------------------------------------------------------------------ queries
+    def _locate(self, x: np.ndarray, y: np.ndarray):
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        x, y = np.broadcast_arrays(x, y)
+        ny, nx = self.z.shape
+        u = (x - self.origin[0]) / self.resolution
+        v = (y - self.origin[1]) / self.resolution
+        inside = (u >= -_EDGE_TOL) & (u <= nx - 1 + _EDGE_TOL) & (v >= -_EDGE_TOL) & (v <= ny - 1 + _EDGE_TOL)
+        uc = np.where(inside, u, 0.0)
+        vc = np.where(inside, v, 0.0)
+        j = np.clip(np.floor(uc).astype(np.int64), 0, nx - 2)
+        i = np.clip(np.floor(vc).astype(np.int64), 0, ny - 2)
+        fu = np.clip(uc - j, 0.0, 1.0)
+        fv = np.clip(vc - i, 0.0, 1.0)
+        z = self.z
+        return inside, fu, fv, z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear height [m] at points (x, y) [m] of any (broadcast) shape; NaN outside the map or next to no-data."""
+        inside, fu, fv, z00, z01, z10, z11 = self._locate(x, y)
+        h = (1 - fv) * ((1 - fu) * z00 + fu * z01) + fv * ((1 - fu) * z10 + fu * z11)
+        return np.where(inside, h, np.nan)
+
+    def gradient(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dz/dx, dz/dy) [-] of the bilinear surface at (x, y) [m], any shape; NaN outside the map."""
+        inside, fu, fv, z00, z01, z10, z11 = self._locate(x, y)
+        r = self.resolution
+        gx = ((1 - fv) * (z01 - z00) + fv * (z11 - z10)) / r
+        gy = ((1 - fu) * (z10 - z00) + fu * (z11 - z01)) / r
+        return np.where(inside, gx, np.nan), np.where(inside, gy, np.nan)
+
+    # ------------------------------------------------------------------ derived maps
+    def filled(self, policy: FillPolicy = "linear") -> HeightMap:
+        """A copy with the NaN no-data cells filled.
+
+        ``"linear"``: each hole cell is interpolated linearly along its row and along its column between the
+        nearest valid cells on both sides, and the two estimates are averaged with weights 1 / gap length (exact on
+        planes, O(cells), so millions of scattered holes fill in well under a second); cells no row or column
+        brackets take the nearest valid cell. ``"nearest"``: nearest valid cell. ``"raise"``: `TerrainFileError`
+        if any cell is NaN. Every policy raises `TerrainFileError` if no cell has data.
+        """
+        return replace(self, z=fill_nodata(self.z, policy))
+
+    def crop(self, xmin: float, ymin: float, xmax: float, ymax: float) -> HeightMap:
+        """The cells whose centres lie in [xmin, xmax] × [ymin, ymax] [m] (at least 2×2 of them, else ValueError)."""
+        x, y = self.x, self.y
+        eps = _EDGE_TOL * self.resolution
+        cols = np.flatnonzero((x >= xmin - eps) & (x <= xmax + eps))
+        rows = np.flatnonzero((y >= ymin - eps) & (y <= ymax + eps))
+        if cols.size < 2 or rows.size < 2:
+            raise ValueError(f"crop [{xmin}, {xmax}] × [{ymin}, {ymax}] holds fewer than 2×2 cells of the map")
+        z = self.z[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+        return replace(self, z=z.copy(), origin=(x[cols[0]], y[rows[0]]))
+
+    def resample(self, resolution: float) -> HeightMap:
+        """The map on a grid of ``resolution`` [m] with the same origin, by bilinear interpolation.
+
+        The new grid covers the old cell-centre extent (rounded down to whole cells). Coarsening point-samples
+        (no pre-filtering), so features smaller than ``resolution`` may alias.
+        """
+        if not (resolution > 0 and np.isfinite(resolution)):
+            raise ValueError(f"resolution must be positive, got {resolution}")
+        xmin, ymin, xmax, ymax = self.bounds
+        nx = int(np.floor((xmax - xmin) / resolution + 1e-9)) + 1
+        ny = int(np.floor((ymax - ymin) / resolution + 1e-9)) + 1
+        if nx < 2 or ny < 2:
+            raise ValueError(f"resolution {resolution} m leaves fewer than 2×2 cells on a {xmax - xmin} m map")
+        xx, yy = np.meshgrid(xmin + resolution * np.arange(nx), ymin + resolution * np.arange(ny))
+        return replace(self, z=self.height(xx, yy), resolution=resolution)
+
+    def recentred(self, offset: np.ndarray | None = None) -> HeightMap:
+        """A copy in local coordinates: ``offset`` (3,) [m] is subtracted (default: the centre of the x-y extent,
+        z untouched) and added to `offset` so `restored` gives back the world (e.g. UTM) coordinates."""
+        if offset is None:
+            xmin, ymin, xmax, ymax = self.bounds
+            offset = np.array([0.5 * (xmin + xmax), 0.5 * (ymin + ymax), 0.0])
+        off = np.asarray(offset, dtype=np.float64).reshape(3)
+        total = tuple(float(v) for v in np.asarray(self.offset) + off)
+        return replace(self, z=self.z - off[2], origin=(self.origin[0] - off[0], self.origin[1] - off[1]), offset=total)
+
+    def restored(self) -> HeightMap:
+        """A copy in world coordinates (the inverse of every `recentred` applied so far)."""
+        return self.recentred(-np.asarray(self.offset))
+
+    # ------------------------------------------------------------------ statistics
+    def slope(self) -> np.ndarray:
+        """(ny, nx) float slope [rad] of each cell: arctan of the gradient norm (central differences)."""
+        gy, gx = np.gradient(self.z, self.resolution)
+        return np.arctan(np.hypot(gx, gy))
+
+    def roughness(self, window: float = ROUGHNESS_WINDOW) -> np.ndarray:
+        """(ny, nx) float roughness [m]: RMS residual of the least-squares plane fitted to the square window of
+        ``k × k`` cells centred on each cell, ``k`` the odd number of cells nearest to ``window`` [m] (at least 3).
+        Borders repeat the edge cells; windows touching no-data are NaN."""
+        from scipy import ndimage
+
+        r = self.resolution
+        h = max(1, int(round(window / (2 * r))))
+        k = 2 * h + 1
+        z = self.z - _global_plane(self)  # remove the trend first: small values, no cancellation
+        off = np.arange(-h, h + 1) * r
+        kx = np.broadcast_to(off[None, :], (k, k)) / k**2
+        ky = np.broadcast_to(off[:, None], (k, k)) / k**2
+        s2 = np.mean(off**2)  # E[x²] = E[y²] over the window
+        mz = ndimage.uniform_filter(z, k, mode="nearest")
+        mzz = ndimage.uniform_filter(z * z, k, mode="nearest")
+        # correlate(z, kx)[i, j] = mean over the window of x_offset · z ⇒ plane slope b = E[xz] / E[x²].
+        mxz = ndimage.correlate(z, kx, mode="nearest")
+        myz = ndimage.correlate(z, ky, mode="nearest")
+        var = mzz - mz**2 - (mxz**2 + myz**2) / s2
+        return np.sqrt(np.clip(var, 0.0, None))
+
+    def stats(self, window: float = ROUGHNESS_WINDOW) -> TerrainStats:
+        """Summary statistics of slope and roughness over the cells with data."""
+        s = self.slope()
+        rough = self.roughness(window)
+        s = s[np.isfinite(s)]
+        rough = rough[np.isfinite(rough)]
+        if s.size == 0:
+            raise TerrainFileError("height map has no cell with data")
+        return TerrainStats(
+            slope_mean=float(np.mean(s)),
+            slope_p95=float(np.percentile(s, 95)),
+            slope_max=float(np.max(s)),
+            roughness_mean=float(np.mean(rough)) if rough.size else float("nan"),
+            roughness_p95=float(np.percentile(rough, 95)) if rough.size else float("nan"),
+            relief=float(np.nanmax(self.z) - np.nanmin(self.z)),
+            nodata_fraction=float(np.mean(np.isnan(self.z))),
+            window=float(window),
+        )
+
+
+@dataclass(frozen=True)
+class TerrainStats:
+    """Slope [rad] and roughness [m] summaries of a height map (see `HeightMap.slope`, `HeightMap.roughness`)."""
+
+    slope_mean: float
+    slope_p95: float
+    slope_max: float
+    roughness_mean: float
+    roughness_p95: float
+    relief: float
+    nodata_fraction: float
+    window: float
+
+
+def _global_plane(hm: HeightMap) -> np.ndarray:
+    """(ny, nx) least-squares plane through the cells with data (zero if fewer than 3)."""
+    ok = np.isfinite(hm.z)
+    if ok.sum() < 3:
+        return np.zeros_like(hm.z)
+    jj, ii = np.meshgrid(np.arange(hm.z.shape[1], dtype=np.float64), np.arange(hm.z.shape[0], dtype=np.float64))
+    a = np.stack([np.ones(ok.sum()), jj[ok], ii[ok]], axis=1)
+    coef, *_ = np.linalg.lstsq(a, hm.z[ok], rcond=None)
+    return coef[0] + coef[1] * jj + coef[2] * ii
+
+
+def fill_nodata(z: np.ndarray, policy: FillPolicy = "linear") -> np.ndarray:
+    """(ny, nx) copy of ``z`` with its NaN cells filled by ``policy`` (see `HeightMap.filled`)."""
+    from scipy import ndimage
+
+    z = np.array(z, dtype=np.float64)
+    holes = np.isnan(z)
+    if not holes.any():
+        return z
+    if holes.all():
+        raise TerrainFileError("height map has no cell with data")
+    if policy == "raise":
+        raise TerrainFileError(f"height map has {int(holes.sum())} no-data (NaN) cells and fill policy 'raise'")
+    if policy not in ("linear", "nearest"):
+        raise ValueError(f"unknown fill policy {policy!r} (use 'linear', 'nearest' or 'raise')")
+    if policy == "linear":
+        zr, gr = _interp_rows(z)
+        zc, gc = _interp_rows(z.T)
+        zc, gc = zc.T, gc.T
+        wr = np.where(np.isfinite(zr), 1.0 / gr, 0.0)
+        wc = np.where(np.isfinite(zc), 1.0 / gc, 0.0)
+        w = wr + wc
+        with np.errstate(invalid="ignore"):
+            est = (np.nan_to_num(zr) * wr + np.nan_to_num(zc) * wc) / w
+        z = np.where(holes & (w > 0), est, z)
+        holes = np.isnan(z)
+        if not holes.any():
+            return z
+    _, (ni, nj) = ndimage.distance_transform_edt(holes, return_distances=True, return_indices=True)
+    return z[ni, nj]
+
+
+def _interp_rows(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation of each NaN cell of ``z`` (ny, nx) between the nearest valid cells left and right of it
+    in its row. Returns the estimates (NaN where the row has no valid cell on one side) and the gap lengths
+    [cells] between those two valid cells (inf where undefined)."""
+    ny, nx = z.shape
+    valid = np.isfinite(z)
+    col = np.broadcast_to(np.arange(nx), (ny, nx))
+    prev = np.maximum.accumulate(np.where(valid, col, -1), axis=1)
+    nxt = np.minimum.accumulate(np.where(valid, col, nx)[:, ::-1], axis=1)[:, ::-1]
+    ok = ~valid & (prev >= 0) & (nxt < nx)
+    rows = np.broadcast_to(np.arange(ny)[:, None], (ny, nx))
+    pc = np.clip(prev, 0, nx - 1)
+    nc = np.clip(nxt, 0, nx - 1)
+    gap = (nc - pc).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (col - pc) / gap
+        est = (1 - t) * z[rows, pc] + t * z[rows, nc]
+    return np.where(ok, est, np.nan), np.where(ok, gap, np.inf)

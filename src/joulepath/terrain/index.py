@@ -46,6 +46,20 @@ class GridIndex:
         box_idx : (k,) int64
             The box each candidate belongs to, non-decreasing.
         """
+        pos, box = self.query_positions(lo, hi)
+        return self.order[pos], box
+
+    def query_positions(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Like `query_boxes` but returns positions into `order` (the bucket-sorted point order), so callers that
+        keep a bucket-sorted copy of their points (``points[order]``) read candidates from contiguous memory.
+
+        Returns
+        -------
+        pos : (k,) int64
+            Positions; the point indices are ``order[pos]``.
+        box_idx : (k,) int64
+            The box of each candidate, non-decreasing.
+        """
         lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
         hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
         nx, ny = self.shape
@@ -61,7 +75,7 @@ class GridIndex:
         last = self.starts[run_row * nx + i0[run_box, 0] + wx[run_box]]
         lengths = last - first
         point_pos = np.repeat(first, lengths) + _ragged_arange(lengths)
-        return self.order[point_pos], np.repeat(run_box, lengths)
+        return point_pos, np.repeat(run_box, lengths)
 
 
 def _ragged_arange(lengths: np.ndarray) -> np.ndarray:

@@ -1,13 +1,43 @@
-"""`PointCloud`: unordered terrain points."""
+"""`PointCloud`: unordered terrain points, with density, re-centring and fast oriented-band queries along arcs."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
+from joulepath.terrain.index import GridIndex
 
-@dataclass(frozen=True)
+INDEX_CELL = 0.25
+"""Bucket size [m] of the `GridIndex` behind `PointCloud.query_band` (about a third of the 0.75 m swath)."""
+
+_STRAIGHT = 1e-12  # |curvature| [1/m] below which an arc is treated as a straight segment
+
+
+class BandPoints(NamedTuple):
+    """Points found inside oriented bands along arcs (k hits in all).
+
+    Attributes
+    ----------
+    point_idx : (k,) int64
+        Indices into `PointCloud.points`.
+    band_idx : (k,) int64
+        The band (query row) of each hit, non-decreasing.
+    s : (k,) float64
+        Arc length [m] of the hit's foot point along its band's arc, measured from the query pose.
+    lateral : (k,) float64
+        Signed lateral offset [m] from the arc, positive to the left of the direction of travel.
+    """
+
+    point_idx: np.ndarray
+    band_idx: np.ndarray
+    s: np.ndarray
+    lateral: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class PointCloud:
     """Unordered terrain points.
 
@@ -17,16 +47,182 @@ class PointCloud:
         x, y, z [m].
     crs : str or None
         Coordinate reference system when read from a georeferenced file.
+    offset : (3,) float
+        (x, y, z) [m] subtracted by `recentred`; world coordinates are ``points + offset``.
     """
 
     points: np.ndarray
     crs: str | None = field(default=None, compare=False)
+    offset: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), compare=False)
 
     def __post_init__(self) -> None:
         p = np.asarray(self.points, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError(f"point cloud must have shape (n, 3), got {p.shape}")
         object.__setattr__(self, "points", p)
+        object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
 
     def __len__(self) -> int:
         return self.points.shape[0]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) [m] of the points (same layout as `HeightMap.bounds`)."""
+        lo = self.points[:, :2].min(axis=0)
+        hi = self.points[:, :2].max(axis=0)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+    @property
+    def zrange(self) -> tuple[float, float]:
+        """(zmin, zmax) [m]."""
+        return (float(self.points[:, 2].min()), float(self.points[:, 2].max()))
+
+    def density(self, cell: float = 1.0) -> float:
+        """Points per m²: the number of points over the area of the ``cell`` × ``cell`` [m] squares holding any."""
+        ij = np.floor((self.points[:, :2] - self.points[:, :2].min(axis=0)) / cell).astype(np.int64)
+        occupied = np.unique(ij[:, 1] * (int(ij[:, 0].max()) + 1) + ij[:, 0]).size
+        return len(self) / (occupied * cell * cell)
+
+    def recentred(self, offset: np.ndarray | None = None) -> PointCloud:
+        """A copy in local coordinates: ``offset`` (3,) [m] is subtracted (default: the centre of the x-y bounds,
+        z untouched) and accumulated in `offset` so `restored` gives back the world (e.g. UTM) coordinates."""
+        if offset is None:
+            xmin, ymin, xmax, ymax = self.bounds
+            offset = np.array([0.5 * (xmin + xmax), 0.5 * (ymin + ymax), 0.0])
+        off = np.asarray(offset, dtype=np.float64).reshape(3)
+        total = tuple(float(v) for v in np.asarray(self.offset) + off)
+        return replace(self, points=self.points - off, offset=total)
+
+    def restored(self) -> PointCloud:
+        """A copy in world coordinates (the inverse of every `recentred` applied so far)."""
+        return self.recentred(-np.asarray(self.offset))
+
+    # ------------------------------------------------------------------ spatial queries
+    @cached_property
+    def index(self) -> GridIndex:
+        """The `GridIndex` over x-y (bucket `INDEX_CELL`), built on first use."""
+        return GridIndex(self.points[:, :2], INDEX_CELL)
+
+    @cached_property
+    def _sorted_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) x and (n,) y in the index's bucket order, so band candidates are read from contiguous memory."""
+        order = self.index.order
+        return np.take(self.points[:, 0], order), np.take(self.points[:, 1], order)
+
+    def query_band(
+        self,
+        poses: np.ndarray,
+        curvature: np.ndarray,
+        length: float,
+        half_width: float,
+        start: float = 0.0,
+    ) -> BandPoints:
+        """The points inside m oriented bands: band b follows the arc of ``curvature[b]`` from ``poses[b]`` over
+        arc length ``s ∈ [start, start + length]`` and extends ``half_width`` to each side (|lateral| ≤ half_width).
+
+        Parameters
+        ----------
+        poses : (m, 3) float
+            (x [m], y [m], yaw [rad]) where s = 0.
+        curvature : (m,) float or scalar
+            Signed curvature [1/m], positive = left turn.
+        length : float
+            Arc length of the band [m]; ``|curvature| · length`` must be below 2π.
+        half_width : float
+            Half the band's width [m]; must be below ``1 / |curvature|``.
+        start : float
+            Arc length [m] where the band begins (negative = behind the pose).
+
+        Returns
+        -------
+        BandPoints
+            Hits grouped by band, with their arc coordinates (s, lateral).
+        """
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        m = poses.shape[0]
+        k = np.broadcast_to(np.asarray(curvature, dtype=np.float64).reshape(-1), (m,))
+        if np.any(np.abs(k) * length >= 2 * np.pi) or np.any(np.abs(k) * half_width >= 1.0):
+            raise ValueError("band too long or too wide for its curvature (need |k|·length < 2π, |k|·half_width < 1)")
+        # Split each band into pieces along s, one axis-aligned box per piece: tighter than one box per band.
+        n_pieces = max(1, int(np.ceil(length / 0.5)))
+        edges = start + length * np.arange(n_pieces + 1) / n_pieces  # (p+1,) piece limits along s
+        n_sub = 4  # samples per piece to bound the arc; the chord sagitta k·Δs²/8 is added as margin
+        s_samp = start + length * np.arange(n_pieces * n_sub + 1) / (n_pieces * n_sub)
+        c = _arc_points(poses, k, s_samp)  # (m, q, 2)
+        c = c[:, : n_pieces * n_sub + 1]
+        margin = half_width + np.abs(k) * (length / (n_pieces * n_sub)) ** 2 / 8 + 1e-9
+        piece_pts = np.stack([c[:, p * n_sub : (p + 1) * n_sub + 1] for p in range(n_pieces)], axis=1)
+        lo = (piece_pts.min(axis=2) - margin[:, None, None]).reshape(-1, 2)
+        hi = (piece_pts.max(axis=2) + margin[:, None, None]).reshape(-1, 2)
+        pos, box = self.index.query_positions(lo, hi)
+        band = box // n_pieces
+        piece = box % n_pieces
+        xs, ys = self._sorted_xy
+        s, lat = arc_coordinates((np.take(xs, pos), np.take(ys, pos)), poses, k, start + 0.5 * length, which=band)
+        lo_s = edges[piece]
+        hi_s = edges[piece + 1]
+        last = piece == n_pieces - 1
+        keep = (np.abs(lat) <= half_width) & (s >= lo_s) & ((s < hi_s) | (last & (s <= hi_s)))
+        return BandPoints(self.index.order[pos[keep]], band[keep], s[keep], lat[keep])
+
+
+def _arc_points(poses: np.ndarray, k: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(m, q, 2) x-y [m] at arc lengths ``s`` (q,) along arcs from ``poses`` (m, 3) with curvatures ``k`` (m,)."""
+    from joulepath.lattice.primitives import arc_poses
+
+    return arc_poses(poses, k, s)[..., :2]
+
+
+def arc_coordinates(
+    xy: np.ndarray,
+    poses: np.ndarray,
+    curvature: np.ndarray,
+    s_ref: float | np.ndarray = 0.0,
+    which: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Arc coordinates of points relative to constant-curvature arcs.
+
+    Parameters
+    ----------
+    xy : (k, 2) float, or a tuple of (k,) x and (k,) y
+        Points [m].
+    poses : (m, 3) float
+        Arc pose at s = 0 (x, y, yaw).
+    curvature : (m,) float
+        Signed curvature [1/m].
+    s_ref : float or (m,) float
+        Arc length [m] the angle is measured from; results are exact for points within ±π/|k| of arc length
+        around it (use the middle of the stretch of interest).
+    which : (k,) int or None
+        The arc of each point; None means one arc per point (m = k).
+
+    Returns
+    -------
+    s : (k,) float
+        Arc length [m] of the foot point (nearest point of the extended arc, i.e. of its circle).
+    lateral : (k,) float
+        Signed distance [m] from the circle, positive to the left of the direction of travel.
+    """
+    from joulepath.lattice.primitives import arc_poses
+
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    k = np.broadcast_to(np.asarray(curvature, dtype=np.float64).reshape(-1), (poses.shape[0],))
+    s_ref = np.broadcast_to(np.asarray(s_ref, dtype=np.float64), k.shape)
+    ref = arc_poses(poses, k, s_ref[:, None])[:, 0]  # (m, 3) pose at s_ref, computed once per arc
+    # Per-arc frames as separate contiguous columns, gathered per point (strided arithmetic is ~10× slower).
+    cols = [np.ascontiguousarray(v) for v in (ref[:, 0], ref[:, 1], np.cos(ref[:, 2]), np.sin(ref[:, 2]), k, s_ref)]
+    if which is not None:
+        cols = [np.take(v, which) for v in cols]
+    x0, y0, c, sn, k, s0 = cols
+    px, py = (xy[0], xy[1]) if isinstance(xy, tuple) else (xy[:, 0], xy[:, 1])
+    dx = px - x0
+    dy = py - y0
+    a = c * dx + sn * dy  # along the tangent at s_ref
+    b = c * dy - sn * dx  # to the left
+    # Circle of centre (0, 1/k) in this frame. Lateral offset d solves k d² − 2d − C = 0, C = k(a²+b²) − 2b;
+    # the root that stays finite as k → 0 is −C / (1 + sqrt(1 + kC)), and 1 + kC = (1 − kb)² + (ka)² ≥ 0.
+    cc = k * (a * a + b * b) - 2 * b
+    lateral = -cc / (1 + np.sqrt(np.maximum(1 + k * cc, 0.0)))
+    small = np.abs(k) < _STRAIGHT
+    s_local = np.where(small, a, np.arctan2(k * a, 1 - k * b) / np.where(small, 1.0, k))
+    return s0 + s_local, lateral
