@@ -1,0 +1,132 @@
+"""The report writer: files written, every path's numbers inside the HTML, no external resources."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from joulepath.evaluation.report import (
+    MAX_SURFACE,
+    decimate,
+    headline_table,
+    hillshade,
+    plan_entry,
+    write_report,
+)
+from joulepath.lattice import Lattice
+from joulepath.terrain import HeightMap, Terrain, sample_cloud
+
+
+def _terrain(n: int = 321, res: float = 0.0625) -> Terrain:
+    x = np.arange(n) * res
+    xx, yy = np.meshgrid(x, x)
+    z = 0.3 * np.sin(xx / 3.0) + 0.05 * xx + 0.2 * np.cos(yy / 4.0)
+    hm = HeightMap(z, res, (0.0, 0.0))
+    return Terrain(sample_cloud(hm, density=64.0, seed=0), hm, "synthetic")
+
+
+def _chain(start, prims, model, ec_scale=1.0, real=True):
+    lat = Lattice()
+    poses = [np.asarray(start, dtype=float)]
+    for p in prims:
+        poses.append(lat.end_poses(poses[-1][None], np.array([p]))[0])
+    ec = [10.0 * ec_scale + i for i in range(len(prims))]
+    er = [1.0 * i for i in range(len(prims))]
+    edges = [{"energy_consumed": c, "energy_recovered": r} for c, r in zip(ec, er, strict=True)]
+    if real:
+        for e in edges:
+            e["real_energy_consumed"] = e["energy_consumed"] + 2.0
+            e["real_energy_recovered"] = e["energy_recovered"]
+    return {"model": model, "found": True, "poses": np.array(poses).tolist(), "primitives": list(prims),
+            "edges": edges, "predicted_energy": float(sum(ec) - sum(er)), "nodes_expanded": 40,
+            "node_time_s": 0.002, "total_time_s": 0.1, "start": list(start), "goal": poses[-1][:2].tolist()}
+
+
+@pytest.fixture()
+def plans():
+    return [
+        _chain((3.0, 3.0, 0.0), [4, 4, 5, 3], "conv1d"),
+        _chain((3.0, 3.0, 0.0), [4, 3, 5, 4], "ramp", ec_scale=1.5),
+        _chain((4.0, 10.0, 0.5), [4, 4], "sim"),
+        {"model": "ramp", "found": False, "poses": [], "primitives": [], "edges": [], "predicted_energy": None,
+         "nodes_expanded": 7, "node_time_s": 0.001, "total_time_s": 0.02},
+    ]
+
+
+def test_headline_sums_edges(plans):
+    rows = {r["model"]: r for r in headline_table(plans)}
+    # conv1d: E_c = 10, 11, 12, 13; E_r = 0, 1, 2, 3 → net 40; real adds 2 J per edge → 48.
+    assert rows["conv1d"]["predicted_energy"] == pytest.approx(40.0)
+    assert rows["conv1d"]["real_energy"] == pytest.approx(48.0)
+    assert rows["conv1d"]["error"] == pytest.approx(-8.0)
+    assert rows["conv1d"]["error_pct"] == pytest.approx(-100 * 8 / 48)
+    assert rows["conv1d"]["edge_mae"] == pytest.approx(2.0)
+    assert rows["ramp"]["found"] == 1 and rows["ramp"]["problems"] == 2
+    assert rows["ramp"]["planning_time_s"] == pytest.approx(0.12)
+    assert rows["ramp"]["nodes_expanded"] == 47
+
+
+def test_report_files_and_html(tmp_path, plans):
+    files = write_report(tmp_path / "rep", _terrain(), plans, title="test report")
+    for key in ("markdown", "html", "json", "paths_png", "energy_png"):
+        assert files[key].is_file() and files[key].stat().st_size > 0
+    for png in ("paths_png", "energy_png"):
+        assert files[png].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = files["markdown"].read_text()
+    assert "| conv1d | 1/1 | 40.0 | 48.0 | -8.0 |" in md
+    page = files["html"].read_text()
+    # Self-contained: plotly.js inlined, no script/link/img loaded from elsewhere.
+    assert "Plotly.newPlot" in page and len(page) > 1_000_000
+    assert not re.search(r"""<(script|link|img|iframe)[^>]+(src|href)\s*=\s*["']?(https?:)?//""", page, re.I)
+    assert "cdn.plot.ly/plotly" not in page.split("<script type=\"text/javascript\">")[0]
+    # The embedded data holds every path's poses, primitives and energies.
+    data = json.loads(re.search(r'<script type="application/json" id="joulepath-data">(.*?)</script>', page,
+                                re.S).group(1))
+    assert len(data["plans"]) == len(plans)
+    for p, d in zip(plans, data["plans"], strict=True):
+        assert d["model"] == p["model"]
+        np.testing.assert_allclose(np.array(d["poses"]).reshape(-1, 3), np.array(p["poses"]).reshape(-1, 3),
+                                   atol=1e-6)
+        assert d["primitives"] == p["primitives"]
+    # The plotly traces: one surface plus one 3D line per found path, drawn on the path's arcs.
+    groups = re.findall(r'"legendgroup":"([^"]+)"', page)
+    assert groups == ["conv1d", "ramp", "sim"]
+    for p in plans[:3]:
+        x0, y0 = p["poses"][0][:2]
+        assert f"{round(x0, 4)}" in page and f"{round(y0, 4)}" in page
+
+
+def test_lines_lie_above_surface(plans):
+    from joulepath.evaluation.report import LIFT, plotly_figure
+
+    t = _terrain()
+    fig = plotly_figure(t.heightmap, [plan_entry(p) for p in plans])
+    lines = [tr for tr in fig.data if tr.type == "scatter3d"]
+    for tr in lines:
+        x, y, z = (np.asarray(v, dtype=float) for v in (tr.x, tr.y, tr.z))
+        np.testing.assert_allclose(z - t.heightmap.height(x, y), LIFT, atol=1e-3)
+        # consecutive samples of an arc are < 1.375 m / 12 apart plus rounding
+        assert np.max(np.hypot(np.diff(x), np.diff(y))) < 0.2
+
+
+def test_decimate_keeps_extent_and_limit():
+    t = _terrain(n=450)
+    x, y, z = decimate(t.heightmap)
+    assert z.shape == (len(y), len(x)) and max(z.shape) <= MAX_SURFACE
+    assert x[0] == t.heightmap.x[0] and x[-1] == t.heightmap.x[-1]
+    assert y[-1] == t.heightmap.y[-1]
+
+
+def test_hillshade_flat_and_facing_light():
+    flat = HeightMap(np.zeros((10, 10)), 0.1)
+    # a flat surface lit from 45° altitude has shade sin(45°)
+    np.testing.assert_allclose(hillshade(flat), np.sin(np.pi / 4))
+    xx, yy = np.meshgrid(np.arange(10) * 0.1, np.arange(10) * 0.1)
+    # slope facing north-west (down towards -x, +y) at 45°: faces the default light (azimuth 315°, altitude 45°)
+    z = (xx - yy) / np.sqrt(2)
+    s = hillshade(HeightMap(z, 0.1))
+    assert np.all(s > hillshade(HeightMap(-z, 0.1)))
+    np.testing.assert_allclose(s, 1.0, atol=1e-9)
