@@ -1,8 +1,21 @@
 """Terrain: point clouds, height maps, file formats, procedural families."""
 
 from joulepath.terrain.bundle import Terrain
-from joulepath.terrain.heightmap import HeightMap
+from joulepath.terrain.convert import auto_resolution, rasterise, sample_cloud
+from joulepath.terrain.heightmap import HeightMap, TerrainStats
 from joulepath.terrain.index import GridIndex
-from joulepath.terrain.pointcloud import PointCloud
+from joulepath.terrain.io import load_terrain
+from joulepath.terrain.pointcloud import BandPoints, PointCloud
 
-__all__ = ["GridIndex", "HeightMap", "PointCloud", "Terrain"]
+__all__ = [
+    "BandPoints",
+    "GridIndex",
+    "HeightMap",
+    "PointCloud",
+    "Terrain",
+    "TerrainStats",
+    "auto_resolution",
+    "load_terrain",
+    "rasterise",
+    "sample_cloud",
+]

@@ -106,9 +106,14 @@ class HeightMap:
         return inside, fu, fv, z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear height [m] at points (x, y) [m] of any (broadcast) shape; NaN outside the map or next to no-data."""
+        """Bilinear height [m] at points (x, y) [m] of any (broadcast) shape.
+
+        NaN outside the map and wherever a no-data corner has a non-zero weight (exactly on a valid cell centre,
+        or on a line between two valid centres, the height is defined even next to no-data)."""
         inside, fu, fv, z00, z01, z10, z11 = self._locate(x, y)
-        h = (1 - fv) * ((1 - fu) * z00 + fu * z01) + fv * ((1 - fu) * z10 + fu * z11)
+        h = np.zeros(fu.shape)
+        for w, zc in (((1 - fu) * (1 - fv), z00), (fu * (1 - fv), z01), ((1 - fu) * fv, z10), (fu * fv, z11)):
+            h += np.where(w > 0, w * zc, 0.0)  # a no-data corner of weight 0 (on a cell line) does not count
         return np.where(inside, h, np.nan)
 
     def gradient(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
