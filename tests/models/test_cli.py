@@ -15,6 +15,7 @@ from models_synth import plane_terrain
 from typer.testing import CliRunner
 
 from joulepath.cli import _register, app
+from joulepath.errors import DatasetError
 from joulepath.features.grid import edge_features
 from joulepath.lattice import Lattice
 from joulepath.models import RampModel, load_model
@@ -45,8 +46,11 @@ def dataset(tmp_path, monkeypatch):
         "end_y": end[:, 1], "end_yaw": end[:, 2]})
     d = tmp_path / "plane"
     d.mkdir()
-    (d / "manifest.json").write_text(json.dumps({"config": {"terrain": "plane.npy"}}))
     import joulepath.sim.collect as collect
+
+    config = {"terrain": "plane.npy", "spec_hash": default_spec().hash, "n_trajectories": N}
+    (d / "manifest.json").write_text(json.dumps({"format": collect.FORMAT, "version": collect.FORMAT_VERSION,
+                                                 "config": config}))
 
     monkeypatch.setattr(collect, "read_dataset", lambda path, **kw: table)
     monkeypatch.setattr(collect, "dataset_terrain", lambda path, **kw: terrain)
@@ -68,6 +72,15 @@ def test_load_dataset_caches_features_and_drops_faults(dataset):
     half = a.curvature * 1.375 / 2
     horiz = 1.375 * np.sinc(half / np.pi)
     np.testing.assert_allclose(d, horiz / np.cos(np.radians(theta)), rtol=1e-9)
+
+
+def test_dataset_of_another_rover_is_refused(dataset):
+    import dataclasses
+
+    spec = default_spec()
+    other = dataclasses.replace(spec, mass=dataclasses.replace(spec.mass, rocker=2.0))
+    with pytest.raises(DatasetError, match="rover spec"):
+        load_dataset(dataset, spec=other)
 
 
 def test_fit_ramp_train_evaluate_export(dataset, tmp_path):

@@ -187,11 +187,15 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
     DatasetError
         Missing/inconsistent dataset (from ``read_dataset``) or no usable rows.
     """
-    from joulepath.sim.collect import dataset_terrain, read_dataset
+    from joulepath.sim.collect import dataset_terrain, read_dataset, read_manifest
 
     path = Path(path)
     spec = spec or default_spec()
     lattice = lattice or Lattice()
+    collected_for = read_manifest(path).get("config", {}).get("spec_hash")
+    if collected_for is not None and collected_for != spec.hash:
+        raise DatasetError(f"dataset {path} was collected for rover spec {collected_for}, "
+                           f"but the current rover spec is {spec.hash}")
     table = read_dataset(path)
     col = {c: table.column(c).to_numpy() for c in
            ("x", "y", "yaw", "primitive", "curvature", "speed", "energy_consumed", "energy_recovered",
