@@ -27,3 +27,14 @@ class StateGrid:
         width = 2.0 * np.pi / self.heading_bins
         iyaw = np.mod(np.floor(poses[:, 2] / width + 0.5), self.heading_bins).astype(np.int64)
         return np.stack([ix, iy, iyaw], axis=1)
+
+    def center(self, keys: np.ndarray) -> np.ndarray:
+        """(n, 3) float canonical poses (cell centre x, y [m]; bin centre yaw in (-π, π]) of keys (n, 3) int.
+
+        ``key(center(k)) == k`` for every key; the planner's lattice mode snaps successor poses to these.
+        """
+        keys = np.asarray(keys, dtype=np.int64).reshape(-1, 3)
+        width = 2.0 * np.pi / self.heading_bins
+        yaw = np.mod(keys[:, 2], self.heading_bins) * width
+        yaw = np.where(yaw > np.pi, yaw - 2.0 * np.pi, yaw)
+        return np.stack([keys[:, 0] * self.cell, keys[:, 1] * self.cell, yaw], axis=1)

@@ -1,0 +1,331 @@
+"""`Planner`: energy-aware A* over the 9-arc state lattice, generic over the `EnergyModel` and the heuristic.
+
+The pieces are injected, as in Nav2's smac_planner: node expansion (`Lattice` successors, snapped to the
+`StateGrid` in lattice mode), traversal cost (any `EnergyModel`, all successors of a node in one ``predict``),
+collision checking (`SwathBounds` map-bounds test + a `SafetyCheck`) and the heuristic. The search itself is
+`joulepath.planning.search.astar`. See docs/planning.md for the discretisation and the optimality statement.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Hashable
+from typing import Any
+
+import numpy as np
+
+from joulepath.errors import PlanningError
+from joulepath.features.edges import EdgeBatch
+from joulepath.lattice import Lattice, StateGrid
+from joulepath.models.base import EnergyModel
+from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds, subset
+from joulepath.planning.heuristics import Heuristic, make_heuristic
+from joulepath.planning.result import PlanResult
+from joulepath.planning.search import Successors, astar
+from joulepath.planning.terrain_query import height_at
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.terrain.bundle import Terrain
+
+HYBRID_GRID = StateGrid(cell=0.25, heading_bins=32)
+"""Default closed-set discretisation of the (default) hybrid mode: 0.25 m cells, 32 heading bins of 11.25°."""
+
+LATTICE_GRID = StateGrid(cell=0.125, heading_bins=32)
+"""Default discretisation of lattice mode: 0.125 m cells (1.375 m = 11 cells, so axis-aligned straight edges land
+exactly on cell centres) and 32 heading bins of 11.25° (each primitive turns 0, ±2, ±4, ±6 or ±8 bins within
+0.05°), which keeps the snapping error of a successor within 0.088 m and 5.6°."""
+
+DEFAULT_GRID = HYBRID_GRID
+
+DEFAULT_TOLERANCE = 0.5
+"""Goal radius [m]: the goal is reached when the pivot is within this horizontal distance of the goal (x, y)."""
+
+START_KEY = ("start",)
+"""The start is its own state, so its exact (unsnapped) pose never shares a cache entry with a cell centre."""
+
+
+class Planner:
+    """A* planner over the state lattice for one terrain and one energy model.
+
+    Parameters
+    ----------
+    model : EnergyModel
+        Supplies edge costs: ``predict(EdgeBatch).net`` [J].
+    terrain : Terrain
+    heuristic : str or Heuristic
+        "zero", "beta", "paper" (default) or any callable ``h(poses (n,3), goal (2,), tolerance) -> (n,)``.
+    heuristic_constants : dict, path, model or None
+        Source of G_up, G_down, beta (see `heuristics.heuristic_constants`); None: the shipped ramp model.
+    lattice, spec : Lattice, RoverSpec
+    grid : StateGrid or None
+        Closed-set discretisation; None: `HYBRID_GRID` in hybrid mode, `LATTICE_GRID` in lattice mode.
+    mode : "hybrid" or "lattice"
+        "hybrid" (default, like Hybrid-A*): poses stay continuous, so the path is an exact chain of arcs; the grid
+        only detects duplicates, and cached costs of a re-expanded state come from the first pose expanded in it
+        (the path's energies are re-predicted exactly from its own poses at the end). "lattice": successor poses
+        are snapped to their cell centre and heading-bin centre, so the search graph is fixed and edge costs are
+        exact functions of the discretised state — the mode the optimality statements of docs/planning.md are
+        about.
+    weight : float
+        Heuristic weight ε ≥ 1 (weighted A*: P = g + ε·H); 1 is plain A*.
+    tolerance : float
+        Goal radius [m].
+    max_nodes : int
+        Expansion budget per query.
+    max_reopen : int or None
+        Most re-openings per state (None: unlimited).
+    safety : SafetyCheck or None
+        Edge safety check; default `FeatureSafetyCheck` (features' pitch/roll/residual), applied for every model.
+    batched : bool
+        True: one ``predict`` (and one safety check) per node for all in-bounds successors. False: one call per
+        edge (the benchmark's baseline).
+    """
+
+    def __init__(
+        self,
+        model: EnergyModel,
+        terrain: Terrain,
+        *,
+        heuristic: str | Heuristic = "paper",
+        heuristic_constants: Any = None,
+        lattice: Lattice | None = None,
+        spec: RoverSpec | None = None,
+        grid: StateGrid | None = None,
+        mode: str = "hybrid",
+        weight: float = 1.0,
+        tolerance: float = DEFAULT_TOLERANCE,
+        max_nodes: int = 50_000,
+        max_reopen: int | None = 8,
+        safety: SafetyCheck | None = None,
+        batched: bool = True,
+    ) -> None:
+        if mode not in ("lattice", "hybrid"):
+            raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
+        self.model = model
+        self.terrain = terrain
+        self.lattice = lattice or Lattice()
+        self.spec = spec or default_spec()
+        self.grid = grid if grid is not None else (HYBRID_GRID if mode == "hybrid" else LATTICE_GRID)
+        self.mode = mode
+        self.weight = float(weight)
+        self.tolerance = float(tolerance)
+        self.max_nodes = int(max_nodes)
+        self.max_reopen = max_reopen
+        self.safety: SafetyCheck = safety if safety is not None else FeatureSafetyCheck()
+        self.batched = batched
+        if isinstance(heuristic, str):
+            self.heuristic, self.heuristic_origin = make_heuristic(heuristic, terrain.heightmap, heuristic_constants)
+        else:
+            self.heuristic, self.heuristic_origin = heuristic, "given"
+        self.bounds = SwathBounds(terrain.heightmap, self.lattice, self.spec)
+        self._local_ends = self.lattice.end_poses(np.zeros((self.lattice.n, 3)), np.arange(self.lattice.n))
+        self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._succ_cache: dict[Hashable, Successors] = {}
+        self.counters: dict[str, float] = {}
+        self._reset_counters()
+
+    @property
+    def model_name(self) -> str:
+        return str(getattr(self.model, "name", type(self.model).__name__))
+
+    def _reset_counters(self) -> None:
+        self.counters = dict.fromkeys(
+            ("edges_evaluated", "pruned_off_map", "pruned_unsafe", "pruned_nonfinite", "model_calls", "cache_hits"), 0
+        )
+        self.counters.update(model_time_s=0.0, safety_time_s=0.0)
+
+    # --- injected pieces -------------------------------------------------------------------------------------
+
+    def edge_energies(self, pose: np.ndarray, key: Hashable) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Predicted (E_c (9,), E_r (9,), valid (9,) bool) of all primitives from ``pose``, cached by ``key``.
+
+        An edge is invalid (pruned) when its swath leaves the map, it fails the safety check, or the model's
+        prediction is not finite.
+        """
+        hit = self._cache.get(key)
+        if hit is not None:
+            self.counters["cache_hits"] += 1
+            return hit
+        n = self.lattice.n
+        ec, er = np.zeros(n), np.zeros(n)
+        valid = np.zeros(n, dtype=bool)
+        inside = self.bounds(pose)
+        idx = np.flatnonzero(inside)
+        self.counters["pruned_off_map"] += n - idx.size
+        if idx.size:
+            if self.batched:
+                c, r, ok = self._evaluate(np.repeat(pose.reshape(1, 3), idx.size, axis=0), idx)
+            else:
+                parts = [self._evaluate(pose.reshape(1, 3), idx[i : i + 1]) for i in range(idx.size)]
+                c, r, ok = (np.concatenate(p) for p in zip(*parts, strict=True))
+            ec[idx], er[idx], valid[idx] = c, r, ok
+        out = (ec, er, valid)
+        self._cache[key] = out
+        return out
+
+    def _evaluate(self, poses: np.ndarray, prims: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Safety check then one ``predict`` for the edges that pass; (E_c, E_r, ok) each (m,)."""
+        m = prims.size
+        ec, er = np.zeros(m), np.zeros(m)
+        ok = np.zeros(m, dtype=bool)
+        batch = EdgeBatch(poses, prims, self.terrain, self.lattice, self.spec)
+        t0 = time.perf_counter()
+        safe = np.asarray(self.safety(batch), dtype=bool).reshape(m)
+        t1 = time.perf_counter()
+        self.counters["safety_time_s"] += t1 - t0
+        self.counters["pruned_unsafe"] += int(m - safe.sum())
+        if safe.any():
+            sub = batch if safe.all() else subset(batch, safe)
+            pred = self.model.predict(sub)
+            self.counters["model_time_s"] += time.perf_counter() - t1
+            self.counters["model_calls"] += 1
+            self.counters["edges_evaluated"] += len(sub)
+            c = np.asarray(pred.energy_consumed, dtype=np.float64).reshape(-1)
+            r = np.asarray(pred.energy_recovered, dtype=np.float64).reshape(-1)
+            if c.shape != (len(sub),) or r.shape != (len(sub),):
+                raise ValueError(f"{self.model_name}.predict returned shapes {c.shape}, {r.shape} for {len(sub)} edges")
+            finite = np.isfinite(c) & np.isfinite(r)
+            self.counters["pruned_nonfinite"] += int((~finite).sum())
+            where = np.flatnonzero(safe)
+            ec[where], er[where], ok[where] = np.where(finite, c, 0.0), np.where(finite, r, 0.0), finite
+        return ec, er, ok
+
+    def expand(self, pose: np.ndarray, key: Hashable) -> Successors:
+        """Successors of a state (the valid primitives from ``pose``) with their net-energy costs [J]."""
+        if self.mode == "lattice":
+            hit = self._succ_cache.get(key)
+            if hit is not None:
+                return hit
+        ec, er, valid = self.edge_energies(pose, key)
+        idx = np.flatnonzero(valid)
+        ends = self._ends(pose, idx)
+        keys_arr = self.grid.key(ends)
+        poses = self.grid.center(keys_arr) if self.mode == "lattice" else ends
+        succ = Successors(poses, [tuple(k) for k in keys_arr.tolist()], idx, (ec - er)[idx])
+        if self.mode == "lattice":
+            self._succ_cache[key] = succ
+        return succ
+
+    def _ends(self, pose: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """(m, 3) end poses of primitives ``idx`` from ``pose``: the precomputed local ends moved to the pose."""
+        loc = self._local_ends[idx]
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        out = np.empty_like(loc)
+        out[:, 0] = pose[0] + c * loc[:, 0] - s * loc[:, 1]
+        out[:, 1] = pose[1] + s * loc[:, 0] + c * loc[:, 1]
+        out[:, 2] = np.mod(pose[2] + loc[:, 2] + np.pi, 2.0 * np.pi) - np.pi
+        return out
+
+    # --- queries ---------------------------------------------------------------------------------------------
+
+    def validate(self, start: np.ndarray, goal: np.ndarray) -> None:
+        """Raise `PlanningError` (one line) for a start or goal off the map, or an untraversable start or goal."""
+        hm = self.terrain.heightmap
+        xmin, ymin, xmax, ymax = hm.bounds
+        for what, p in (("start", start), ("goal", goal)):
+            if not np.all(np.isfinite(p)):
+                raise PlanningError(f"{what} {_fmt(p)} is not finite")
+            z = height_at(hm, np.array([p[0]]), np.array([p[1]]))[0]
+            if not np.isfinite(z):
+                raise PlanningError(
+                    f"{what} ({p[0]:.3f}, {p[1]:.3f}) is off the map "
+                    f"(x in [{xmin:.3f}, {xmax:.3f}], y in [{ymin:.3f}, {ymax:.3f}] m, or no height data there)"
+                )
+        _, _, valid = self.edge_energies(start, START_KEY)
+        if not valid.any():
+            raise PlanningError(
+                f"start {_fmt(start)} is untraversable: all {self.lattice.n} primitives from it leave the map "
+                "or fail the safety check"
+            )
+        self._check_goal(goal)
+
+    def _check_goal(self, goal: np.ndarray) -> None:
+        """The goal is untraversable when every in-bounds straight edge centred on it (8 headings) is unsafe."""
+        yaw = np.arange(8) * (np.pi / 4)
+        half = 0.5 * self.lattice.length
+        poses = np.stack([goal[0] - half * np.cos(yaw), goal[1] - half * np.sin(yaw), yaw], axis=1)
+        prims = np.full(8, self.lattice.n // 2)
+        inside = self.bounds.poses_inside(poses, prims)
+        if not inside.any():
+            return
+        batch = EdgeBatch(poses[inside], prims[inside], self.terrain, self.lattice, self.spec)
+        if not np.asarray(self.safety(batch), dtype=bool).any():
+            raise PlanningError(
+                f"goal ({goal[0]:.3f}, {goal[1]:.3f}) is untraversable: no straight edge across it passes the "
+                "safety check"
+            )
+
+    def plan(self, start: Any, goal: Any) -> PlanResult:
+        """Plan from ``start`` (x, y, yaw) to ``goal`` (x, y); "no path" and budget exhaustion are results.
+
+        Raises
+        ------
+        PlanningError
+            Start or goal off the map, untraversable start (no valid primitive) or untraversable goal.
+        """
+        t0 = time.perf_counter()
+        start = np.asarray(start, dtype=np.float64).reshape(3)
+        goal = np.asarray(goal, dtype=np.float64).reshape(-1)[:2]
+        self._cache.clear()
+        self._succ_cache.clear()
+        self._reset_counters()
+        self.validate(start, goal)
+        tol2 = self.tolerance**2
+
+        def is_goal(p: np.ndarray) -> bool:
+            return (p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2 <= tol2
+
+        weight = self.weight
+
+        def heuristic(p: np.ndarray) -> np.ndarray:
+            h = self.heuristic(p, goal, self.tolerance)
+            return h if weight == 1.0 else weight * h
+
+        out = astar(
+            start, START_KEY, self.expand, heuristic, is_goal, max_nodes=self.max_nodes, max_reopen=self.max_reopen
+        )
+        found = out.reason == "found"
+        chain = out.node_chain
+        poses = np.array([out.poses[i] for i in chain]).reshape(-1, 3)
+        prims = np.array([out.primitives[i] for i in chain[1:]], dtype=np.int64)
+        if found and prims.size and self.mode == "hybrid":
+            pred = self.model.predict(EdgeBatch(poses[:-1], prims, self.terrain, self.lattice, self.spec))
+            ec = np.asarray(pred.energy_consumed, dtype=np.float64)
+            er = np.asarray(pred.energy_recovered, dtype=np.float64)
+        else:
+            keys = [START_KEY] + [tuple(k) for k in self.grid.key(poses[1:-1]).tolist()] if prims.size else []
+            ec = np.array([self._cache[k][0][p] for k, p in zip(keys, prims, strict=True)], dtype=np.float64)
+            er = np.array([self._cache[k][1][p] for k, p in zip(keys, prims, strict=True)], dtype=np.float64)
+        stats = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.counters.items()}
+        stats.update(
+            mode=self.mode,
+            weight=self.weight,
+            max_expansions_per_state=out.max_expansions_per_state,
+            heuristic_constants=self.heuristic_origin,
+            cell_m=self.grid.cell,
+            heading_bins=self.grid.heading_bins,
+        )
+        return PlanResult(
+            model=self.model_name,
+            found=found,
+            reason=out.reason,
+            start=start,
+            goal=goal,
+            tolerance=self.tolerance,
+            poses=poses,
+            primitives=prims,
+            energy_consumed=ec,
+            energy_recovered=er,
+            search_cost=out.cost,
+            nodes_expanded=out.nodes_expanded,
+            nodes_generated=out.nodes_generated,
+            reopened=out.reopened,
+            reopen_skipped=out.reopen_skipped,
+            total_time_s=time.perf_counter() - t0,
+            expand_time_s=out.expand_time_s,
+            heuristic=getattr(self.heuristic, "name", type(self.heuristic).__name__),
+            stats=stats,
+        )
+
+
+def _fmt(p: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:.3f}" for v in np.asarray(p).reshape(-1)) + ")"

@@ -1,0 +1,171 @@
+"""Generic best-first (A*) search with injected expansion, heuristic and goal test (Nav2 smac_planner style).
+
+The core knows nothing about energy, terrain or models: it sees states as hashable keys with a pose, an
+``expand`` callable that returns the (already collision-checked) successors of a state with their edge costs,
+a vectorised ``heuristic`` and an ``is_goal`` test. Costs may be negative.
+
+Search-tree nodes are append-only records; ``best[key]`` points at the cheapest node found so far for a state.
+A cheaper arrival at a state creates a new node (the old one is left stale in the heap and skipped when
+popped). If the state had already been expanded this is a *re-opening*; each state may be re-opened at most
+``max_reopen`` times (``None``: unlimited), so every state is expanded at most ``1 + max_reopen`` times and the
+search terminates on a finite state space even when a learned model predicts negative cycles.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Successors:
+    """The surviving successors of one expanded state.
+
+    Attributes
+    ----------
+    poses : (m, 3) float
+        Successor poses (x, y, yaw).
+    keys : list of m hashable
+        Discretised state of each successor.
+    primitives : (m,) int
+        Primitive id of each edge.
+    costs : (m,) float
+        Edge cost [J] (net energy; may be negative).
+    """
+
+    poses: np.ndarray
+    keys: list[Hashable]
+    primitives: np.ndarray
+    costs: np.ndarray
+
+
+@dataclass
+class SearchOutcome:
+    """What the search core returns: the node chain to the goal (or nothing) and counters."""
+
+    reason: str
+    """"found", "no_path" or "budget_exhausted"."""
+    node_chain: list[int]
+    """Node ids from the start to the goal node (empty unless found)."""
+    poses: list[np.ndarray]
+    parents: list[int]
+    primitives: list[int]
+    g: list[float]
+    nodes_expanded: int = 0
+    nodes_generated: int = 0
+    reopened: int = 0
+    reopen_skipped: int = 0
+    max_expansions_per_state: int = 0
+    expand_time_s: float = 0.0
+    expansions: dict[Hashable, int] = field(default_factory=dict)
+
+    @property
+    def cost(self) -> float:
+        """g of the goal node [J] (NaN when not found)."""
+        return self.g[self.node_chain[-1]] if self.node_chain else float("nan")
+
+
+def astar(
+    start_pose: np.ndarray,
+    start_key: Hashable,
+    expand: Callable[[np.ndarray, Hashable], Successors],
+    heuristic: Callable[[np.ndarray], np.ndarray],
+    is_goal: Callable[[np.ndarray], bool],
+    *,
+    max_nodes: int = 50_000,
+    max_reopen: int | None = 8,
+) -> SearchOutcome:
+    """Best-first search on P = g + H from ``start_pose`` until a goal state is *popped*.
+
+    Parameters
+    ----------
+    start_pose : (3,) float
+    start_key : hashable
+        Discretised start state.
+    expand : callable(pose (3,), key) -> Successors
+    heuristic : callable(poses (m, 3)) -> (m,) float [J]
+    is_goal : callable(pose (3,)) -> bool
+    max_nodes : int
+        Expansion budget; reaching it ends the search with reason "budget_exhausted".
+    max_reopen : int or None
+        Most re-openings of one state (None: unlimited). Improvements beyond it are dropped and counted in
+        ``reopen_skipped`` (then the optimality guarantee of docs/planning.md no longer holds).
+
+    Returns
+    -------
+    SearchOutcome
+        Ties in P are broken by smaller H, then by insertion order, so the search is deterministic.
+    """
+    poses: list[np.ndarray] = [np.asarray(start_pose, dtype=np.float64)]
+    parents: list[int] = [-1]
+    prims: list[int] = [-1]
+    g: list[float] = [0.0]
+    node_key: list[Hashable] = [start_key]
+    best: dict[Hashable, int] = {start_key: 0}
+    expansions: dict[Hashable, int] = {}
+    reopen_count: dict[Hashable, int] = {}
+    h0 = float(heuristic(poses[0].reshape(1, 3))[0])
+    heap: list[tuple[float, float, int]] = [(h0, h0, 0)]
+    out = SearchOutcome("no_path", [], poses, parents, prims, g, expansions=expansions)
+    expanded = 0
+    expand_time = 0.0
+    reopened = skipped = 0
+    while heap:
+        _, _, nid = heapq.heappop(heap)
+        key = node_key[nid]
+        if best[key] != nid:
+            continue  # stale: a cheaper node for this state was found after this one was pushed
+        if is_goal(poses[nid]):
+            chain = [nid]
+            while parents[chain[-1]] >= 0:
+                chain.append(parents[chain[-1]])
+            out.reason, out.node_chain = "found", chain[::-1]
+            break
+        if expanded >= max_nodes:
+            out.reason = "budget_exhausted"
+            break
+        t0 = time.perf_counter()
+        expanded += 1
+        expansions[key] = expansions.get(key, 0) + 1
+        succ = expand(poses[nid], key)
+        m = len(succ.keys)
+        if m:
+            hs = np.asarray(heuristic(succ.poses), dtype=np.float64)
+            g_new = g[nid] + np.asarray(succ.costs, dtype=np.float64)
+            for j in range(m):
+                k = succ.keys[j]
+                gj = float(g_new[j])
+                b = best.get(k)
+                if b is not None:
+                    gb = g[b]
+                    if not gj < gb - 1e-9 * max(1.0, abs(gb)):
+                        continue
+                    if k in expansions:
+                        used = reopen_count.get(k, 0)
+                        if max_reopen is not None and used >= max_reopen:
+                            skipped += 1
+                            continue
+                        reopen_count[k] = used + 1
+                        reopened += 1
+                new = len(g)
+                poses.append(succ.poses[j])
+                parents.append(nid)
+                prims.append(int(succ.primitives[j]))
+                g.append(gj)
+                node_key.append(k)
+                best[k] = new
+                hj = float(hs[j])
+                heapq.heappush(heap, (gj + hj, hj, new))
+        expand_time += time.perf_counter() - t0
+    out.nodes_expanded = expanded
+    out.nodes_generated = len(g) - 1
+    out.reopened = reopened
+    out.reopen_skipped = skipped
+    out.max_expansions_per_state = max(expansions.values(), default=0)
+    out.expand_time_s = expand_time
+    return out
+
