@@ -1,0 +1,348 @@
+"""`Simulator`: drive lattice primitives on a terrain in MuJoCo and meter their energy.
+
+Protocol per primitive (`Protocol`): the rover is placed ``run_in_distance`` behind the nominal start pose on
+the primitive's arc extended backwards (``Lattice.sample`` with negative s), steering already at the arc's
+articulation angle, its pivot at the terrain height plus the wheel radius and its axles tilted to the plane
+fitted under its wheels. It settles for ``settle`` s with the wheels held, accelerates linearly to the nominal
+speed in ``accel`` s, holds it for ``hold`` s (so it reaches the nominal start pose at speed, transients gone)
+and then drives the arc for ``length / speed`` s. Energy is metered over the arc only. All control runs inside
+MuJoCo; Python only writes the per-step set-points before a batch is rolled out with `mujoco.rollout`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from joulepath.lattice import Lattice, wrap_angle
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.rover.kinematics import articulation_angle, wheel_speeds
+from joulepath.rover.mjcf import rover_mjcf, sensor_slices
+from joulepath.sim import faults
+from joulepath.sim.energy import motor_power
+from joulepath.sim.terrain import fill_nans, height, hfield_for
+from joulepath.terrain.heightmap import HeightMap
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+DROP_CLEARANCE = 0.003
+"""Gap [m] left under the lowest wheel when the rover is placed; it drops onto the ground while settling."""
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Timing of one drive [s]: settle with wheels held, linear acceleration, constant-speed hold, then the arc."""
+
+    settle: float = 0.3
+    accel: float = 0.5
+    hold: float = 0.25
+    time_margin: float = 1.15
+    """Simulated arc time as a multiple of ``length / speed``: room for the longer surface path on slopes (up to
+    29.6°) and bumps; a drive that has not crossed the arc's end line by then is a ``stall``."""
+
+    def run_in_distance(self, speed: float) -> float:
+        """Distance [m] the pivot covers before the arc starts (acceleration + hold)."""
+        return speed * (0.5 * self.accel + self.hold)
+
+
+@dataclass
+class DriveResult:
+    """Outcome of n drives.
+
+    Attributes
+    ----------
+    energy_consumed, energy_recovered : (n,) float64
+        E_c and E_r [J] (≥ 0) over the arc, summed over the four wheel motors.
+    status : (n,) object
+        ``"ok"`` or the fault name (see `joulepath.sim.faults`).
+    end_poses : (n, 3) float64
+        Achieved pivot pose (x, y, yaw) when the arc's time is up.
+    start_poses : (n, 3) float64
+        Achieved pivot pose when metering started (nominally the requested start pose).
+    wheel_energy : (n, 4) float64
+        Net energy per wheel motor [J] (fl, fr, rl, rr).
+    duration : (n,) float64
+        Metered time [s], from crossing the arc's start line to crossing its end line.
+    """
+
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    status: np.ndarray
+    end_poses: np.ndarray
+    start_poses: np.ndarray
+    wheel_energy: np.ndarray
+    duration: np.ndarray
+
+    @property
+    def energy_net(self) -> np.ndarray:
+        return self.energy_consumed - self.energy_recovered
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(n,) bool: samples without a fault."""
+        return self.status == faults.OK
+
+
+def arc_progress(poses: np.ndarray, curvatures: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Arc-length coordinate [m] of points ``xy`` (b, m, 2) along arcs from ``poses`` (b, 3) of ``curvatures`` (b,).
+
+    The coordinate of a point is that of the arc point on the same normal line (for a straight arc: the projection
+    on the heading; for a curved one: the angle swept about the arc's centre times the radius), so crossing the
+    line through the start pose normal to the heading is ``s = 0`` and crossing the end pose's is ``s = length``.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    k = np.asarray(curvatures, dtype=np.float64)[:, None]
+    c, sn = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    dx, dy = xy[..., 0] - poses[:, 0:1], xy[..., 1] - poses[:, 1:2]
+    along = dx * c + dy * sn
+    left = -dx * sn + dy * c
+    straight = np.abs(k) < 1e-9
+    safe_k = np.where(straight, 1.0, k)
+    # Angle swept about the centre (1/|k| to the left for k > 0, to the right for k < 0).
+    ang = np.arctan2(along, 1.0 / np.abs(safe_k) - left * np.sign(safe_k))
+    return np.where(straight, along, ang / np.abs(safe_k))
+
+
+def _first_at_least(s: np.ndarray, value: float) -> np.ndarray:
+    """(b,) index of the first column of ``s`` (b, m) that is ≥ value, or m where none is."""
+    hit = s >= value
+    return np.where(hit.any(axis=1), hit.argmax(axis=1), s.shape[1])
+
+
+def _yaw_of_quat(q: np.ndarray) -> np.ndarray:
+    """Heading [rad] of a frame's x axis projected on the horizontal plane; q (..., 4) as (w, x, y, z)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _tilt_cos(q: np.ndarray) -> np.ndarray:
+    """z component of a frame's z axis (cos of its tilt from vertical); q (..., 4) as (w, x, y, z)."""
+    return 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)
+
+
+class Simulator:
+    """MuJoCo rover on one terrain; the model is built once and reused for every batch.
+
+    Parameters
+    ----------
+    heightmap : HeightMap
+        Terrain; NaN cells are filled with their nearest height for the physics and count as off the map.
+    spec : RoverSpec, optional
+        Defaults to `joulepath.rover.default_spec()`.
+    lattice : Lattice, optional
+    timestep : float, optional
+        Physics (and metering) step [s]; defaults to ``spec.control.timestep`` (1 ms). 2 ms is validated as an
+        option (docs/sim.md).
+    nthread : int, optional
+        Rollout threads (default 2).
+    batch_size : int
+        Trajectories per `mujoco.rollout` call (bounds memory: about 4.5 MB per trajectory at 1 ms).
+    protocol : Protocol, optional
+    """
+
+    def __init__(
+        self,
+        heightmap: HeightMap,
+        spec: RoverSpec | None = None,
+        lattice: Lattice | None = None,
+        timestep: float | None = None,
+        nthread: int | None = None,
+        batch_size: int = 16,
+        protocol: Protocol | None = None,
+    ) -> None:
+        self.heightmap = heightmap
+        self.spec = default_spec() if spec is None else spec
+        self.lattice = Lattice() if lattice is None else lattice
+        self.timestep = float(self.spec.control.timestep if timestep is None else timestep)
+        self.nthread = 2 if nthread is None else int(nthread)
+        self.batch_size = int(batch_size)
+        self.protocol = Protocol() if protocol is None else protocol
+        self.speed = float(self.spec.control.speed)
+        self._z = fill_nans(heightmap.z)
+        hf, data = hfield_for(heightmap)
+        self.model = mujoco.MjModel.from_xml_string(rover_mjcf(self.spec, hf, self.timestep))
+        if self.model.nhfield:
+            self.model.hfield_data[:] = data
+        self._data = [mujoco.MjData(self.model) for _ in range(max(self.nthread, 1))]
+        self._scratch = mujoco.MjData(self.model)
+        self._rollout = mj_rollout.Rollout(nthread=self.nthread)
+        self._sens = sensor_slices()
+        self.nstate = mujoco.mj_stateSize(self.model, STATE_SPEC)
+        p = self.protocol
+        self._n_settle = int(round(p.settle / self.timestep))
+        self._n_pre = int(round((p.settle + p.accel + p.hold) / self.timestep))
+        self._n_arc = int(np.ceil(p.time_margin * self.lattice.length / self.speed / self.timestep))
+
+    # ------------------------------------------------------------------ placement
+    def ground_height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear terrain height [m] at (x, y) (...) (NaN cells filled with their nearest height)."""
+        return height(self.heightmap, self._z, x, y)
+
+    def initial_states(self, poses: np.ndarray, curvatures: np.ndarray) -> np.ndarray:
+        """(n, nstate) MuJoCo full-physics states with the rover resting at pivot poses ``poses`` (n, 3).
+
+        The steering is set to the articulation angle of ``curvatures`` (n,), the axles are tilted to the
+        least-squares plane through the ground under the four wheels and the pivot, and the pivot is raised so the
+        lowest wheel clears the ground by `DROP_CLEARANCE`.
+        """
+        g = self.spec.geometry
+        a, t, r = 0.5 * g.wheelbase, g.track, g.wheel_radius
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        n = poses.shape[0]
+        phi = articulation_angle(curvatures, self.spec)
+        yaw_f = poses[:, 2] + 0.5 * phi
+        yaw_r = poses[:, 2] - 0.5 * phi
+        # Wheel offsets in the planar frame: front wheels turn with the front yaw, rear with the rear yaw.
+        local = np.array([[a, 0.5 * t], [a, -0.5 * t], [-a, 0.5 * t], [-a, -0.5 * t]])
+        yaws = np.stack([yaw_f, yaw_f, yaw_r, yaw_r], axis=1)
+        c, s = np.cos(yaws), np.sin(yaws)
+        wx = poses[:, 0:1] + c * local[:, 0] - s * local[:, 1]
+        wy = poses[:, 1:2] + s * local[:, 0] + c * local[:, 1]
+        px = np.concatenate([wx, poses[:, 0:1]], axis=1)
+        py = np.concatenate([wy, poses[:, 1:2]], axis=1)
+        pz = self.ground_height(px, py)
+        # Plane z = c0 + c1 x + c2 y through the 5 points (relative coordinates for conditioning).
+        dx, dy = px - poses[:, 0:1], py - poses[:, 1:2]
+        A = np.stack([np.ones_like(dx), dx, dy], axis=2)
+        AtA = np.einsum("nki,nkj->nij", A, A)
+        Atb = np.einsum("nki,nk->ni", A, pz)
+        coef = np.linalg.solve(AtA, Atb[..., None])[..., 0]
+        normal = np.stack([-coef[:, 1], -coef[:, 2], np.ones(n)], axis=1)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        head = np.stack([np.cos(yaw_f), np.sin(yaw_f), np.zeros(n)], axis=1)
+        xb = head - np.sum(head * normal, axis=1, keepdims=True) * normal
+        xb /= np.linalg.norm(xb, axis=1, keepdims=True)
+        yb = np.cross(normal, xb)
+        R = np.stack([xb, yb, normal], axis=2)  # columns = body axes in world
+        # Wheel centres relative to the pivot in the tilted frame (rear axle rotated by −φ about body z).
+        cphi, sphi = np.cos(-phi), np.sin(-phi)
+        off = np.zeros((n, 4, 3))
+        off[:, :2, 0], off[:, :2, 1] = a, local[:2, 1]
+        off[:, 2:, 0] = cphi[:, None] * (-a) - sphi[:, None] * local[2:, 1]
+        off[:, 2:, 1] = sphi[:, None] * (-a) + cphi[:, None] * local[2:, 1]
+        world_off = np.einsum("nij,nkj->nki", R, off)
+        need = pz[:, :4] + r / normal[:, 2:3] - world_off[..., 2]
+        z_pivot = need.max(axis=1) + DROP_CLEARANCE
+        states = np.empty((n, self.nstate))
+        d = self._scratch
+        quat = np.empty(4)
+        for k in range(n):
+            mujoco.mj_resetData(self.model, d)
+            mujoco.mju_mat2Quat(quat, R[k].ravel())
+            d.qpos[0:3] = poses[k, 0], poses[k, 1], z_pivot[k]
+            d.qpos[3:7] = quat
+            d.qpos[self._qadr("steer")] = phi[k]
+            mujoco.mj_getState(self.model, d, states[k], STATE_SPEC)
+        return states
+
+    def _qadr(self, joint: str) -> int:
+        return int(self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
+
+    # ------------------------------------------------------------------ controls
+    def _speed_profile(self) -> np.ndarray:
+        """(n_pre + n_arc,) fraction of the nominal speed at each step."""
+        p, dt = self.protocol, self.timestep
+        tk = (np.arange(self._n_pre + self._n_arc) + 0.5) * dt
+        return np.clip((tk - p.settle) / max(p.accel, 1e-9), 0.0, 1.0)
+
+    def controls(self, curvatures: np.ndarray) -> np.ndarray:
+        """(n, steps, 9) actuator set-points: wheel speeds (P and I actuators) and the steering angle."""
+        k = np.asarray(curvatures, dtype=np.float64).reshape(-1)
+        w = wheel_speeds(k, self.speed, self.spec)  # (n, 4)
+        phi = articulation_angle(k, self.spec)
+        f = self._speed_profile()
+        steps = f.shape[0]
+        u = np.empty((k.shape[0], steps, 9))
+        u[:, :, 0:4] = f[None, :, None] * w[:, None, :]
+        u[:, :, 4:8] = u[:, :, 0:4]
+        u[:, :, 8] = phi[:, None]
+        return u
+
+    # ------------------------------------------------------------------ driving
+    def drive(self, poses: np.ndarray, primitives: np.ndarray) -> DriveResult:
+        """Drive primitives ``primitives`` (n,) int from nominal start poses ``poses`` (n, 3); see the module doc."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
+        if poses.shape[0] != primitives.shape[0]:
+            raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+        n = poses.shape[0]
+        out = {
+            "ec": np.zeros(n), "er": np.zeros(n), "status": np.empty(n, dtype=object),
+            "end": np.zeros((n, 3)), "start": np.zeros((n, 3)), "wheel": np.zeros((n, 4)),
+            "duration": np.zeros(n),
+        }
+        for lo in range(0, n, self.batch_size):
+            hi = min(n, lo + self.batch_size)
+            self._drive_batch(poses[lo:hi], primitives[lo:hi], out, slice(lo, hi))
+        return DriveResult(out["ec"], out["er"], out["status"], out["end"], out["start"], out["wheel"],
+                           out["duration"])
+
+    def _drive_batch(self, poses: np.ndarray, primitives: np.ndarray, out: dict, sl: slice) -> None:
+        k = self.lattice.curvature(primitives)
+        run_in = self.protocol.run_in_distance(self.speed)
+        place = self.lattice.sample(poses, primitives, np.array([-run_in]))[:, 0, :]
+        x0 = self.initial_states(place, k)
+        u = self.controls(k)
+        state, sens = self._rollout.rollout(self.model, self._data, x0, u, control_spec=mujoco.mjtState.mjSTATE_CTRL,
+                                            nstep=u.shape[1])
+        self._evaluate(state, sens, poses, primitives, out, sl)
+
+    def _evaluate(self, state: np.ndarray, sens: np.ndarray, poses: np.ndarray, primitives: np.ndarray,
+                  out: dict, sl: slice) -> None:
+        ss = self._sens
+        b, steps = sens.shape[0], sens.shape[1]
+        k = self.lattice.curvature(primitives)
+        with np.errstate(invalid="ignore"):
+            s = arc_progress(poses, k, sens[:, :, ss["pivot"]][..., :2])  # (b, steps)
+        s = np.where(np.isfinite(s), s, -np.inf)
+        s[:, : self._n_settle] = -np.inf  # the start line only counts once the run-in is under way
+        i0 = _first_at_least(s, 0.0)
+        i1 = _first_at_least(s, self.lattice.length)
+        reached = i1 < steps
+        i0 = np.minimum(i0, steps - 1)
+        i1 = np.where(reached, i1, steps - 1)
+        idx = np.arange(steps)
+        window = (idx[None, :] >= i0[:, None]) & (idx[None, :] < i1[:, None])  # (b, steps)
+        p = motor_power(sens[:, :, ss["omega"]], sens[:, :, ss["tau"]], self.spec) * self.timestep
+        p = np.where(window[..., None] & np.isfinite(p), p, 0.0)  # (b, steps, 4)
+        consumed = np.where(p > 0.0, p, 0.0).sum(axis=(1, 2))
+        recovered = -np.where(p < 0.0, p, 0.0).sum(axis=(1, 2))
+        rows = np.arange(b)
+        start = self._pose_at(sens[rows, i0])
+        end = self._pose_at(sens[rows, i1])
+        nominal_end = self.lattice.end_poses(poses, primitives)
+        status = faults.classify(
+            state=state, sens=sens, slices=ss, heightmap=self.heightmap,
+            start=start, end=end, nominal_start=poses, nominal_end=nominal_end, completed=reached,
+        )
+        out["ec"][sl], out["er"][sl] = consumed, recovered
+        out["status"][sl] = status
+        out["end"][sl], out["start"][sl], out["wheel"][sl] = end, start, p.sum(axis=1)
+        out["duration"][sl] = (i1 - i0) * self.timestep
+
+    def _pose_at(self, s: np.ndarray) -> np.ndarray:
+        """(b, 3) pivot pose from a sensor row (b, nsensor)."""
+        ss = self._sens
+        yaw = _yaw_of_quat(s[:, ss["front_quat"]]) - 0.5 * s[:, ss["steer"]][:, 0]
+        p = s[:, ss["pivot"]]
+        return np.stack([p[:, 0], p[:, 1], wrap_angle(yaw)], axis=1)
+
+    def _pose_from_state(self, x: np.ndarray) -> np.ndarray:
+        """(b, 3) pivot pose from full-physics states (b, nstate)."""
+        q = x[:, 1:1 + self.model.nq]
+        yaw = _yaw_of_quat(q[:, 3:7]) - 0.5 * q[:, self._qadr("steer")]
+        return np.stack([q[:, 0], q[:, 1], wrap_angle(yaw)], axis=1)
+
+    def close(self) -> None:
+        """Stop the rollout thread pool."""
+        if self._rollout is not None:
+            self._rollout.close()
+            self._rollout = None
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,64 @@
+"""The MJCF builder reproduces the spec's numbers in the compiled MuJoCo model."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from joulepath.rover import default_spec
+from joulepath.rover.mjcf import SENSORS, WHEELS, rolling_resistance_torque, rover_mjcf
+
+SPEC = default_spec()
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mujoco.MjModel.from_xml_string(rover_mjcf(SPEC))
+
+
+def _id(m, obj, name):
+    return mujoco.mj_name2id(m, obj, name)
+
+
+def test_mass_and_geometry(model):
+    assert model.body_mass.sum() == pytest.approx(SPEC.mass.total)
+    assert SPEC.mass.total == pytest.approx(25.0)
+    d = mujoco.MjData(model)
+    mujoco.mj_forward(model, d)
+    pos = np.array([d.site_xpos[_id(model, mujoco.mjtObj.mjOBJ_SITE, f"wheel_{w}")] for w in WHEELS])
+    g = SPEC.geometry
+    assert pos[0, 0] - pos[2, 0] == pytest.approx(g.wheelbase)  # front-left to rear-left
+    assert pos[0, 1] - pos[1, 1] == pytest.approx(g.track)
+    for w in WHEELS:
+        gid = _id(model, mujoco.mjtObj.mjOBJ_GEOM, f"wheel_{w}")
+        assert model.geom_type[gid] == mujoco.mjtGeom.mjGEOM_SPHERE
+        assert model.geom_size[gid, 0] == pytest.approx(g.wheel_radius)
+        assert model.geom_friction[gid, 0] == pytest.approx(SPEC.contact.sliding_friction)
+
+
+def test_joints_and_actuators(model):
+    assert model.nu == 9 and model.na == 4
+    for w in WHEELS:
+        j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")
+        assert model.jnt_actfrcrange[j].tolist() == [-SPEC.motor.max_wheel_torque, SPEC.motor.max_wheel_torque]
+        # Rolling resistance: Crr·(m g / 4)·r with Crr = rolling_friction / r → 0.002·25·9.81/4 = 0.1226 N·m.
+        assert model.dof_frictionloss[model.jnt_dofadr[j]] == pytest.approx(0.002 * 25 * 9.81 / 4)
+        assert rolling_resistance_torque(SPEC) == pytest.approx(0.12263, rel=1e-4)
+    steer = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "steer")
+    assert model.actuator_forcerange[steer].tolist() == [-SPEC.motor.max_steer_torque, SPEC.motor.max_steer_torque]
+    assert model.nsensordata == sum(w for _, w in SENSORS)
+    assert model.opt.timestep == SPEC.control.timestep
+
+
+def test_pi_controller_holds_speed_in_the_air(model):
+    # Lift the rover (free fall disabled by fixing gravity to 0): each wheel should reach its set-point.
+    m = mujoco.MjModel.from_xml_string(rover_mjcf(SPEC).replace('gravity="0 0 -9.81"', 'gravity="0 0 0"'))
+    d = mujoco.MjData(m)
+    d.qpos[2] = 5.0
+    d.ctrl[:8] = [1.0, 2.0, 3.0, -1.0] * 2
+    d.ctrl[8] = 0.3
+    for _ in range(2000):
+        mujoco.mj_step(m, d)
+    vel = [d.qvel[m.jnt_dofadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")]] for w in WHEELS]
+    # In the air the wheels carry only bearing friction: the PI reaches the set-point.
+    np.testing.assert_allclose(vel, [1.0, 2.0, 3.0, -1.0], atol=0.02)
+    assert d.qpos[m.jnt_qposadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, "steer")]] == pytest.approx(0.3, abs=0.01)
