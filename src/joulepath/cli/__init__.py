@@ -18,6 +18,7 @@ app = typer.Typer(
     help="Energy-optimal path planning for wheeled robots on rough terrain.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    add_completion=True,
 )
 
 
@@ -41,24 +42,45 @@ def _register() -> None:
     from joulepath.cli import terrain  # noqa: F401
 
 
+def run(argv: list[str] | None = None, *, typer_app: typer.Typer | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``) and return its exit status.
+
+    ``--config FILE.toml`` anywhere on the line is taken out and its values become the invoked command's defaults
+    (`joulepath.cli.config`). User errors (`JoulepathError`, Click usage errors) print one line on stderr and
+    return 2; Ctrl-C returns 130.
+    """
+    from joulepath.cli import config as _config
+    from joulepath.cli.config import Abort, ClickException, Exit
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        root = typer.main.get_command(typer_app or app)
+        _config.add_config_option(root)
+        argv, cfg_path = _config.split_config(argv)
+        default_map = None
+        if cfg_path is not None:
+            default_map = _config.default_map(root, argv, _config.load_config(cfg_path), cfg_path)
+        rc = root.main(args=argv, prog_name="joulepath", standalone_mode=False, default_map=default_map)
+        return rc if isinstance(rc, int) else 0
+    except JoulepathError as exc:
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        return 2
+    except Exit as exc:
+        return int(exc.exit_code or 0)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except Abort:
+        err_console.print("aborted")
+        return 130
+    except ClickException as exc:  # usage errors arrive here in non-standalone mode: one line, too
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see `{ctx.command_path} --help`)" if ctx is not None and getattr(ctx, "command_path", "") else ""
+        msg = " ".join(exc.format_message().split())
+        err_console.print(f"[bold red]error:[/] {msg}{hint}", highlight=False, soft_wrap=True)
+        return 2
+
+
 def main() -> None:
     """Console-script entry point: user errors become one line on stderr and exit status 2."""
     _register()
-    try:
-        app(standalone_mode=False)
-    except JoulepathError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
-        sys.exit(2)
-    except (typer.Exit, SystemExit) as exc:
-        code = getattr(exc, "exit_code", getattr(exc, "code", 0))
-        sys.exit(code or 0)
-    except typer.Abort:
-        err_console.print("aborted")
-        sys.exit(130)
-    except Exception as exc:  # click usage errors arrive here in non-standalone mode
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            sys.exit(2)
-        raise
+    sys.exit(run())
