@@ -69,8 +69,8 @@ _INDEX_CELL = 0.0625
 _N_SUB = 4
 """Pieces per swath along s for the candidate query (must be a power of two dividing N_ROWS)."""
 _ROW_SHIFT = int(np.log2(N_ROWS // _N_SUB))
-_CHUNK = 4096
-"""Edges processed per internal chunk (bounds memory: ~1k candidates per edge)."""
+_CHUNK = 512
+"""Edges processed per internal chunk: small enough that the per-candidate arrays stay in the CPU cache."""
 
 
 @dataclass(frozen=True)
@@ -379,17 +379,18 @@ def arc_coordinates(
     -----
     In the start frame the turning centre is (0, 1/κ) and the point at arc length s and offset d is
     ``(0, 1/κ) + (1/κ − d)(sin κs, −cos κs)``, so ``κs = atan2(κu, 1 − κv)`` and ``1 − κd = |(κu, 1 − κv)|``;
-    ``d = (2v − κ(u² + v²)) / (1 + |(κu, 1 − κv)|)`` is the cancellation-free form. At κ = 0 this gives
+    ``d = A / (1 + sqrt(1 − κA))`` with ``A = 2v − κ(u² + v²)`` is the cancellation-free form. At κ = 0 this gives
     ``s = u, d = v`` (the straight line). Valid for |d| < 1/|κ| (0.375 m < 0.877 m for this lattice) and
     |κs| < π.
     """
     if straight is None:
         straight = curvature == 0.0
     ku = curvature * u
-    w = 1.0 - curvature * v
-    phi = np.arctan2(ku, w)
+    phi = np.arctan2(ku, 1.0 - curvature * v)
     s = np.where(straight, u, phi / np.where(straight, 1.0, curvature))
-    d = (v + v - curvature * (u * u + v * v)) / (1.0 + np.sqrt(ku * ku + w * w))
+    # With A = 2v − κ(u² + v²): (κu)² + (1 − κv)² = 1 − κA, so d = A / (1 + sqrt(1 − κA)).
+    a = v + v - curvature * (u * u + v * v)
+    d = a / (1.0 + np.sqrt(1.0 - curvature * a))
     return s, d
 
 
@@ -418,9 +419,9 @@ def _features_chunk(
     f32 = np.float32
 
     # 1. Candidates: scan-line runs of buckets under each swath piece, edge-major.
-    quads, pad = swath_quads(poses, curvature, s_start)
+    quads, pad = swath_quads(poses, curvature, s_start, _N_SUB)
     first, length, code = _swath_runs(data.index, quads, pad)
-    pos = np.repeat(first, length) + _ragged_arange(length)
+    pos = np.repeat(first - (np.cumsum(length) - length), length) + np.arange(int(length.sum()))
     ccode = np.repeat(code, length)
     edge = ccode >> int(np.log2(_N_SUB))
     piece = ccode & (_N_SUB - 1)
@@ -445,32 +446,31 @@ def _features_chunk(
     v = v[keep].astype(np.float64)
     z = data.z[pos[keep]].astype(np.float64)
 
-    # 3. Plane z = z̄ + gu (u − ū) + gv (v − v̄) per edge by least squares, from centred moments. `edge` is
-    #    non-decreasing, so per-edge sums are segment sums (np.add.reduceat).
-    count = np.bincount(edge, minlength=n)
+    # 3. Plane z = a + gu·u + gv·v per edge by least squares (u, v in the start frame, so a is the height at the
+    #    pivot). `edge` is non-decreasing: per-edge sums are segment sums (np.add.reduceat). Heights are taken
+    #    relative to each edge's first point (z0) so that the moments do not cancel on high terrain.
+    starts = np.searchsorted(edge, np.arange(n))
+    count = np.diff(np.append(starts, edge.size))
     present = count > 0
-    starts = np.concatenate([[0], np.cumsum(count)[:-1]])
     safe = np.maximum(count, 1).astype(np.float64)
-    ubar = _segment_sum(u, starts, present) / safe
-    vbar = _segment_sum(v, starts, present) / safe
-    zbar = _segment_sum(z, starts, present) / safe
-    uc = u - ubar[edge]
-    vc = v - vbar[edge]
-    zc = z - zbar[edge]
-    cuu = _segment_sum(uc * uc, starts, present)
-    cvv = _segment_sum(vc * vc, starts, present)
-    cuv = _segment_sum(uc * vc, starts, present)
-    cuz = _segment_sum(uc * zc, starts, present)
-    cvz = _segment_sum(vc * zc, starts, present)
-    czz = _segment_sum(zc * zc, starts, present)
+    z0 = np.where(present, z[np.minimum(starts, max(z.size - 1, 0))] if z.size else 0.0, 0.0)
+    zc = z - z0[edge]
+    su, sv, sz = (_segment_sum(x, starts, present) for x in (u, v, zc))
+    ubar, vbar, zbar = su / safe, sv / safe, sz / safe
+    cuu = _segment_sum(u * u, starts, present) - su * ubar
+    cvv = _segment_sum(v * v, starts, present) - sv * vbar
+    cuv = _segment_sum(u * v, starts, present) - su * vbar
+    cuz = _segment_sum(u * zc, starts, present) - su * zbar
+    cvz = _segment_sum(v * zc, starts, present) - sv * zbar
+    czz = _segment_sum(zc * zc, starts, present) - sz * zbar
     det = cuu * cvv - cuv * cuv
     ok = (count >= 3) & (det > 1e-9 * np.maximum(cuu * cvv, 1e-300))
     sdet = np.where(ok, det, 1.0)
     gu = np.where(ok, (cvv * cuz - cuv * cvz) / sdet, 0.0)
     gv = np.where(ok, (cuu * cvz - cuv * cuz) / sdet, 0.0)
     residual = np.sqrt(np.maximum(czz - gu * cuz - gv * cvz, 0.0) / safe)
-    ref_rel = -(gu * ubar + gv * vbar)  # plane height at the start pivot (u = v = 0), relative to z̄
-    reference_z = np.where(present, zbar + ref_rel + data.centre[2], np.nan)
+    ref_rel = zbar - gu * ubar - gv * vbar  # plane height at the start pivot (u = v = 0), relative to z0
+    reference_z = np.where(present, z0 + ref_rel + data.centre[2], np.nan)
 
     # Pitch and roll relative to the chord heading (start yaw + κL/2), as the ZYX angles of a body on the plane.
     half = curvature * arc_length / 2.0
@@ -483,7 +483,7 @@ def _features_chunk(
     # 4. Belly clearance: the highest central-band point above the plane.
     central = np.flatnonzero((lat >= N_CENTRAL) & (lat < N_LATERAL - N_CENTRAL))
     ec = edge[central]
-    height = zc[central] - gu[ec] * uc[central] - gv[ec] * vc[central]
+    height = zc[central] - ref_rel[ec] - gu[ec] * u[central] - gv[ec] * v[central]
     max_belly = np.full(n, -np.inf)
     if ec.size:
         np.maximum.at(max_belly, ec, height)
@@ -549,22 +549,26 @@ def _fill_linear(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     shape = values.shape
     m = shape[-1]
     v = values.reshape(-1)
-    kn = known.reshape(-1)
-    i = np.arange(v.size)
-    line0 = i - i % m  # first index of each entry's line
-    prev = np.maximum.accumulate(np.where(kn, i, -1))
-    nxt = np.minimum.accumulate(np.where(kn, i, v.size)[::-1])[::-1]
+    kn = known.reshape(-1, m)
     holes = np.flatnonzero(~kn)
-    hp, hn, h0 = prev[holes], nxt[holes], line0[holes]
-    has_prev = hp >= h0
-    has_next = hn < h0 + m
-    vp = v[np.where(has_prev, hp, holes)]
-    vn = v[np.where(has_next, hn, holes)]
-    both = has_prev & has_next
-    t = ((holes - hp) / np.where(both, hn - hp, 1)).astype(v.dtype)
-    fill = np.where(both, vp + t * (vn - vp), np.where(has_prev, vp, np.where(has_next, vn, np.nan)))
+    if holes.size == 0:
+        return values.copy()
     out = v.copy()
-    out[holes] = fill
+    kidx = np.flatnonzero(kn)
+    if kidx.size == 0:
+        out[holes] = np.nan
+        return out.reshape(shape)
+    # Interior holes lie between two known entries of the same line, so interpolating over the flat index is exact
+    # for them; holes before the first / after the last known entry of a line take that entry's value.
+    fill = np.interp(holes, kidx, v[kidx])
+    has = kn.any(axis=1)
+    first = np.argmax(kn, axis=1)
+    last = m - 1 - np.argmax(kn[:, ::-1], axis=1)
+    line, j = np.divmod(holes, m)
+    base = line * m
+    fill = np.where(j < first[line], v[base + first[line]], fill)
+    fill = np.where(j > last[line], v[base + last[line]], fill)
+    out[holes] = np.where(has[line], fill, np.nan)
     return out.reshape(shape)
 
 
@@ -574,16 +578,6 @@ def _longest_false_run(flags: np.ndarray) -> np.ndarray:
     idx = np.arange(m)
     last_true = np.maximum.accumulate(np.where(flags, idx, -1), axis=-1)
     return (idx - last_true).max(axis=-1)
-
-
-def _ragged_arange(lengths: np.ndarray) -> np.ndarray:
-    """Concatenation of arange(l) for each l in ``lengths`` (k,) int."""
-    lengths = np.asarray(lengths, dtype=np.int64)
-    total = int(lengths.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.int64)
-    offsets = np.repeat(np.cumsum(lengths) - lengths, lengths)
-    return np.arange(total, dtype=np.int64) - offsets
 
 
 def _empty_features() -> EdgeFeatures:
