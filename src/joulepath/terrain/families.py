@@ -1,0 +1,531 @@
+"""Procedural terrain families: seeded height maps of the kinds the paper trains and tests on.
+
+``generate(family, size=40.0, resolution=0.0625, seed=0, **params) -> HeightMap`` makes a square map of ``size`` m
+(``round(size / resolution) + 1`` cell centres per side, origin (0, 0), so it covers [0, size]² exactly). Each
+family is a frozen dataclass of parameters with defaults (SI units: metres, radians; ``density`` fields are
+counts per m²); keyword ``params`` override them. Everything random comes from ``numpy.random.default_rng(seed)``
+(one child generator per ingredient, so e.g. changing the rock density leaves the ground untouched): the same
+arguments give the same bytes.
+
+Ingredients, all vectorised:
+
+* **ground**: a Gaussian random field with power spectrum ∝ f^-β between two wavelengths, scaled to a target
+  RMS slope (so the slope statistics are set directly rather than through an amplitude);
+* **rocks**: half-ellipsoids (height h, horizontal semi-axes a ≥ b, random orientation) whose heights follow a
+  truncated power law N(> h) ∝ h^-α between ``rock_min`` and ``rock_max`` (2–20 cm: large enough to matter to a
+  0.1 m wheel); overlapping rocks merge by their maximum, then sit on the ground;
+* **mounds / craters / piles / ridges / terraces**: closed-form shapes stamped over their footprint only.
+
+Documented statistic ranges (`RANGES`) hold for ``size`` ≥ 20 m at the default 6.25 cm resolution over seeds;
+tests check them. Slope is arctan |∇z| per cell [rad], roughness the RMS residual of a local plane over 0.5 m
+(`HeightMap.stats`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from joulepath.errors import JoulepathError
+from joulepath.terrain.heightmap import HeightMap
+
+_DEG = np.pi / 180.0
+
+
+# ====================================================================== parameter sets
+@dataclass(frozen=True)
+class RampsParams:
+    """``ramps``: perfectly planar ground (the paper's synthetic Ramps set).
+
+    ``tile = 0`` (default): the whole map is one plane. A rover at yaw 0 (heading +x) on it has pitch ``pitch``
+    (> 0 uphill) and roll ``roll`` (> 0 left side, +y, higher); either left as None is drawn uniformly from
+    ±``max_pitch`` / ±``max_roll``. The plane passes through z = 0 at the map centre.
+    ``tile > 0``: a mosaic of square tiles of side ``tile`` m (≥ 3 m, room for a whole 2 m primitive footprint),
+    each its own plane through z = 0 at its centre with pitch/roll drawn from those ranges; tile edges are steps.
+    `ramp_tiles` lists the tiles. Every tile is planar to rounding (≤ 1e-9 m).
+    """
+
+    pitch: float | None = None
+    roll: float | None = None
+    max_pitch: float = 25.0 * _DEG
+    max_roll: float = 25.0 * _DEG
+    tile: float = 0.0
+
+
+@dataclass(frozen=True)
+class MetParams:
+    """``met``: Mars-emulation yard (training): undulating ground with scattered rocks.
+
+    Ground: RMS slope ``slope_rms`` over wavelengths ``wavelength`` (min, max) m, spectral exponent ``beta``,
+    plus fine texture of RMS height ``texture`` m at 0.1–1 m wavelengths. Rocks: ``rock_density`` per m²,
+    heights ``rock_min``–``rock_max`` m with power-law exponent ``rock_alpha``.
+    """
+
+    slope_rms: float = 10.0 * _DEG
+    wavelength: tuple[float, float] = (1.5, 15.0)
+    beta: float = 3.0
+    texture: float = 0.004
+    rock_density: float = 0.6
+    rock_min: float = 0.02
+    rock_max: float = 0.20
+    rock_alpha: float = 1.5
+
+
+@dataclass(frozen=True)
+class UtiasParams:
+    """``utias``: indoor rover yard: mostly flat floor with mounds, craters and rocks.
+
+    Floor: RMS slope ``floor_slope_rms`` (2–10 m wavelengths) + ``texture`` m fine texture. Mounds (Gaussian
+    bumps): ``mound_density`` per m², σ in ``mound_sigma`` m, steepest flank in ``mound_slope`` rad. Craters
+    (parabolic bowl + Gaussian rim of 0.3 × depth): ``crater_density`` per m², radius ``crater_radius`` m,
+    depth ``crater_depth`` m. Rocks as in `MetParams`.
+    """
+
+    floor_slope_rms: float = 1.5 * _DEG
+    texture: float = 0.003
+    mound_density: float = 0.012
+    mound_sigma: tuple[float, float] = (0.8, 2.0)
+    mound_slope: tuple[float, float] = (10.0 * _DEG, 25.0 * _DEG)
+    crater_density: float = 0.008
+    crater_radius: tuple[float, float] = (0.75, 2.0)
+    crater_depth: tuple[float, float] = (0.1, 0.4)
+    rock_density: float = 0.3
+    rock_min: float = 0.02
+    rock_max: float = 0.20
+    rock_alpha: float = 1.5
+
+
+@dataclass(frozen=True)
+class SeekerParams:
+    """``seeker``: Atacama-like desert: long smooth slopes, sparse small rocks.
+
+    Ground: a regional tilt of ``tilt`` (min, max) rad in a random direction plus a smooth field of RMS slope
+    ``slope_rms`` over ``wavelength`` m (long: 8–60 m), ``texture`` m fine texture. Rocks: sparse and small.
+    """
+
+    tilt: tuple[float, float] = (3.0 * _DEG, 10.0 * _DEG)
+    slope_rms: float = 10.0 * _DEG
+    wavelength: tuple[float, float] = (8.0, 60.0)
+    beta: float = 3.5
+    texture: float = 0.002
+    rock_density: float = 0.08
+    rock_min: float = 0.02
+    rock_max: float = 0.10
+    rock_alpha: float = 2.0
+
+
+@dataclass(frozen=True)
+class QuarryParams:
+    """``quarry``: terraces, steps and rubble with steep banks.
+
+    Terraces of ``bench`` m (along a random direction, bent by a smooth warp of ``warp`` m), each ``bank_height``
+    m above the last through a bank of slope ``bank_slope`` rad; ``step_density`` sharp ledges per m of bench
+    (heights ``step_height`` m); bench ground of RMS slope ``slope_rms``; rubble: ``rock_density`` rocks per m²
+    everywhere plus ``rubble_density`` per m² on the toe of each bank.
+    """
+
+    bench: float = 7.0
+    bank_height: tuple[float, float] = (0.5, 1.2)
+    bank_slope: float = 30.0 * _DEG
+    warp: float = 2.0
+    step_density: float = 0.25
+    step_height: tuple[float, float] = (0.05, 0.20)
+    slope_rms: float = 3.0 * _DEG
+    texture: float = 0.004
+    rock_density: float = 0.3
+    rubble_density: float = 2.0
+    rock_min: float = 0.02
+    rock_max: float = 0.20
+    rock_alpha: float = 1.5
+
+
+@dataclass(frozen=True)
+class GravelpitParams:
+    """``gravelpit``: gravel piles, ridges and dense small stones.
+
+    Piles: cones of flank slope ``pile_slope`` rad and radius ``pile_radius`` m with rounded tops,
+    ``pile_density`` per m². Ridges: Gaussian cross-section of width σ ``ridge_width`` m and steepest flank
+    ``ridge_slope`` rad along segments of ``ridge_length`` m, ``ridge_density`` per m². Base of RMS slope
+    ``slope_rms``; gravel texture ``texture`` m at 0.125–0.5 m; stones as rocks (dense, small).
+    """
+
+    pile_density: float = 0.006
+    pile_radius: tuple[float, float] = (1.5, 4.0)
+    pile_slope: tuple[float, float] = (15.0 * _DEG, 27.0 * _DEG)
+    ridge_density: float = 0.004
+    ridge_length: tuple[float, float] = (6.0, 15.0)
+    ridge_width: tuple[float, float] = (0.4, 1.0)
+    ridge_slope: tuple[float, float] = (12.0 * _DEG, 25.0 * _DEG)
+    slope_rms: float = 3.0 * _DEG
+    texture: float = 0.006
+    rock_density: float = 4.0
+    rock_min: float = 0.02
+    rock_max: float = 0.08
+    rock_alpha: float = 2.0
+
+
+PARAMS = {
+    "ramps": RampsParams,
+    "met": MetParams,
+    "utias": UtiasParams,
+    "seeker": SeekerParams,
+    "quarry": QuarryParams,
+    "gravelpit": GravelpitParams,
+}
+FAMILIES = tuple(PARAMS)
+
+RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    # (low, high) of each family's slope statistics [degrees here, for reading] and mean roughness [m] with the
+    # default parameters, any seed, size ≥ 20 m, resolution 6.25 cm. Measured over seeds 0–9 at 20 m and 0–5 at
+    # 40 m (docs/terrain.md gives the figures), widened by a margin; tests/terrain/test_families.py checks them.
+    "ramps": {"slope_mean_deg": (0.0, 36.0), "slope_p99_deg": (0.0, 36.0), "roughness_mean": (0.0, 1e-6)},
+    "met": {"slope_mean_deg": (8.0, 12.0), "slope_p95_deg": (16.0, 22.0), "slope_p99_deg": (20.0, 32.0),
+            "roughness_mean": (0.006, 0.010)},
+    "utias": {"slope_mean_deg": (3.0, 12.0), "slope_p95_deg": (10.0, 30.0), "slope_p99_deg": (20.0, 38.0),
+              "roughness_mean": (0.003, 0.007)},
+    "seeker": {"slope_mean_deg": (7.0, 18.0), "slope_p95_deg": (15.0, 28.0), "slope_p99_deg": (20.0, 32.0),
+               "roughness_mean": (0.0015, 0.0035)},
+    "quarry": {"slope_mean_deg": (7.0, 16.0), "slope_p95_deg": (28.0, 52.0), "slope_p99_deg": (45.0, 65.0),
+               "roughness_mean": (0.008, 0.018)},
+    "gravelpit": {"slope_mean_deg": (5.0, 13.0), "slope_p95_deg": (12.0, 30.0), "slope_p99_deg": (20.0, 36.0),
+                  "roughness_mean": (0.006, 0.011)},
+}
+
+
+def family_stats(hm: HeightMap) -> dict[str, float]:
+    """The statistics `RANGES` bounds: slope mean / p95 / p99 [deg] and mean roughness [m] of a map."""
+    st = hm.stats()
+    slope = hm.slope()
+    return {
+        "slope_mean_deg": float(np.degrees(st.slope_mean)),
+        "slope_p95_deg": float(np.degrees(st.slope_p95)),
+        "slope_p99_deg": float(np.degrees(np.nanpercentile(slope, 99))),
+        "roughness_mean": st.roughness_mean,
+    }
+
+
+# ====================================================================== entry point
+def generate(family: str, size: float = 40.0, resolution: float = 0.0625, seed: int = 0, **params) -> HeightMap:
+    """A ``size`` × ``size`` m height map of ``family`` (one of `FAMILIES`) at ``resolution`` m.
+
+    Parameters
+    ----------
+    family : str
+    size : float
+        Side of the square [m].
+    resolution : float
+        Cell size [m].
+    seed : int
+        Seed of every random choice.
+    **params
+        Overrides of the family's parameter dataclass (`PARAMS[family]`).
+
+    Returns
+    -------
+    HeightMap
+        ``z`` (n, n) with n = round(size / resolution) + 1, origin (0, 0).
+    """
+    if family not in PARAMS:
+        raise JoulepathError(f"unknown terrain family {family!r} (choose from {', '.join(FAMILIES)})")
+    p = make_params(family, **params)
+    if not (size > 0 and resolution > 0 and np.isfinite(size) and np.isfinite(resolution)):
+        raise JoulepathError(f"size and resolution must be positive, got {size} and {resolution}")
+    n = int(round(size / resolution)) + 1
+    if n < 2:
+        raise JoulepathError(f"size {size} m at resolution {resolution} m gives fewer than 2 cells per side")
+    if n > 8193:
+        raise JoulepathError(f"size {size} m at resolution {resolution} m gives {n}² cells (limit 8193²)")
+    z = _BUILDERS[family](p, n, float(resolution), np.random.default_rng(seed))
+    return HeightMap(z, resolution, (0.0, 0.0))
+
+
+def make_params(family: str, **params):
+    """The family's parameter dataclass with ``params`` overriding the defaults (JoulepathError on unknown keys)."""
+    cls = PARAMS[family]
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(params) - names)
+    if unknown:
+        raise JoulepathError(f"family {family!r} has no parameter {unknown[0]!r} (has: {', '.join(sorted(names))})")
+    return cls(**params)
+
+
+def describe(family: str) -> dict:
+    """The default parameters of ``family`` as a dict."""
+    return asdict(PARAMS[family]())
+
+
+# ====================================================================== ingredients
+def _coords(n: int, res: float) -> tuple[np.ndarray, np.ndarray]:
+    x = res * np.arange(n)
+    return np.meshgrid(x, x)
+
+
+def _field(n: int, res: float, rng: np.random.Generator, wl: tuple[float, float], beta: float) -> np.ndarray:
+    """(n, n) zero-mean Gaussian field with spectrum ∝ f^-β between wavelengths wl [m], unit RMS slope.
+
+    Synthesised on a periodic domain at least as long as the longest wavelength and cropped, so wavelengths
+    longer than the map still contribute (as trends)."""
+    m = max(n, int(np.ceil(wl[1] / res)))
+    m += m % 2
+    fx = np.fft.fftfreq(m, d=res)
+    fy = fx[:, None]
+    f = np.hypot(fx[None, : m // 2 + 1], fy)
+    band = (f >= 1.0 / wl[1]) & (f <= 1.0 / wl[0])
+    amp = np.where(band, np.maximum(f, 1e-12) ** (-beta / 2.0), 0.0)
+    noise = rng.standard_normal((m, m))
+    spec = np.fft.rfft2(noise) * amp
+    z = np.fft.irfft2(spec, s=(m, m))[:n, :n]
+    gy, gx = np.gradient(z, res)
+    rms = np.sqrt(np.mean(gx**2 + gy**2))
+    return (z - z.mean()) / rms if rms > 0 else z * 0.0
+
+
+def _texture(n: int, res: float, rng: np.random.Generator, rms: float, wl: tuple[float, float]) -> np.ndarray:
+    """(n, n) fine texture of RMS height ``rms`` [m] (white-ish spectrum between wavelengths wl, clipped to 2 cells)."""
+    if rms <= 0:
+        return np.zeros((n, n))
+    wl = (max(wl[0], 2.0 * res), max(wl[1], 4.0 * res))
+    z = _field(n, res, rng, wl, 1.0)
+    return rms * z / max(np.std(z), 1e-300)
+
+
+def _power_law(rng: np.random.Generator, k: int, lo: float, hi: float, alpha: float) -> np.ndarray:
+    """(k,) samples of a power law N(> h) ∝ h^-α truncated to [lo, hi] (inverse CDF)."""
+    u = rng.uniform(size=k)
+    return lo * (1.0 - u * (1.0 - (lo / hi) ** alpha)) ** (-1.0 / alpha)
+
+
+def _stamp(z: np.ndarray, res: float, cx, cy, radius, shape_fn, combine: str = "add") -> None:
+    """Evaluate ``shape_fn(dx, dy, i)`` [m] of feature i over the cells within ``radius[i]`` of (cx[i], cy[i]) and
+    add it to ``z`` in place (``combine="max"``: take the maximum). Features of equal window size are vectorised."""
+    n = z.shape[0]
+    cx, cy, radius = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (cx, cy, radius))
+    w = np.ceil(radius / res).astype(np.int64) + 1
+    flat = z.reshape(-1)
+    for wk in np.unique(w):
+        sel = np.flatnonzero(w == wk)
+        off = np.arange(-wk, wk + 1)
+        ci = np.rint(cy[sel] / res).astype(np.int64)
+        cj = np.rint(cx[sel] / res).astype(np.int64)
+        ii = ci[:, None, None] + off[None, :, None]
+        jj = cj[:, None, None] + off[None, None, :]
+        ii, jj = np.broadcast_arrays(ii, jj)
+        dx = jj * res - cx[sel, None, None]
+        dy = ii * res - cy[sel, None, None]
+        val = shape_fn(dx, dy, sel)
+        ok = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n) & (val != 0)
+        idx = (ii * n + jj)[ok]
+        if combine == "max":
+            np.maximum.at(flat, idx, val[ok])
+        else:
+            np.add.at(flat, idx, val[ok])
+
+
+def _rocks(n: int, res: float, rng: np.random.Generator, density: float, lo: float, hi: float, alpha: float,
+           where: np.ndarray | None = None) -> np.ndarray:
+    """(n, n) heights [m] of half-ellipsoid rocks, ``density`` per m² (``where``: (n, n) bool cells allowed)."""
+    out = np.zeros((n, n))
+    if density <= 0:
+        return out
+    size = (n - 1) * res
+    k = rng.poisson(density * size * size)
+    x, y = rng.uniform(0, size, k), rng.uniform(0, size, k)
+    if where is not None:
+        keep = where[np.rint(y / res).astype(int), np.rint(x / res).astype(int)]
+        x, y = x[keep], y[keep]
+        k = x.size
+    h = _power_law(rng, k, lo, hi, alpha)
+    a = h * rng.uniform(1.2, 2.2, k)  # horizontal semi-axes: rocks 2.4–4.4 × wider than high
+    b = a * rng.uniform(0.6, 1.0, k)
+    th = rng.uniform(0, np.pi, k)
+    c, s = np.cos(th), np.sin(th)
+
+    def shape(dx, dy, i):
+        u = (c[i, None, None] * dx + s[i, None, None] * dy) / a[i, None, None]
+        v = (-s[i, None, None] * dx + c[i, None, None] * dy) / b[i, None, None]
+        return h[i, None, None] * np.sqrt(np.clip(1.0 - u * u - v * v, 0.0, None))
+
+    _stamp(out, res, x, y, a, shape, combine="max")
+    return out
+
+
+def _count(rng: np.random.Generator, density: float, size: float) -> int:
+    return int(rng.poisson(density * size * size)) if density > 0 else 0
+
+
+# ====================================================================== families
+def _ramps(p: RampsParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    xx, yy = _coords(n, res)
+    size = (n - 1) * res
+    if p.tile <= 0:
+        pitch = p.pitch if p.pitch is not None else rng.uniform(-p.max_pitch, p.max_pitch)
+        roll = p.roll if p.roll is not None else rng.uniform(-p.max_roll, p.max_roll)
+        a, b = ramp_plane(pitch, roll)
+        return a * (xx - size / 2) + b * (yy - size / 2)
+    if p.tile < 3.0:
+        raise JoulepathError(f"ramps tile must be ≥ 3 m to hold a whole primitive, got {p.tile}")
+    tiles = ramp_tiles(size, p, rng)
+    ti = np.minimum((yy // p.tile).astype(int), tiles["pitch"].shape[0] - 1)
+    tj = np.minimum((xx // p.tile).astype(int), tiles["pitch"].shape[1] - 1)
+    a, b = ramp_plane(tiles["pitch"], tiles["roll"])
+    return a[ti, tj] * (xx - tiles["cx"][ti, tj]) + b[ti, tj] * (yy - tiles["cy"][ti, tj])
+
+
+def ramp_plane(pitch, roll):
+    """Gradient (dz/dx, dz/dy) of the plane on which a rover heading +x has ``pitch`` and ``roll`` [rad].
+
+    pitch = atan(dz/dx); the lateral axis (in the plane, ⊥ heading) rises by sin(roll):
+    dz/dy = sin(roll) / (cos(pitch) · sqrt(cos²(pitch) − sin²(roll))); needs |roll| < π/2 − |pitch|.
+    """
+    pitch, roll = np.asarray(pitch, dtype=np.float64), np.asarray(roll, dtype=np.float64)
+    a = np.tan(pitch)
+    b = np.sin(roll) / (np.cos(pitch) * np.sqrt(np.cos(pitch) ** 2 - np.sin(roll) ** 2))
+    return a, b
+
+
+def ramp_tiles(size: float, p: RampsParams | None = None, rng: np.random.Generator | int = 0) -> dict:
+    """The tiles of a ``ramps`` mosaic: dict of (rows, cols) arrays ``cx``, ``cy`` (tile centre [m]), ``pitch``,
+    ``roll`` [rad]. Called with the same seed as `generate` (``rng = default_rng(seed)``) it lists that map's tiles."""
+    p = p or RampsParams(tile=4.0)
+    rng = np.random.default_rng(rng)
+    k = max(1, int(np.floor(size / p.tile + 1e-9)))
+    centres = (np.arange(k) + 0.5) * p.tile
+    cx, cy = np.meshgrid(centres, centres)
+    pitch = rng.uniform(-p.max_pitch, p.max_pitch, (k, k))
+    roll = rng.uniform(-p.max_roll, p.max_roll, (k, k))
+    return {"cx": cx, "cy": cy, "pitch": pitch, "roll": roll}
+
+
+def _met(p: MetParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_ground, r_tex, r_rock = rng.spawn(3)
+    z = np.tan(p.slope_rms) * _field(n, res, r_ground, p.wavelength, p.beta)
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
+def _utias(p: UtiasParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_floor, r_tex, r_mound, r_crater, r_rock = rng.spawn(5)
+    size = (n - 1) * res
+    z = np.tan(p.floor_slope_rms) * _field(n, res, r_floor, (2.0, 10.0), 3.0)
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    k = _count(r_mound, p.mound_density, size)
+    if k:
+        mx, my = r_mound.uniform(0, size, k), r_mound.uniform(0, size, k)
+        sig = r_mound.uniform(*p.mound_sigma, k)
+        # Gaussian h·exp(−r²/2σ²) has its steepest flank h/σ·e^(−1/2) at r = σ.
+        h = np.tan(r_mound.uniform(*p.mound_slope, k)) * sig / np.exp(-0.5)
+        _stamp(z, res, mx, my, 3.5 * sig,
+               lambda dx, dy, i: h[i, None, None] * np.exp(-(dx * dx + dy * dy) / (2 * sig[i, None, None] ** 2)))
+    k = _count(r_crater, p.crater_density, size)
+    if k:
+        cx, cy = r_crater.uniform(0, size, k), r_crater.uniform(0, size, k)
+        rad = r_crater.uniform(*p.crater_radius, k)
+        dep = r_crater.uniform(*p.crater_depth, k)
+
+        def crater(dx, dy, i):
+            r = np.hypot(dx, dy) / rad[i, None, None]
+            d = dep[i, None, None]
+            bowl = np.where(r < 1.0, -d * (1.0 - r * r), 0.0)
+            return bowl + 0.3 * d * np.exp(-(((r - 1.0) / 0.3) ** 2))
+
+        _stamp(z, res, cx, cy, 2.0 * rad, crater)
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
+def _seeker(p: SeekerParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_tilt, r_ground, r_tex, r_rock = rng.spawn(4)
+    xx, yy = _coords(n, res)
+    tilt = np.tan(r_tilt.uniform(*p.tilt))
+    az = r_tilt.uniform(0, 2 * np.pi)
+    z = tilt * (np.cos(az) * xx + np.sin(az) * yy)
+    z += np.tan(p.slope_rms) * _field(n, res, r_ground, p.wavelength, p.beta)
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    z -= z.mean()
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
+def _quarry(p: QuarryParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_dir, r_warp, r_bank, r_step, r_ground, r_tex, r_rock, r_rubble = rng.spawn(8)
+    xx, yy = _coords(n, res)
+    size = (n - 1) * res
+    az = r_dir.uniform(0, 2 * np.pi)
+    warp = _field(n, res, r_warp, (10.0, 40.0), 3.0)
+    warp *= p.warp / max(np.std(warp), 1e-300)
+    u = np.cos(az) * (xx - size / 2) + np.sin(az) * (yy - size / 2) + warp
+    u -= u.min()
+    t = np.floor(u / p.bench).astype(np.int64)
+    n_t = int(t.max()) + 2
+    bank_h = r_bank.uniform(*p.bank_height, n_t)
+    base = np.concatenate([[0.0], np.cumsum(bank_h)])  # height of terrace t's bench
+    bank_w = bank_h / np.tan(p.bank_slope)  # horizontal width of each bank (at the end of its bench)
+    f = u - t * p.bench  # position within the bench [m], 0 … bench
+    ramp = np.clip((f - (p.bench - bank_w[t])) / bank_w[t], 0.0, 1.0)
+    z = base[t] + bank_h[t] * ramp
+    # Sharp ledges across the benches: steps of step_height at random positions along u.
+    n_steps = r_step.poisson(p.step_density * (u.max() + p.bench))
+    su = np.sort(r_step.uniform(0, u.max(), n_steps))
+    sh = r_step.uniform(*p.step_height, n_steps)
+    fs = su - np.floor(su / p.bench) * p.bench
+    on_bench = fs < p.bench - bank_w[np.floor(su / p.bench).astype(int)] - 0.3
+    su, sh = su[on_bench], sh[on_bench]
+    cum = np.concatenate([[0.0], np.cumsum(sh)])
+    z += cum[np.searchsorted(su, u.ravel(), side="right").reshape(u.shape)]
+    z += np.tan(p.slope_rms) * _field(n, res, r_ground, (2.0, 12.0), 3.0)
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    z += _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+    toe = f < 1.5  # the first 1.5 m of each bench, at the foot of the bank below it... or above: rubble
+    z += _rocks(n, res, r_rubble, p.rubble_density, p.rock_min, p.rock_max, p.rock_alpha, where=toe & (t > 0))
+    return z - z.mean()
+
+
+def _gravelpit(p: GravelpitParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_ground, r_tex, r_pile, r_ridge, r_rock = rng.spawn(5)
+    size = (n - 1) * res
+    z = np.tan(p.slope_rms) * _field(n, res, r_ground, (2.0, 15.0), 3.0)
+    mounds = np.zeros((n, n))
+    k = _count(r_pile, p.pile_density, size)
+    if k:
+        px, py = r_pile.uniform(0, size, k), r_pile.uniform(0, size, k)
+        rad = r_pile.uniform(*p.pile_radius, k)
+        g = np.tan(r_pile.uniform(*p.pile_slope, k))
+
+        def pile(dx, dy, i):
+            r = np.hypot(dx, dy)
+            big_r, gi = rad[i, None, None], g[i, None, None]
+            rho = 0.3 * big_r  # parabolic cap inside rho, C¹ with the cone
+            cone = gi * (big_r - r)
+            cap = gi * (big_r - rho / 2 - r * r / (2 * rho))
+            return np.where(r < rho, cap, np.clip(cone, 0.0, None))
+
+        _stamp(mounds, res, px, py, rad, pile, combine="max")
+    k = _count(r_ridge, p.ridge_density, size)
+    if k:
+        rx, ry = r_ridge.uniform(0, size, k), r_ridge.uniform(0, size, k)
+        half = r_ridge.uniform(*p.ridge_length, k) / 2
+        wid = r_ridge.uniform(*p.ridge_width, k)
+        hgt = np.tan(r_ridge.uniform(*p.ridge_slope, k)) * wid / np.exp(-0.5)
+        th = r_ridge.uniform(0, np.pi, k)
+        c, s = np.cos(th), np.sin(th)
+
+        def ridge(dx, dy, i):
+            along = c[i, None, None] * dx + s[i, None, None] * dy
+            across = -s[i, None, None] * dx + c[i, None, None] * dy
+            beyond = np.clip(np.abs(along) - half[i, None, None], 0.0, None)
+            d2 = across * across + beyond * beyond
+            return hgt[i, None, None] * np.exp(-d2 / (2 * wid[i, None, None] ** 2))
+
+        _stamp(mounds, res, rx, ry, half + 3.5 * wid, ridge, combine="max")
+    z += mounds
+    z += _texture(n, res, r_tex, p.texture, (0.125, 0.5))
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
+_BUILDERS = {
+    "ramps": _ramps,
+    "met": _met,
+    "utias": _utias,
+    "seeker": _seeker,
+    "quarry": _quarry,
+    "gravelpit": _gravelpit,
+}

@@ -1,0 +1,103 @@
+import time
+
+import numpy as np
+import pytest
+
+from joulepath.errors import JoulepathError
+from joulepath.terrain.families import (
+    FAMILIES,
+    RANGES,
+    RampsParams,
+    family_stats,
+    generate,
+    ramp_plane,
+    ramp_tiles,
+)
+
+
+def _plane_residual(z, res):
+    ny, nx = z.shape
+    xx, yy = np.meshgrid(res * np.arange(nx), res * np.arange(ny))
+    a = np.c_[np.ones(z.size), xx.ravel(), yy.ravel()]
+    coef, *_ = np.linalg.lstsq(a, z.ravel(), rcond=None)
+    return np.max(np.abs(a @ coef - z.ravel()))
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_stats_lie_in_documented_ranges(family, seed):
+    hm = generate(family, size=20.0, seed=seed)
+    assert hm.shape == (321, 321) and hm.resolution == 0.0625 and hm.bounds == (0.0, 0.0, 20.0, 20.0)
+    assert np.isfinite(hm.z).all()
+    stats = family_stats(hm)
+    for key, (lo, hi) in RANGES[family].items():
+        assert lo <= stats[key] <= hi, (family, seed, key, stats[key])
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_same_seed_same_bytes_and_fast_at_full_size(family):
+    t = time.perf_counter()
+    a = generate(family, size=40.0, resolution=0.0625, seed=7)
+    elapsed = time.perf_counter() - t
+    assert a.shape == (641, 641)
+    assert elapsed < 2.0  # issue 2: a 40 m map at 6.25 cm in under 2 s
+    b = generate(family, size=40.0, resolution=0.0625, seed=7)
+    assert a.z.tobytes() == b.z.tobytes()
+    assert generate(family, size=40.0, seed=8).z.tobytes() != a.z.tobytes()
+
+
+@pytest.mark.parametrize("family", ["met", "utias", "quarry", "gravelpit"])
+def test_rocks_or_steps_of_2_to_20_cm(family):
+    hm = generate(family, size=20.0, seed=3)
+    # Local relief over 0.5 m (max − min in a 9 × 9 window) after removing the ground trend: rocks and ledges
+    # stand 2–20 cm above their surroundings, so that relief often exceeds 2 cm and rarely 25 cm + slope term.
+    from scipy import ndimage
+
+    rough = hm.roughness(0.5)
+    assert np.percentile(rough, 99) > 0.01
+    relief = ndimage.maximum_filter(hm.z, 9) - ndimage.minimum_filter(hm.z, 9)
+    assert np.mean(relief > 0.05) > 0.01
+
+
+def test_ramps_single_plane_is_planar_and_has_requested_pitch_roll():
+    pitch, roll = np.radians(12.0), np.radians(-7.0)
+    hm = generate("ramps", size=10.0, seed=0, pitch=pitch, roll=roll)
+    assert _plane_residual(hm.z, hm.resolution) < 1e-9
+    # Rover at yaw 0: forward f = (1, 0, a), plane normal n ∝ (−a, −b, 1), lateral l = n × f.
+    gx, gy = hm.gradient(5.0, 5.0)
+    assert np.arctan(gx) == pytest.approx(pitch, abs=1e-12)
+    lat = np.cross([-gx, -gy, 1.0], [1.0, 0.0, gx])
+    assert np.arcsin(lat[2] / np.linalg.norm(lat)) == pytest.approx(roll, abs=1e-12)
+    assert hm.height(5.0, 5.0) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_ramps_mosaic_tiles_are_planar_and_match_ramp_tiles():
+    hm = generate("ramps", size=12.0, seed=4, tile=4.0)
+    tiles = ramp_tiles(12.0, RampsParams(tile=4.0), 4)
+    n = int(4.0 / hm.resolution)
+    for ti in range(3):
+        for tj in range(3):
+            z = hm.z[ti * n : (ti + 1) * n, tj * n : (tj + 1) * n]
+            assert _plane_residual(z, hm.resolution) < 1e-9
+            a, b = ramp_plane(tiles["pitch"][ti, tj], tiles["roll"][ti, tj])
+            gx, gy = np.gradient(z, hm.resolution)[::-1]
+            assert np.allclose(gx, a, atol=1e-9) and np.allclose(gy, b, atol=1e-9)
+    with pytest.raises(JoulepathError, match="≥ 3 m"):
+        generate("ramps", size=12.0, tile=2.0)
+
+
+def test_unknown_family_and_parameter():
+    with pytest.raises(JoulepathError, match="unknown terrain family 'moon'"):
+        generate("moon")
+    with pytest.raises(JoulepathError, match="has no parameter 'rocks'"):
+        generate("met", rocks=3)
+
+
+def test_parameters_change_what_they_say():
+    flat = generate("met", size=20.0, seed=0, rock_density=0.0)
+    rocky = generate("met", size=20.0, seed=0, rock_density=2.0)
+    assert family_stats(rocky)["roughness_mean"] > 1.3 * family_stats(flat)["roughness_mean"]
+    # Child generators per ingredient: the ground is the same whatever the rock density.
+    none = generate("met", size=20.0, seed=0, rock_density=0.0, texture=0.0)
+    steep = generate("met", size=20.0, seed=0, rock_density=0.0, texture=0.0, slope_rms=np.radians(20.0))
+    np.testing.assert_allclose(steep.z, none.z * np.tan(np.radians(20.0)) / np.tan(np.radians(10.0)), atol=1e-9)
