@@ -448,7 +448,8 @@ def plotly_figure(hm: HeightMap, entries: Sequence[PlanEntry], *, lattice: Latti
     fig.update_layout(
         scene={"xaxis_title": "x [m]", "yaxis_title": "y [m]", "zaxis_title": "z [m]", "aspectmode": "manual",
                "aspectratio": {"x": (xmax - xmin) / span, "y": (ymax - ymin) / span,
-                               "z": max(zr / span, 0.08) * 1.0}},
+                               "z": max(zr / span, 0.08) * 1.0},
+               "camera": {"eye": {"x": -0.95, "y": -1.25, "z": 0.75}}},
         margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=620, legend={"x": 0.01, "y": 0.99},
     )
     return fig
