@@ -51,7 +51,9 @@ def collect(
     resume: Annotated[
         bool, typer.Option("--resume", help="Keep the finished shards in --out and simulate the rest.")
     ] = False,
-    shard_size: Annotated[int, typer.Option("--shard-size", help="Samples per Parquet shard.")] = 256,
+    shard_size: Annotated[
+        int | None, typer.Option("--shard-size", help="Samples per Parquet shard [default: 256].")
+    ] = None,
     timestep: Annotated[
         float | None, typer.Option("--timestep", help="Physics step [s] (default: the rover spec's).")
     ] = None,
@@ -91,20 +93,26 @@ def collect(
             else:
                 bar.update(task, completed=done, total=total)
 
-        summary = run_collect(
-            terrain,
-            out,
-            trajectories,
-            seed,
-            workers=workers,
-            backend=backend,
-            resume=resume,
-            shard_size=shard_size,
-            timestep=timestep,
-            resolution=resolution,
-            progress=progress,
-            ray_address=ray_address,
-        )
+        try:
+            summary = run_collect(
+                terrain,
+                out,
+                trajectories,
+                seed,
+                workers=workers,
+                backend=backend,
+                resume=resume,
+                shard_size=shard_size,
+                timestep=timestep,
+                resolution=resolution,
+                progress=progress,
+                ray_address=ray_address,
+            )
+        except KeyboardInterrupt:
+            bar.stop()
+            console.print(f"interrupted: the finished shards are kept; complete with joulepath collect --out {out} "
+                          "--resume")
+            raise typer.Exit(130) from None
 
     table = Table(title=f"{summary.out}: {summary.n_trajectories} samples in {summary.n_shards} shards")
     table.add_column("status")

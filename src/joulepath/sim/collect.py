@@ -643,7 +643,7 @@ def collect(
     workers: int | None = 1,
     backend: str = "local",
     resume: bool = False,
-    shard_size: int = DEFAULT_SHARD_SIZE,
+    shard_size: int | None = None,
     timestep: float | None = None,
     resolution: float | None = None,
     spec: RoverSpec | None = None,
@@ -668,9 +668,10 @@ def collect(
         multi-threaded simulator; more run one single-threaded simulator per process.
     backend : "local" or "ray"
     resume : bool
-        Keep the valid shards already in ``out`` and simulate the rest; the settings must match the manifest.
-    shard_size : int
-        Samples per shard file.
+        Keep the valid shards already in ``out`` and simulate the rest; the settings must match the manifest,
+        except that a larger ``n_trajectories`` grows the collection (its first samples are the old ones).
+    shard_size : int or None
+        Samples per shard file (None: 256, or the manifest's with ``resume``).
     timestep : float or None
         Physics step [s] (None: the rover spec's).
     resolution : float or None
@@ -714,7 +715,8 @@ def collect(
         seed = seed if seed is not None else oc["seed"]
         timestep = timestep if timestep is not None else oc["timestep"]
         resolution = resolution if resolution is not None else oc["resolution"]
-        shard_size = oc["shard_size"] if shard_size == DEFAULT_SHARD_SIZE else shard_size
+        shard_size = shard_size if shard_size is not None else oc["shard_size"]
+    shard_size = DEFAULT_SHARD_SIZE if shard_size is None else shard_size
     if terrain is None or n_trajectories is None or seed is None:
         raise DatasetError("--terrain, --trajectories and --seed are required unless --resume finds a manifest")
     plan_shards(int(n_trajectories), int(shard_size))  # validates the counts
@@ -742,7 +744,10 @@ def collect(
     if out.exists() and any(out.iterdir()):
         if old is None:
             raise DatasetError(f"--out {out} is not empty and holds no joulepath manifest; choose another directory")
-        diff = _config_diff(old["config"], config)
+        prev = dict(old["config"])
+        if resume and config["n_trajectories"] > prev.get("n_trajectories", 0):
+            prev["n_trajectories"] = config["n_trajectories"]  # growing a collection: same samples, more of them
+        diff = _config_diff(prev, config)
         if diff:
             raise DatasetError(f"--out {out} holds a different collection ({'; '.join(diff)}); choose another --out")
         if not resume:
@@ -810,7 +815,8 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
     n, size = int(cfg["n_trajectories"]), int(cfg["shard_size"])
     ranges = plan_shards(n, size)
     tables = []
-    missing = []
+    missing: list[int] = []
+    damaged: list[int] = []
     for k, (start, stop) in enumerate(ranges):
         f = path / SHARD_DIR / f"shard-{k:05d}.parquet"
         if not f.is_file():
@@ -818,17 +824,17 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
             continue
         try:
             t = pq.read_table(f)
-        except (OSError, pa.ArrowException) as exc:
-            raise DatasetError(
-                f"shard {f} is unreadable ({exc}); run joulepath collect --resume --out {path}"
-            ) from None
+        except (OSError, pa.ArrowException):
+            damaged.append(k)
+            continue
         if not t.schema.equals(SCHEMA) or t.num_rows != stop - start:
-            raise DatasetError(f"shard {f} does not match the manifest; run joulepath collect --resume --out {path}")
+            damaged.append(k)
+            continue
         tables.append(t)
-    if missing:
+    if missing or damaged:
         raise DatasetError(
-            f"dataset {path} is incomplete: {len(missing)} of {len(ranges)} shards missing; "
-            f"run joulepath collect --resume --out {path}"
+            f"dataset {path} is incomplete: of {len(ranges)} shards, {len(missing)} missing and {len(damaged)} "
+            f"unreadable or inconsistent; run joulepath collect --resume --out {path}"
         )
     table = pa.concat_tables(tables)
     ids = table.column("sample_id").to_numpy()
