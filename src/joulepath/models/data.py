@@ -120,7 +120,7 @@ class DatasetArrays:
     energy_recovered: np.ndarray
     end_poses: np.ndarray
     features: FeatureArrays
-    terrain: Terrain
+    terrain: Terrain | LazyTerrain
     lattice: Lattice
     spec: RoverSpec
     n_rows: int = 0
@@ -140,6 +140,31 @@ class DatasetArrays:
     def edges(self) -> EdgeBatch:
         """All rows as an EdgeBatch with their cached features."""
         return edges_with_features(self.poses, self.primitives, self.terrain, self.features, self.lattice, self.spec)
+
+
+class LazyTerrain:
+    """Stands in for a `Terrain` and loads it on first use of ``cloud``/``heightmap`` (``loader()`` → Terrain).
+
+    Evaluating a learned model on cached features never touches the terrain, so it is not read at all.
+    """
+
+    def __init__(self, loader: Callable[[], Terrain], name: str = "terrain") -> None:
+        self._loader = loader
+        self._terrain: Terrain | None = None
+        self.name = name
+
+    def load(self) -> Terrain:
+        if self._terrain is None:
+            self._terrain = self._loader()
+        return self._terrain
+
+    @property
+    def cloud(self) -> Any:
+        return self.load().cloud
+
+    @property
+    def heightmap(self) -> Any:
+        return self.load().heightmap
 
 
 def _features_key(dirpath: Path, n_rows: int, lattice: Lattice, spec: RoverSpec) -> str:
@@ -207,7 +232,7 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
     n = poses.shape[0]
     if n == 0:
         raise DatasetError(f"dataset {path} has no rows with status ok")
-    terrain = dataset_terrain(path)
+    terrain = LazyTerrain(lambda: dataset_terrain(path), name=path.resolve().name)
     feats: FeatureArrays | None = None
     cache_file = path / f"features-{_features_key(path, n, lattice, spec)}.npz"
     if cache and cache_file.is_file():

@@ -167,7 +167,7 @@ class RampModel:
         c0 = self.initial_coefficients()
 
         def unpack(p: np.ndarray) -> RampCoefficients:
-            return RampCoefficients(a_g=p[0], a_rr=p[1], a_k=p[2], s=math.exp(p[3]))
+            return RampCoefficients(a_g=float(p[0]), a_rr=float(p[1]), a_k=float(p[2]), s=math.exp(float(p[3])))
 
         def residual(p: np.ndarray) -> np.ndarray:
             pc, pr = self.energies(unpack(p), pitch, roll, curvature, speed)
