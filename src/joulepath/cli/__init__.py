@@ -39,6 +39,7 @@ def _register() -> None:
     # Each module adds its commands to `app`; imported here so `joulepath --help` lists them all.
     from joulepath.cli import collect  # noqa: F401
     from joulepath.cli import models  # noqa: F401
+    from joulepath.cli import plan  # noqa: F401
     from joulepath.cli import terrain  # noqa: F401
 
 

@@ -1,0 +1,120 @@
+"""Real energy of a plan: the simulator's energy of each edge from its nominal start pose, and a continuous drive.
+
+* Per-edge (the Table II number): every edge ``i`` is driven alone from its nominal start pose ``poses[i]``
+  (settle, run-in, arc: exactly what `SimulatorModel` computes as a cost), all edges in one ``Simulator.drive``
+  batch. For a DynSim plan this equals its prediction, so its prediction error is exactly zero.
+* Continuous (stricter, reported separately): the whole primitive sequence driven in one go from the start pose
+  when the simulator offers ``drive_path``; the rover carries its speed and its tracking errors from edge to edge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from joulepath.planning.result import PlanResult
+from joulepath.terrain.bundle import Terrain
+
+
+@dataclass
+class PlanVerification:
+    """Simulator energies of a plan's edges.
+
+    Attributes
+    ----------
+    energy_consumed, energy_recovered : (k,) float
+        Real E_c, E_r [J] of each edge driven alone from its nominal start pose.
+    status : (k,) object
+        ``"ok"`` or the simulator's fault name per edge.
+    end_poses : (k, 3) float
+        Achieved end pose of each edge.
+    continuous : dict or None
+        Continuous drive of the whole path (``energy_consumed``, ``energy_recovered``, ``real_energy`` [J],
+        ``status``, ``end_pose``, ``goal_error_m``), or None when the simulator has no ``drive_path``.
+    """
+
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    status: np.ndarray
+    end_poses: np.ndarray
+    continuous: dict[str, Any] | None = field(default=None)
+
+    @property
+    def energy_net(self) -> np.ndarray:
+        """(k,) real net energy per edge [J]."""
+        return self.energy_consumed - self.energy_recovered
+
+    @property
+    def real_energy(self) -> float:
+        """Total real net energy [J]: sum over the edges."""
+        return float(np.sum(self.energy_net))
+
+    def annotate(self, entry: dict[str, Any]) -> dict[str, Any]:
+        """Add the real values to a plan.json entry (per edge ``real_energy_consumed``/``_recovered``/``_status``)."""
+        for e, c, r, s in zip(entry["edges"], self.energy_consumed, self.energy_recovered, self.status, strict=True):
+            e["real_energy_consumed"] = float(c)
+            e["real_energy_recovered"] = float(r)
+            e["real_status"] = str(s)
+        entry["real_energy"] = self.real_energy
+        entry["real_faults"] = int(np.sum(self.status != "ok"))
+        entry["continuous"] = self.continuous
+        return entry
+
+
+def make_simulator(terrain: Terrain, **kwargs: Any) -> Any:
+    """A `joulepath.sim.Simulator` on the terrain's height map (imported lazily: MuJoCo is heavy)."""
+    from joulepath.sim import Simulator
+
+    return Simulator(terrain.heightmap, **kwargs)
+
+
+def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, continuous: bool = True
+                ) -> PlanVerification:
+    """Simulate a found plan's edges (one batch) and, if available, its continuous drive.
+
+    Parameters
+    ----------
+    result : PlanResult
+        A found plan (an empty path gives empty arrays).
+    terrain : Terrain
+    simulator : Simulator, optional
+        Reused when given (build one per terrain and share it between models); else built here.
+    continuous : bool
+        Also drive the whole path in one go when the simulator provides ``drive_path``.
+    """
+    k = len(result.primitives)
+    if not result.found or k == 0:
+        z = np.zeros(0)
+        return PlanVerification(z, z.copy(), np.zeros(0, dtype=object), np.zeros((0, 3)))
+    sim = simulator if simulator is not None else make_simulator(terrain)
+    res = sim.drive(result.poses[:-1], result.primitives)
+    out = PlanVerification(
+        energy_consumed=np.asarray(res.energy_consumed, dtype=np.float64),
+        energy_recovered=np.asarray(res.energy_recovered, dtype=np.float64),
+        status=np.asarray(res.status, dtype=object),
+        end_poses=np.asarray(res.end_poses, dtype=np.float64),
+    )
+    drive_path = getattr(sim, "drive_path", None)
+    if continuous and callable(drive_path):
+        out.continuous = _continuous(drive_path, result)
+    return out
+
+
+def _continuous(drive_path: Any, result: PlanResult) -> dict[str, Any]:
+    """Summarise ``Simulator.drive_path(start_pose (3,), primitives (k,))`` into plan.json fields."""
+    r = drive_path(result.poses[0], result.primitives)
+    ec = float(np.sum(np.asarray(getattr(r, "energy_consumed", np.nan))))
+    er = float(np.sum(np.asarray(getattr(r, "energy_recovered", np.nan))))
+    status = getattr(r, "status", "ok")
+    status = str(status if np.ndim(status) == 0 else next((s for s in status if s != "ok"), "ok"))
+    end = getattr(r, "end_pose", None)
+    if end is None:
+        end = getattr(r, "end_poses", None)
+    d: dict[str, Any] = {"energy_consumed": ec, "energy_recovered": er, "real_energy": ec - er, "status": status}
+    if end is not None:
+        end = np.asarray(end, dtype=np.float64).reshape(-1, 3)[-1]
+        d["end_pose"] = [float(v) for v in end]
+        d["goal_error_m"] = float(np.hypot(end[0] - result.goal[0], end[1] - result.goal[1]))
+    return d
