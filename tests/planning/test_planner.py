@@ -166,7 +166,8 @@ def test_walled_off_goal_is_no_path_quickly():
     # Exhausting the reachable graph: each state expanded once (non-negative costs), at most the grid's states.
     assert res.stats["max_expansions_per_state"] == 1
     assert res.nodes_expanded <= 33 * 33 * 16
-    assert elapsed < 10.0
+    # "Quickly": bounded by the graph, ~2 s here alone; generous because the test machine's 2 cores are shared.
+    assert elapsed < 60.0
 
 
 def test_budget_exhaustion_is_a_result():
