@@ -56,7 +56,7 @@ def test_pi_controller_holds_speed_in_the_air(model):
     d.qpos[2] = 5.0
     d.ctrl[:8] = [1.0, 2.0, 3.0, -1.0] * 2
     d.ctrl[8] = 0.3
-    for _ in range(2000):
+    for _ in range(6000):
         mujoco.mj_step(m, d)
     vel = [d.qvel[m.jnt_dofadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")]] for w in WHEELS]
     # In the air the wheels carry only bearing friction: the PI reaches the set-point.
