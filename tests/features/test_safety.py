@@ -125,3 +125,14 @@ def test_curved_edge_sees_only_its_swath():
         near_wall = np.min(np.hypot(*(ground[:, None, :2] - wall[None, ::10, :2]).transpose(2, 0, 1)), axis=1) < 0.03
         f = features(PointCloud(np.concatenate([ground[~near_wall], wall])), pose, 8)
         assert (f.grids[0].max() > 0.1) == seen
+
+
+def test_paper_thresholds_alone_pass_a_two_wheel_radius_step_which_the_step_check_catches():
+    # docs/features.md: a centred 0.2 m step tilts the fitted plane by atan(1.5 h / 2 m) and leaves an RMS
+    # residual of h/4, both inside the limits, and stays below the belly clearance.
+    step = surface_cloud(lambda x, y: 0.2 * (x > 0.6875))
+    relaxed = features(step, START, 4, max_step=np.inf)
+    assert relaxed.traversable[0]
+    assert relaxed.pitch[0] == pytest.approx(np.arctan(1.5 * 0.2 / 2.0), abs=0.01)
+    assert relaxed.residual[0] == pytest.approx(0.2 / 4, abs=0.003)
+    assert features(step, START, 4).reasons(0) == ["step"]

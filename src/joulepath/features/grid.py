@@ -67,9 +67,8 @@ FLAG_NAMES = {
 _INDEX_CELL = 0.0625
 """Bucket size [m] of the spatial index built over the cloud."""
 _N_SUB = 4
-"""Pieces per swath along s for the candidate query (must be a power of two dividing N_ROWS)."""
-_ROW_SHIFT = int(np.log2(N_ROWS // _N_SUB))
-_CHUNK = 512
+"""Pieces per swath along s for the candidate query (each covered by a grown quadrilateral)."""
+_CHUNK = 256
 """Edges processed per internal chunk: small enough that the per-candidate arrays stay in the CPU cache."""
 
 
@@ -278,7 +277,7 @@ def swath_quads(
 
 
 def _swath_runs(index: GridIndex, quads: np.ndarray, pad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Runs of buckets covering each swath piece, one run per (edge, piece, bucket row): a scan-line cover.
+    """Runs of buckets covering each swath, one run per (edge, bucket row): a scan-line cover.
 
     Parameters
     ----------
@@ -292,8 +291,8 @@ def _swath_runs(index: GridIndex, quads: np.ndarray, pad: np.ndarray) -> tuple[n
     -------
     first, length : (r,) int64
         Positions ``first … first + length − 1`` (in bucket order) of the run's candidate points.
-    code : (r,) int64
-        ``edge * p + piece`` of each run (non-decreasing).
+    edge : (r,) int64
+        Edge of each run (non-decreasing).
 
     Notes
     -----
@@ -340,18 +339,28 @@ def _swath_runs(index: GridIndex, quads: np.ndarray, pad: np.ndarray) -> tuple[n
     xmax += g32
     iy = oy.astype(np.int64)[:, None] + np.arange(r_max)
     use = hit & (np.arange(r_max) < nrow[:, None]) & (iy >= 0) & (iy < ny)
-    code, j = np.nonzero(use)
-    iy = iy[code, j]
-    oxi = ox.astype(np.int64)[code]
-    ix0 = oxi + np.floor(xmin[code, j] / f32(cell)).astype(np.int64)
-    ix1 = oxi + np.floor(xmax[code, j] / f32(cell)).astype(np.int64)
-    inside = (ix1 >= 0) & (ix0 < nx)
-    ix0 = np.clip(ix0, 0, nx - 1)
-    ix1 = np.clip(ix1, 0, nx - 1)
-    base = iy * nx
-    first = index.starts[base + ix0]
-    length = np.where(inside, index.starts[base + ix1 + 1] - first, 0)
-    return first, length, code
+    piece, j = np.nonzero(use)
+    iy = iy[piece, j]
+    oxi = ox.astype(np.int64)[piece]
+    ix0 = oxi + np.floor(xmin[piece, j] / f32(cell)).astype(np.int64)
+    ix1 = oxi + np.floor(xmax[piece, j] / f32(cell)).astype(np.int64)
+    # Merge the pieces of an edge: one run per (edge, bucket row) spanning the union of the pieces' x-ranges, so
+    # points under two pieces are not fetched twice.
+    edge = piece // p
+    oy_edge = oy.reshape(n, p).min(axis=1).astype(np.int64)
+    ry = iy - oy_edge[edge]
+    r_edge = int(ry.max()) + 1 if ry.size else 1
+    slot = edge * r_edge + ry
+    lo = np.full(n * r_edge, np.iinfo(np.int64).max)
+    hi = np.full(n * r_edge, np.iinfo(np.int64).min)
+    np.minimum.at(lo, slot, ix0)
+    np.maximum.at(hi, slot, ix1)
+    slots = np.flatnonzero((hi >= lo) & (hi >= 0) & (lo < nx))
+    run_edge, ry = np.divmod(slots, r_edge)
+    base = (oy_edge[run_edge] + ry) * nx
+    first = index.starts[base + np.maximum(lo[slots], 0)]
+    length = index.starts[base + np.minimum(hi[slots], nx - 1) + 1] - first
+    return first, length, run_edge
 
 
 def arc_coordinates(
@@ -418,15 +427,13 @@ def _features_chunk(
     s_start = -spec.geometry.wheelbase / 2.0
     f32 = np.float32
 
-    # 1. Candidates: scan-line runs of buckets under each swath piece, edge-major.
+    # 1. Candidates: scan-line runs of buckets under each swath, edge-major.
     quads, pad = swath_quads(poses, curvature, s_start, _N_SUB)
-    first, length, code = _swath_runs(data.index, quads, pad)
+    first, length, run_edge = _swath_runs(data.index, quads, pad)
     pos = np.repeat(first - (np.cumsum(length) - length), length) + np.arange(int(length.sum()))
-    ccode = np.repeat(code, length)
-    edge = ccode >> int(np.log2(_N_SUB))
-    piece = ccode & (_N_SUB - 1)
+    edge = np.repeat(run_edge, length)
 
-    # 2. Exact arc coordinates (float32, in the start frame); keep each point once, in the piece that owns its row.
+    # 2. Exact arc coordinates (float32, in the start frame); keep the points inside the swath.
     px = (poses[:, 0] - data.centre[0]).astype(f32)
     py = (poses[:, 1] - data.centre[1]).astype(f32)
     c0 = np.cos(poses[:, 2]).astype(f32)
@@ -440,7 +447,7 @@ def _features_chunk(
     s, d = arc_coordinates(u, v, k32[edge], (k32 == 0.0)[edge])
     row = ((s - f32(s_start)) * f32(1.0 / CELL) + f32(64.0)).astype(np.int64) - 64  # floor for s ≥ s_start − 4 m
     lat = ((f32(HALF_WIDTH) - d) * f32(1.0 / CELL) + f32(64.0)).astype(np.int64) - 64
-    keep = np.flatnonzero(((row >> _ROW_SHIFT) == piece) & (lat >= 0) & (lat < N_LATERAL))
+    keep = np.flatnonzero((row >= 0) & (row < N_ROWS) & (lat >= 0) & (lat < N_LATERAL))
     edge, row, lat = edge[keep], row[keep], lat[keep]
     u = u[keep].astype(np.float64)
     v = v[keep].astype(np.float64)
