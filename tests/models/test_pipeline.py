@@ -1,0 +1,55 @@
+"""End to end on a real (tiny) collected dataset: collect → features → RampModel / Conv1D → Table I.
+
+The simulator model evaluated on the dataset it collected reproduces the recorded energies exactly (same physics,
+deterministic rollouts), which checks that datasets, lazy terrains, features and evaluation line up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from joulepath.evaluation.table1 import evaluate_table1
+from joulepath.models import Conv1DEnergyModel, RampModel, SimulatorModel, check_energy_model
+from joulepath.models.data import chord_inclination, load_dataset
+from joulepath.terrain import HeightMap
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+    from joulepath.sim.collect import collect
+    from joulepath.terrain.io import write
+
+    root = tmp_path_factory.mktemp("pipeline")
+    res = 0.0625
+    xs = np.arange(int(8 / res) + 1) * res
+    X, Y = np.meshgrid(xs, xs)
+    write(HeightMap(0.12 * X + 0.04 * np.sin(2.5 * X) * np.cos(1.7 * Y), res), root / "bumpy.npz")
+    collect(root / "bumpy.npz", root / "ds", 8, 0, shard_size=8)
+    return root / "ds"
+
+
+def test_sim_model_reproduces_the_dataset(collected):
+    data = load_dataset(collected)
+    assert len(data) >= 6
+    sim = SimulatorModel()
+    table = evaluate_table1({"sim": sim}, [data])
+    m = table.to_json()["datasets"][data.name]["models"]["sim"]
+    assert m["total"]["mae"] < 1e-9 and m["consumption"]["mae"] < 1e-9 and m["recovery"]["mae"] < 1e-9
+    check_energy_model(sim, data.take(np.arange(2)).edges())
+
+
+def test_ramp_and_conv1d_fit_real_data(collected):
+    data = load_dataset(collected)
+    f = data.features
+    ramp = RampModel().fit(f.pitch, f.roll, data.curvature, data.energy_consumed, data.energy_recovered, data.speed)
+    theta, d = chord_inclination(data)
+    ramp.fit_heuristic(theta, d, data.energy_consumed - data.energy_recovered)
+    assert np.all(ramp.heuristic_(theta, d) <= data.energy_consumed - data.energy_recovered + 1e-9)
+    # Driving up a 12 % slope must cost more than the flat-ground rolling term alone.
+    uphill = theta > 3
+    assert np.all(ramp.predict(data.edges()).net[uphill] > 0)
+    conv = Conv1DEnergyModel(epochs=2, learning_rate=1e-3, val_fraction=0.25).fit(
+        f.grids, data.energy_consumed, data.energy_recovered)
+    check_energy_model(conv, data.edges())
+    check_energy_model(ramp, data.edges())
