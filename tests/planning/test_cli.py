@@ -79,3 +79,34 @@ def test_plan_verify_adds_real_energy(files, tmp_path):
     assert e["real_energy"] == pytest.approx(real, rel=1e-12)
     # The simulator climbs the same 5° ramp: real energy is positive and within a factor 2 of the ramp model's.
     assert 0.5 * e["predicted_energy"] < e["real_energy"] < 2.0 * e["predicted_energy"]
+
+
+def test_benchmark_planner_same_problems_resumable_table(files, tmp_path):
+    terrain, ramp = files
+    ramp2 = tmp_path / "ramp2.json"
+    ramp2.write_text(ramp.read_text())
+    out = tmp_path / "bench"
+    argv = ["benchmark-planner", "--terrain", str(terrain), "--problems", "2", "--models", f"{ramp},{ramp2}",
+            "--seed", "3", "--min-distance", "3", "--max-distance", "4", "--heuristic-constants", str(ramp),
+            "--no-verify", "--out", str(out)]
+    assert run(argv) == 0
+    results = sorted((out / "results").glob("*.json"))
+    assert [f.name for f in results] == ["p000-ramp.json", "p000-ramp2.json", "p001-ramp.json", "p001-ramp2.json"]
+    a, b = (json.loads(f.read_text()) for f in results[:2])
+    assert a["start"] == b["start"] and a["goal"] == b["goal"] and 3 <= a["distance"] <= 4
+    assert a["primitives"] == b["primitives"]  # identical models on the same problem
+    table = json.loads((out / "table2.json").read_text())
+    assert table["n_common"] == 2 and [r["model"] for r in table["rows"]] == ["ramp", "ramp2"]
+    row = table["rows"][0]
+    per_problem = [json.loads(f.read_text()) for f in results[::2]]
+    assert row["nodes_expanded"] == sum(e["nodes_expanded"] for e in per_problem)
+    assert row["predicted_energy"] == pytest.approx(sum(e["predicted_energy"] for e in per_problem))
+    assert row["real_energy"] is None and row["mse"] is None  # not verified
+    # --resume keeps finished results byte for byte and rebuilds the same table.
+    stamps = [f.stat().st_mtime_ns for f in results]
+    assert run([*argv, "--resume"]) == 0
+    assert [f.stat().st_mtime_ns for f in results] == stamps
+    assert json.loads((out / "table2.json").read_text()) == table
+    # Resuming with another seed would mix problems: refused.
+    argv[argv.index("--seed") + 1] = "4"
+    assert run([*argv, "--resume"]) == 2

@@ -164,13 +164,16 @@ def benchmark_planner(
 
     _choice(heuristic, HEURISTICS, "--heuristic")
     _choice(mode, MODES, "--mode")
-    names = [m.strip() for m in models.split(",") if m.strip()]
-    if not names:
+    specs = [m.strip() for m in models.split(",") if m.strip()]
+    if not specs:
         raise PlanningError("--models: give at least one model name")
+    names = [_safe(m) for m in specs]
+    if len(set(names)) != len(names):
+        raise PlanningError(f"--models {models!r}: two models would share the label of their results")
     if problems < 1:
         raise PlanningError(f"--problems {problems}: must be at least 1")
     terrains = [load_terrain(t) for t in terrain]
-    loaded = _load_models(names)
+    loaded = _load_models(specs)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)
     spec = {"terrains": [str(t) for t in terrain], "problems": problems, "seed": seed,
