@@ -1,10 +1,191 @@
-"""`joulepath terrain …` commands."""
+"""`joulepath terrain …` commands: generate, info, show."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
 import typer
 
-from joulepath.cli import app
+from joulepath.cli import app, console
+from joulepath.errors import JoulepathError
 
 terrain_app = typer.Typer(help="Generate, inspect and draw terrains.", no_args_is_help=True)
 app.add_typer(terrain_app, name="terrain")
+
+
+def _parse_params(items: list[str]) -> dict:
+    """``KEY=VALUE`` strings → dict; VALUE is a number, ``a,b`` a pair of numbers, or ``none``."""
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise JoulepathError(f"--param {item!r}: expected KEY=VALUE")
+        key, value = (s.strip() for s in item.split("=", 1))
+        try:
+            if value.lower() == "none":
+                out[key] = None
+            elif "," in value:
+                out[key] = tuple(float(v) for v in value.split(","))
+            else:
+                out[key] = float(value)
+        except ValueError:
+            raise JoulepathError(f"--param {item!r}: VALUE must be a number or a comma-separated pair") from None
+    return out
+
+
+def _load_map(path: Path):
+    """(object read, height map for statistics/plots): clouds are rasterised at their automatic resolution."""
+    from joulepath.terrain import auto_resolution, io, rasterise
+    from joulepath.terrain.pointcloud import PointCloud
+
+    obj = io.read(path)
+    if isinstance(obj, PointCloud):
+        try:
+            return obj, rasterise(obj.recentred(), auto_resolution(obj.density()))
+        except JoulepathError as exc:
+            raise JoulepathError(f"{path}: {exc}") from None
+    return obj, obj
+
+
+@terrain_app.command()
+def generate(
+    family: Annotated[str, typer.Option("--family", "-f", help="ramps, met, utias, seeker, quarry or gravelpit.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output file; format from the extension "
+                                      "(.npz .tif .ply .las .laz .xyz .csv .txt .pcd .npy).")],
+    size: Annotated[float, typer.Option(help="Side of the square map [m].")] = 40.0,
+    resolution: Annotated[float, typer.Option(help="Cell size [m].")] = 0.0625,
+    seed: Annotated[int, typer.Option(help="Seed of every random choice.")] = 0,
+    param: Annotated[list[str] | None, typer.Option("--param", "-p", help="Family parameter override KEY=VALUE "
+                                                    "(SI units, angles in rad; pairs as a,b). Repeatable.")] = None,
+) -> None:
+    """Generate a procedural terrain and write it."""
+    from joulepath.terrain import io
+    from joulepath.terrain.families import generate as make
+
+    hm = make(family, size=size, resolution=resolution, seed=seed, **_parse_params(param or []))
+    io.write(hm, out)
+    st = hm.stats()
+    console.print(
+        f"wrote {out}: {family} {size:g} × {size:g} m, {hm.shape[1]} × {hm.shape[0]} cells at {resolution:g} m, "
+        f"slope mean {np.degrees(st.slope_mean):.1f}° p95 {np.degrees(st.slope_p95):.1f}°, "
+        f"roughness {1000 * st.roughness_mean:.1f} mm",
+        highlight=False,
+    )
+
+
+def terrain_info(path: Path) -> dict:
+    """Summary of a terrain file as a JSON-ready dict (extent, resolution or density, sizes, slope, roughness)."""
+    from joulepath.terrain.pointcloud import PointCloud
+
+    obj, hm = _load_map(path)
+    xmin, ymin, xmax, ymax = obj.bounds
+    st = hm.stats()
+    info: dict = {
+        "file": str(path),
+        "kind": "pointcloud" if isinstance(obj, PointCloud) else "heightmap",
+        "crs": obj.crs,
+        "extent": {"xmin": xmin, "ymin": ymin, "xmax": xmax, "ymax": ymax, "width": xmax - xmin,
+                   "height": ymax - ymin},
+    }
+    if isinstance(obj, PointCloud):
+        info.update(n_points=len(obj), density=obj.density(), zmin=obj.zrange[0], zmax=obj.zrange[1],
+                    stats_resolution=hm.resolution)
+    else:
+        info.update(resolution=hm.resolution, n_cells=int(hm.z.size), shape=list(hm.shape),
+                    nodata_fraction=st.nodata_fraction, zmin=float(np.nanmin(hm.z)), zmax=float(np.nanmax(hm.z)))
+    info.update(
+        slope_mean_deg=float(np.degrees(st.slope_mean)),
+        slope_p95_deg=float(np.degrees(st.slope_p95)),
+        slope_max_deg=float(np.degrees(st.slope_max)),
+        roughness_mean=st.roughness_mean,
+        roughness_p95=st.roughness_p95,
+        roughness_window=st.window,
+    )
+    return info
+
+
+@terrain_app.command()
+def info(
+    file: Annotated[Path, typer.Argument(help="Terrain file.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+) -> None:
+    """Extent, resolution or density, slope and roughness statistics of a terrain file."""
+    from rich.table import Table
+
+    data = terrain_info(file)
+    if as_json:
+        print(json.dumps(data, indent=2))
+        return
+    table = Table(title=str(file), show_header=False)
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    e = data["extent"]
+    table.add_row("kind", data["kind"])
+    table.add_row("crs", str(data["crs"]))
+    table.add_row("extent x", f"{e['xmin']:.3f} … {e['xmax']:.3f} m ({e['width']:.2f} m)")
+    table.add_row("extent y", f"{e['ymin']:.3f} … {e['ymax']:.3f} m ({e['height']:.2f} m)")
+    table.add_row("z", f"{data['zmin']:.3f} … {data['zmax']:.3f} m")
+    if data["kind"] == "pointcloud":
+        table.add_row("points", f"{data['n_points']:,}")
+        table.add_row("density", f"{data['density']:.1f} pts/m²")
+        table.add_row("statistics on", f"{data['stats_resolution']:g} m raster")
+    else:
+        table.add_row("resolution", f"{data['resolution']:g} m")
+        table.add_row("cells", f"{data['shape'][1]} × {data['shape'][0]} = {data['n_cells']:,}")
+        table.add_row("no-data", f"{100 * data['nodata_fraction']:.1f} %")
+    table.add_row("slope mean / p95 / max",
+                  f"{data['slope_mean_deg']:.1f}° / {data['slope_p95_deg']:.1f}° / {data['slope_max_deg']:.1f}°")
+    table.add_row(f"roughness mean / p95 ({data['roughness_window']:g} m window)",
+                  f"{1000 * data['roughness_mean']:.1f} / {1000 * data['roughness_p95']:.1f} mm")
+    console.print(table)
+
+
+def render(hm, out: Path, title: str = "") -> Path:
+    """Hillshade of ``hm`` with its slope [deg] overlaid and a colour bar, written to ``out`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LightSource
+
+    z = hm.filled("nearest").z if np.isnan(hm.z).any() else hm.z
+    nodata = np.isnan(hm.z)
+    ls = LightSource(azdeg=315, altdeg=45)
+    shade = ls.hillshade(z, vert_exag=1.0, dx=hm.resolution, dy=hm.resolution)
+    slope = np.degrees(hm.slope())
+    xmin, ymin, xmax, ymax = hm.bounds
+    r = hm.resolution / 2
+    extent = (xmin - r, xmax + r, ymin - r, ymax + r)
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=110)
+    # origin="lower": row 0 (smallest y) at the bottom, matching the map's rows = +y convention.
+    ax.imshow(np.where(nodata, np.nan, shade), cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
+    im = ax.imshow(np.where(nodata, np.nan, slope), cmap="turbo", origin="lower", extent=extent, alpha=0.45,
+                   vmin=0, vmax=max(30.0, float(np.nanpercentile(slope, 99))))
+    fig.colorbar(im, ax=ax, label="slope [°]", shrink=0.85)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+@terrain_app.command()
+def show(
+    file: Annotated[Path, typer.Argument(help="Terrain file.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")],
+) -> None:
+    """Draw a terrain: hillshade with a slope overlay and colour bar."""
+    obj, hm = _load_map(file)
+    st = hm.stats()
+    title = (f"{file.name}: {hm.shape[1]}×{hm.shape[0]} cells at {hm.resolution:g} m\nslope mean "
+             f"{np.degrees(st.slope_mean):.1f}°, p95 {np.degrees(st.slope_p95):.1f}°, roughness "
+             f"{1000 * st.roughness_mean:.1f} mm")
+    if out.suffix.lower() != ".png":
+        raise JoulepathError(f"{out}: --out must be a .png file")
+    render(hm, out, title)
+    console.print(f"wrote {out}", highlight=False)

@@ -221,8 +221,12 @@ class HeightMap:
             roughness_p95=float(np.percentile(rough, 95)) if rough.size else float("nan"),
             relief=float(np.nanmax(self.z) - np.nanmin(self.z)),
             nodata_fraction=float(np.mean(np.isnan(self.z))),
-            window=float(window),
+            window=float(self.roughness_window(window)),
         )
+
+    def roughness_window(self, window: float = ROUGHNESS_WINDOW) -> float:
+        """Side [m] of the window `roughness` really uses for ``window``: an odd number (≥ 3) of cells."""
+        return (2 * max(1, int(round(window / (2 * self.resolution)))) + 1) * self.resolution
 
 
 @dataclass(frozen=True)
@@ -237,6 +241,7 @@ class TerrainStats:
     relief: float
     nodata_fraction: float
     window: float
+    """Side [m] of the roughness window actually used (odd number of cells, at least 3)."""
 
 
 def _global_plane(hm: HeightMap) -> np.ndarray:
