@@ -168,6 +168,18 @@ def test_edges_outside_the_cloud_have_no_data_and_finite_grids():
     assert list(f.traversable) == [False, False, True]
     assert f.reasons(0) == ["no_data"] and f.reasons(1) == ["no_data"]
     assert f.n_points[0] == 0 and np.all(f.grids[0] == 0)
+    nowhere = features(cloud, [[10.0, 10.0, 0.0], [-20.0, 5.0, 1.0]], [0, 8])  # no candidate point at all
+    assert not nowhere.traversable.any() and np.all(nowhere.grids == 0) and np.all(nowhere.n_points == 0)
+    assert np.all(np.isnan(nowhere.reference_z))
+
+
+def test_point_on_the_turning_centre_is_harmless():
+    pose = np.array([0.0, 0.0, 0.0])
+    ground = surface_cloud(lambda x, y: 0 * x).points
+    centre = np.array([[0.0, 1.0 / KAPPA[8], 5.0], [0.0, 1.0 / KAPPA[0], 5.0]])  # tall spikes on both centres
+    with np.errstate(all="raise"):
+        f = features(PointCloud(np.concatenate([ground, centre])), [pose, pose], [8, 0])
+    assert np.all(f.traversable) and np.abs(f.grids).max() < 1e-6
 
 
 def test_edge_batch_features_and_grids():

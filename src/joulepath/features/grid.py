@@ -399,7 +399,8 @@ def arc_coordinates(
     s = np.where(straight, u, phi / np.where(straight, 1.0, curvature))
     # With A = 2v − κ(u² + v²): (κu)² + (1 − κv)² = 1 − κA, so d = A / (1 + sqrt(1 − κA)).
     a = v + v - curvature * (u * u + v * v)
-    d = a / (1.0 + np.sqrt(1.0 - curvature * a))
+    r = 1.0 - curvature * a  # ≥ 0 in exact arithmetic; clamp the rounding of a point on the turning centre
+    d = a / (1.0 + np.sqrt(np.maximum(r, 0.0, out=r)))
     return s, d
 
 
