@@ -72,6 +72,7 @@ def test_dataset_holds_the_samples_and_physics(reference, terrain_file):
     m = read_manifest(reference)
     assert m["complete"] and m["config"]["n_trajectories"] == N and m["config"]["seed"] == SEED
     assert sum(m["status_counts"].values()) == N
+    assert m["heightmap"]["shape"] == [129, 129] and m["heightmap"]["resolution"] == 0.0625
 
     ok = read_dataset(reference)
     status = np.array(table.column("status").to_pylist())

@@ -82,39 +82,41 @@ def collect(
         TextColumn("ETA"),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, console=console, transient=False, speed_estimate_period=60.0) as bar:
-        task = bar.add_task("collect", total=None)
-        first = {"done": None}
+    # Started on the first report, so that option and manifest errors print without an empty bar.
+    bar = Progress(*columns, console=console, transient=False, speed_estimate_period=60.0)
+    task = bar.add_task("collect", total=None, start=False)
 
-        def progress(done: int, total: int) -> None:
-            if first["done"] is None:  # shards kept by --resume: shown as done, not counted in the rate
-                first["done"] = done
-                bar.reset(task, total=total, completed=done)
-            else:
-                bar.update(task, completed=done, total=total)
+    def progress(done: int, total: int) -> None:
+        if not bar.live.is_started:  # shards kept by --resume count as done, not in the rate
+            bar.start()
+            bar.reset(task, total=total, completed=done)
+        else:
+            bar.update(task, completed=done, total=total)
 
-        try:
-            summary = run_collect(
-                terrain,
-                out,
-                trajectories,
-                seed,
-                workers=workers,
-                backend=backend,
-                resume=resume,
-                shard_size=shard_size,
-                timestep=timestep,
-                resolution=resolution,
-                progress=progress,
-                ray_address=ray_address,
-            )
-        except KeyboardInterrupt:
-            bar.stop()
-            console.print(f"interrupted: the finished shards are kept; complete with joulepath collect --out {out} "
-                          "--resume")
-            raise typer.Exit(130) from None
+    try:
+        summary = run_collect(
+            terrain,
+            out,
+            trajectories,
+            seed,
+            workers=workers,
+            backend=backend,
+            resume=resume,
+            shard_size=shard_size,
+            timestep=timestep,
+            resolution=resolution,
+            progress=progress,
+            ray_address=ray_address,
+        )
+    except KeyboardInterrupt:
+        bar.stop()
+        console.print(f"interrupted: finished shards are kept; complete with joulepath collect --out {out} --resume")
+        raise typer.Exit(130) from None
+    finally:
+        bar.stop()
 
-    table = Table(title=f"{summary.out}: {summary.n_trajectories} samples in {summary.n_shards} shards")
+    console.print(f"[bold]{summary.out}[/]: {summary.n_trajectories} samples in {summary.n_shards} shards")
+    table = Table()
     table.add_column("status")
     table.add_column("samples", justify="right")
     table.add_column("share", justify="right")

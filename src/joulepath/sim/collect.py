@@ -264,7 +264,7 @@ class CollectJob:
     spec: RoverSpec
     lattice: Lattice
     sampler: PoseSampler
-    chunk: int = 64
+    chunk: int = 16
 
     @property
     def n_shards(self) -> int:
@@ -463,6 +463,20 @@ def write_manifest(out: Path, config: dict[str, Any], **extra: Any) -> None:
     os.replace(tmp, Path(out) / MANIFEST)
 
 
+def _manifest_info(hm: HeightMap) -> dict[str, Any]:
+    """Informational manifest keys (not compared on resume): the physics map and the library versions."""
+    import mujoco
+
+    from joulepath import __version__
+
+    return {
+        "heightmap": {"shape": list(hm.shape), "resolution": hm.resolution, "bounds": list(hm.bounds),
+                      "no_data_cells": int(np.isnan(hm.z).sum())},
+        "versions": {"joulepath": __version__, "mujoco": mujoco.__version__, "pyarrow": pa.__version__,
+                     "numpy": np.__version__},
+    }
+
+
 def _config_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     keys = sorted(set(old) | set(new))
     return [f"{k}: {old.get(k)!r} in the manifest, {new.get(k)!r} now" for k in keys if old.get(k) != new.get(k)]
@@ -493,6 +507,9 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(hm: HeightMap, job: CollectJob, nthread: int | None, queue: Any) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops the workers
     _WORKER.update(hm=hm, job=job, sim=_simulator(hm, job, nthread), queue=queue)
 
 
@@ -531,7 +548,11 @@ def _run_pool(
                 yield fut.result()
         ok = True
     finally:
-        # On an error or interrupt, do not wait for the shards in flight: they are lost, the written ones kept.
+        if not ok:
+            # On an error or interrupt the shards in flight are lost (the written ones are kept): stop the workers
+            # now rather than let them finish. Python 3.11 has no public call for it (3.14's terminate_workers).
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
         pool.shutdown(wait=ok, cancel_futures=True)
     drain()
 
@@ -761,7 +782,8 @@ def collect(
             shutil.copyfile(terrain, copy)
     for stale in (out / SHARD_DIR).glob(".*.tmp"):
         stale.unlink()
-    write_manifest(out, config, complete=False)
+    info = _manifest_info(hm)
+    write_manifest(out, config, complete=False, **info)
 
     shards = list(range(job.n_shards))
     kept = [k for k in shards if resume and job.shard_path(out, k).exists() and shard_is_valid(
@@ -795,7 +817,7 @@ def collect(
         counts.update(pq.read_table(job.shard_path(out, k), columns=["status"]).column("status").to_pylist())
     status_counts = {s: counts.get(s, 0) for s in STATUSES} | {s: c for s, c in sorted(counts.items())
                                                                if s not in STATUSES}
-    write_manifest(out, config, complete=True, n_shards=job.n_shards, status_counts=status_counts)
+    write_manifest(out, config, complete=True, n_shards=job.n_shards, status_counts=status_counts, **info)
     run = sum(job.shard_range(k)[1] - job.shard_range(k)[0] for k in todo)
     return CollectSummary(out=out, n_trajectories=total, n_shards=job.n_shards, shards_run=len(todo),
                           shards_kept=len(kept), status_counts=status_counts,
