@@ -105,7 +105,7 @@ def main() -> None:
     x9 = g_small[:9]
     torch.set_num_threads(1)
     net = model.net_
-    xn = torch.from_numpy(model._standardise(x9, np.zeros((9, 0), np.float32), model.normalisation_))
+    xn = torch.from_numpy(model._standardise(x9, model.normalisation_))
     e0 = torch.zeros(9, 0)
     sess = ort_session(to_onnx(model).SerializeToString())
     npnet = model.numpy_net

@@ -26,6 +26,7 @@ from joulepath.models.data import DatasetArrays, subset_edges
 PREDICT_CHUNK = 4096
 """Edges per ``predict`` call during evaluation."""
 TARGET_TITLES = {"consumption": "Consumption", "recovery": "Recovery", "total": "Total"}
+TARGET_SHORT = {"consumption": "Cons.", "recovery": "Rec.", "total": "Total"}
 
 
 @dataclass
@@ -82,7 +83,7 @@ class Table1:
             table.add_column(col, justify="left" if col != "Samples" else "right")
         for t in TARGETS:
             for k in ("MAE", "MSE", "R²"):
-                table.add_column(f"{TARGET_TITLES[t][:4]}. {k}", justify="right")
+                table.add_column(f"{TARGET_SHORT[t]} {k}", justify="right")
         for d in self.datasets:
             best = self._best(d)
             for i, (model, m) in enumerate(d.metrics.items()):
@@ -114,7 +115,8 @@ class Table1:
                 pred = {"consumption": p.energy_consumed, "recovery": p.energy_recovered, "total": p.net}
                 for c, t in enumerate(TARGETS):
                     ax = axes[r, c]
-                    ax.scatter(truth[t], pred[t], s=3, alpha=0.4, linewidths=0)
+                    ax.scatter(truth[t], pred[t], s=float(np.clip(3000 / max(d.samples, 1), 2, 14)), alpha=0.5,
+                               linewidths=0)
                     lo = float(min(truth[t].min(), pred[t].min()))
                     hi = float(max(truth[t].max(), pred[t].max()))
                     ax.plot([lo, hi], [lo, hi], color="k", lw=0.8)

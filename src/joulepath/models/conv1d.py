@@ -280,7 +280,7 @@ class Conv1DEnergyModel:
             y_mean=tuple(float(v) for v in y[train_idx].mean(axis=0)),  # type: ignore[arg-type]
             y_std=tuple(float(v) for v in _safe_std(y[train_idx], axis=0)),  # type: ignore[arg-type]
         )
-        xn, en, yn = self._standardise(x, e, norm), self._standardise_extra(e, norm), self._standardise_y(y, norm)
+        xn, en, yn = self._standardise(x, norm), self._standardise_extra(e, norm), self._standardise_y(y, norm)
         X, E, Y = torch.from_numpy(xn), torch.from_numpy(en), torch.from_numpy(yn)
         tr, va = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
 
@@ -337,7 +337,7 @@ class Conv1DEnergyModel:
         return self
 
     @staticmethod
-    def _standardise(x: np.ndarray, e: np.ndarray, norm: Normalisation) -> np.ndarray:
+    def _standardise(x: np.ndarray, norm: Normalisation) -> np.ndarray:
         """(n, 32, 8) grids → (n, 8, 32) standardised float32 (channels = columns, time = rows)."""
         xn = (x.astype(np.float64) - norm.x_mean) / norm.x_std
         return np.ascontiguousarray(xn.transpose(0, 2, 1), dtype=np.float32)
@@ -395,7 +395,7 @@ class Conv1DEnergyModel:
         import torch
 
         norm = self.normalisation_
-        xn = torch.from_numpy(self._standardise(x, e, norm))
+        xn = torch.from_numpy(self._standardise(x, norm))
         en = torch.from_numpy(self._standardise_extra(e, norm))
         with torch.inference_mode():
             out = np.concatenate([self.net_(xb, eb).numpy() for xb, eb in zip(xn.split(8192), en.split(8192),
