@@ -446,9 +446,11 @@ def _features_chunk(
     u = ce * dx + se * dy
     v = ce * dy - se * dx
     s, d = arc_coordinates(u, v, k32[edge], (k32 == 0.0)[edge])
-    row = ((s - f32(s_start)) * f32(1.0 / CELL) + f32(64.0)).astype(np.int64) - 64  # floor for s ≥ s_start − 4 m
-    lat = ((f32(HALF_WIDTH) - d) * f32(1.0 / CELL) + f32(64.0)).astype(np.int64) - 64
-    keep = np.flatnonzero((row >= 0) & (row < N_ROWS) & (lat >= 0) & (lat < N_LATERAL))
+    # Cell indices: truncation of a value shifted by +64 is floor() for anything within 4 m of the swath; viewed
+    # as unsigned, one comparison tests 0 ≤ index < size.
+    row = (s * f32(1.0 / CELL) + f32(64.0 - s_start / CELL)).astype(np.int32) - np.int32(64)
+    lat = (d * f32(-1.0 / CELL) + f32(64.0 + HALF_WIDTH / CELL)).astype(np.int32) - np.int32(64)
+    keep = np.flatnonzero((row.view(np.uint32) < N_ROWS) & (lat.view(np.uint32) < N_LATERAL))
     edge, row, lat = edge[keep], row[keep], lat[keep]
     u = u[keep].astype(np.float64)
     v = v[keep].astype(np.float64)
