@@ -85,6 +85,19 @@ class DriveResult:
         return self.status == faults.OK
 
 
+def _footprint() -> np.ndarray:
+    """(3, m) unit-radius sample points (x, y, sqrt(1 − x² − y²)) over a wheel sphere's footprint disc."""
+    pts = [(0.0, 0.0)]
+    for rad, k in ((0.35, 6), (0.7, 10), (0.95, 16)):
+        a = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+        pts += list(zip(rad * np.cos(a), rad * np.sin(a), strict=True))
+    xy = np.array(pts).T
+    return np.vstack([xy, np.sqrt(1.0 - (xy**2).sum(axis=0))])
+
+
+_FOOTPRINT = _footprint()
+
+
 def arc_progress(poses: np.ndarray, curvatures: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """Arc-length coordinate [m] of points ``xy`` (b, m, 2) along arcs from ``poses`` (b, 3) of ``curvatures`` (b,).
 
@@ -223,7 +236,13 @@ class Simulator:
         off[:, 2:, 0] = cphi[:, None] * (-a) - sphi[:, None] * local[2:, 1]
         off[:, 2:, 1] = sphi[:, None] * (-a) + cphi[:, None] * local[2:, 1]
         world_off = np.einsum("nij,nkj->nki", R, off)
-        need = pz[:, :4] + r / normal[:, 2:3] - world_off[..., 2]
+        # Lowest centre height for which each wheel sphere clears the ground over its footprint: a ground point at
+        # horizontal distance d and height h needs the centre at h + sqrt(r² − d²) (or more).
+        cx = poses[:, 0:1] + world_off[..., 0]
+        cy = poses[:, 1:2] + world_off[..., 1]
+        fx, fy, lift = _FOOTPRINT[0] * r, _FOOTPRINT[1] * r, _FOOTPRINT[2] * r
+        h = self.ground_height(cx[..., None] + fx, cy[..., None] + fy)  # (n, 4, m)
+        need = (h + lift).max(axis=2) - world_off[..., 2]
         z_pivot = need.max(axis=1) + DROP_CLEARANCE
         states = np.empty((n, self.nstate))
         d = self._scratch
