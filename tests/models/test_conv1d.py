@@ -156,3 +156,14 @@ def test_onnx_export_parity(tmp_path, data, small_models, variant):
 def test_wrong_grid_shape_is_rejected(small_models):
     with pytest.raises(ValueError, match="shape"):
         small_models["conv1d"].predict_grids(np.zeros((3, 8, 32)))
+
+
+def test_model_card_states_data_size_and_metrics(tmp_path, small_models):
+    from joulepath.models.card import model_card
+
+    m = small_models["conv1d+"]
+    path = m.save(tmp_path / "c.ckpt", metadata={"n_samples": 400, "datasets": ["synthetic"], "fraction": 1.0})
+    card = model_card(load_model(path))
+    n_params = sum(v.size for v in m.state().values())
+    assert f"{n_params:,} parameters" in card and "400 samples from synthetic" in card
+    assert f"| total | {m.val_metrics_['total']['mae']:.3f} |" in card

@@ -53,3 +53,35 @@ def test_ramp_and_conv1d_fit_real_data(collected):
         f.grids, data.energy_consumed, data.energy_recovered)
     check_energy_model(conv, data.edges())
     check_energy_model(ramp, data.edges())
+
+
+@pytest.mark.slow
+def test_ramp_model_fits_simulated_planes(tmp_path):
+    """On simulated planar ramps (two planes, 8 % and 18 %, 96 random edges) the RampModel explains ≥ 99 % of the
+    net energy and its gravity coefficient is within 15 % of m·g (the paper: R² 0.996 on its Ramps set)."""
+    from joulepath.rover import default_spec
+    from joulepath.sim.collect import collect
+    from joulepath.terrain.io import write
+
+    res = 0.0625
+    xs = np.arange(int(8 / res) + 1) * res
+    X, Y = np.meshgrid(xs, xs)
+    sets = []
+    for slope in (0.08, 0.18):
+        write(HeightMap(slope * X + 0.3 * slope * Y, res), tmp_path / f"plane{slope}.npz")
+        collect(tmp_path / f"plane{slope}.npz", tmp_path / f"ds{slope}", 48, 1, shard_size=48)
+        sets.append(load_dataset(tmp_path / f"ds{slope}"))
+    cat = {k: np.concatenate([getattr(d, k) for d in sets]) for k in
+           ("curvature", "speed", "energy_consumed", "energy_recovered")}
+    pitch = np.concatenate([d.features.pitch for d in sets])
+    roll = np.concatenate([d.features.roll for d in sets])
+    ramp = RampModel().fit(pitch, roll, cat["curvature"], cat["energy_consumed"], cat["energy_recovered"],
+                           cat["speed"])
+    from joulepath.evaluation.metrics import energy_metrics
+
+    p = ramp.predict_arrays(pitch, roll, cat["curvature"], cat["speed"])
+    m = energy_metrics(cat["energy_consumed"], cat["energy_recovered"], p.energy_consumed, p.energy_recovered)
+    mg = default_spec().mass.total * 9.81
+    print(ramp.coef_, m)
+    assert m["total"]["r2"] >= 0.99
+    assert abs(ramp.coef_.a_g - mg) <= 0.15 * mg

@@ -103,3 +103,15 @@ def test_json_round_trip_and_wrong_spec(tmp_path):
     (tmp_path / "bad.json").write_text("{not json")
     with pytest.raises(ModelFileError, match="not valid JSON"):
         load_model(tmp_path / "bad.json")
+
+
+def test_ramp_model_card_lists_coefficients_and_heuristic():
+    from joulepath.models.card import model_card
+
+    model = RampModel()
+    pitch, roll, curv = _samples(50)
+    ec, er = model.energies(model.initial_coefficients(), pitch, roll, curv)
+    model.fit(pitch, roll, curv, ec, er).fit_heuristic(np.array([-4.0, 4.0]), np.ones(2), np.array([0.0, 30.0]))
+    card = model_card(model)
+    assert f"a_g {model.coef_.a_g:.2f} N" in card and f"G_up {model.heuristic_.G_up:.3f}" in card
+    assert "fitted on 50 samples" in card

@@ -1,0 +1,54 @@
+"""Model cards: a short Markdown description of a trained model (data, sizes, metrics) from its own metadata."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from joulepath.models.conv1d import Conv1DEnergyModel
+from joulepath.models.ramp import RampModel
+
+
+def _metrics_lines(metrics: dict[str, Any] | None) -> list[str]:
+    if not metrics:
+        return ["- metrics: not recorded"]
+    out = ["| target | MAE [J] | MSE [J²] | R² |", "|---|---:|---:|---:|"]
+    for t in ("consumption", "recovery", "total"):
+        if t in metrics:
+            m = metrics[t]
+            out.append(f"| {t} | {m['mae']:.3f} | {m['mse']:.3f} | {m['r2']:.3f} |")
+    return out
+
+
+def model_card(model: Conv1DEnergyModel | RampModel, title: str | None = None) -> str:
+    """Markdown card of a fitted or loaded model: what it is, what it was trained on, how well it did."""
+    lines = [f"## {title or model.name}", ""]
+    if isinstance(model, Conv1DEnergyModel):
+        model._check_fitted()
+        meta = dict(getattr(model, "metadata_", {}) or {})
+        n_params = sum(int(v.size) for v in model.state().values())
+        hp = model.get_params()
+        lines += [
+            f"- architecture: paper Conv1D, widths {'-'.join(map(str, hp['widths']))}, FC {hp['fc_units']}, "
+            f"{'grid + curvature + speed' if model.n_extra else 'grid only'}; {n_params:,} parameters",
+            f"- training: {meta.get('n_samples', '?')} samples from {', '.join(meta.get('datasets', [])) or '?'}"
+            f" (fraction {meta.get('fraction', 1.0)}), {meta.get('epochs_run', len(getattr(model, 'history_', [])))}"
+            f" epochs, batch {hp['batch_size']}, lr {hp['learning_rate']}, seed {hp['seed']}, "
+            f"{meta.get('train_seconds', '?')} s, {meta.get('date', '?')}",
+            f"- rover spec: {getattr(model, 'spec_hash_', '?')}",
+            "- validation split metrics:", "",
+        ]
+        lines += _metrics_lines(meta.get("metrics") or getattr(model, "val_metrics_", None))
+    else:
+        model._check_fitted()
+        meta = dict(getattr(model, "metadata_", {}) or {})
+        c = model.coef_
+        lines += [
+            f"- steady-state inclination model: a_g {c.a_g:.2f} N, a_rr {c.a_rr:.3f} N, a_k {c.a_k:.3f} N·m, "
+            f"s {c.s:.3f} W; fitted on {getattr(model, 'n_samples_', '?')} samples of {meta.get('data', '?')}",
+        ]
+        h = getattr(model, "heuristic_", None)
+        if h is not None:
+            lines.append(f"- heuristic H = (G·θ + β)·d: G_up {h.G_up:.3f} J/m/°, G_down {h.G_down:.3f} J/m/°, "
+                         f"β {h.beta:.3f} J/m (optimistic envelope of the fitting data)")
+        lines += ["- metrics on the fitting data:", ""] + _metrics_lines(meta.get("metrics"))
+    return "\n".join(lines) + "\n"
