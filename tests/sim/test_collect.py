@@ -95,8 +95,12 @@ def test_dataset_holds_the_samples_and_physics(reference, terrain_file):
 
 def test_same_bytes_with_two_worker_processes(reference, terrain_file, tmp_path):
     out = tmp_path / "w2"
-    summary = collect(terrain_file, out, N, SEED, workers=2, shard_size=SHARD, timestep=DT)
+    calls: list[tuple[int, int]] = []
+    summary = collect(terrain_file, out, N, SEED, workers=2, shard_size=SHARD, timestep=DT,
+                      progress=lambda done, total: calls.append((done, total)))
     assert summary.shards_run == 3 and summary.shards_kept == 0
+    done = [d for d, _ in calls]
+    assert done[0] == 0 and done[-1] == N and done == sorted(done) and {t for _, t in calls} == {N}
     assert shard_bytes(out) == shard_bytes(reference)
 
 

@@ -248,7 +248,7 @@ class CollectJob:
         File name of the terrain copy inside the dataset directory (the ``terrain`` column).
     n_trajectories, seed, shard_size : int
     timestep : float or None
-        Physics step [s] passed to the simulator (None: the spec's).
+        Physics step [s] passed to the simulator (`collect` always records the value used).
     spec : RoverSpec
     lattice : Lattice
     sampler : PoseSampler
@@ -427,6 +427,7 @@ def job_config(job: CollectJob, terrain_sha256: str, resolution: float | None) -
         "spec_name": job.spec.name,
         "spec_hash": job.spec.hash,
         "lattice": {"length": job.lattice.length, "max_curvature": job.lattice.max_curvature, "n": job.lattice.n},
+        "protocol": _protocol(),
         "sampler": {
             "run_in": job.sampler.run_in,
             "rear": job.sampler.rear,
@@ -435,6 +436,15 @@ def job_config(job: CollectJob, terrain_sha256: str, resolution: float | None) -
             "margin": job.sampler.margin,
         },
     }
+
+
+def _protocol() -> dict[str, float]:
+    """The simulator's drive protocol (settle, acceleration, hold, … [s]): part of what fixes the samples."""
+    from dataclasses import asdict
+
+    from joulepath.sim.simulator import Protocol
+
+    return {k: float(v) for k, v in asdict(Protocol()).items()}
 
 
 def read_manifest(out: str | os.PathLike) -> dict[str, Any]:
@@ -748,6 +758,7 @@ def collect(
     hm = load_terrain(terrain, resolution=resolution).heightmap
     spec = spec or default_spec()
     lattice = lattice or Lattice()
+    timestep = float(spec.control.timestep if timestep is None else timestep)  # the manifest records the value
     job = CollectJob(
         terrain=terrain.name,
         n_trajectories=int(n_trajectories),
