@@ -8,7 +8,10 @@ Patterns measured in one run on the same cloud:
     around the turning centre, ``np.linalg.lstsq`` plane, ``np.interp`` hole filling), which also cross-checks
     the vectorised results.
 
-    .venv/bin/python benchmarks/features.py [--quick]
+    .venv/bin/python benchmarks/features.py [--quick] [--families]
+
+``--families`` also reports, for 3,000 random edges on each procedural terrain family (seed 1, sampled at
+256 pts/m²), the fraction that passes the safety check and how often each flag fires.
 
 Prints the figures and writes benchmarks/results/features.json.
 """
@@ -103,9 +106,31 @@ def timed(fn, repeat: int, name: str = "") -> float:
     return best
 
 
+def family_stats(lattice: Lattice, spec, n: int = 3000) -> dict:
+    """Traversable fraction and flag frequencies on each procedural family (printed as a table)."""
+    from joulepath.features.grid import FLAG_NAMES
+    from joulepath.terrain import sample_cloud
+    from joulepath.terrain.families import generate
+
+    rng = np.random.default_rng(1)
+    poses, prims = random_edges(n, rng)
+    out = {}
+    print(f"\nsafety check on {n} random edges per family (seed 1, 256 pts/m²): fraction flagged")
+    print(f"  {'family':10s} {'pass':>6s} " + " ".join(f"{name:>8s}" for name in FLAG_NAMES.values()))
+    for family in ("ramps", "met", "utias", "seeker", "quarry", "gravelpit"):
+        cloud = sample_cloud(generate(family, size=SIZE, seed=1), density=DENSITY, seed=1)
+        f = edge_features(cloud, poses, prims, lattice, spec)
+        flags = {name: float(np.mean(f.flags & bit > 0)) for bit, name in FLAG_NAMES.items()}
+        out[family] = {"traversable": float(f.traversable.mean()), "flags": flags,
+                       "residual_p50_m": float(np.median(f.residual)), "coverage": float(f.coverage.mean())}
+        print(f"  {family:10s} {f.traversable.mean():6.3f} " + " ".join(f"{v:8.3f}" for v in flags.values()))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--families", action="store_true", help="safety-check statistics per terrain family")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "features.json"))
     args = ap.parse_args()
     rep = 2 if args.quick else 5
@@ -192,6 +217,8 @@ def main() -> None:
     print(f"  ratio 9-batch / per-edge loop    {result['ratio_9_vs_loop']:10.1f}×")
     print(f"  reference check on {n_ref} edges: max grid diff {grid_err:.2e} m, max point-count diff {count_err}")
     print(f"  target ≥ 20,000 edges/s in big batches: {'met' if result['meets_target'] else 'NOT met'}")
+    if args.families:
+        result["families"] = family_stats(lattice, spec)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
 
