@@ -21,6 +21,7 @@ def ramp(data):
 @pytest.mark.parametrize("variant", ["conv1d", "conv1d+"])
 def test_conv1d_models_pass_on_synthetic_features(data, terrain, small_models, variant):
     check_energy_model(small_models[variant], synthetic_edges(data, terrain, np.arange(200)))
+    check_energy_model(small_models[variant], synthetic_edges(data, terrain, np.arange(120)))  # torch vs numpy halves
     check_energy_model(small_models[variant], synthetic_edges(data, terrain, np.arange(9)))  # planner-sized
 
 
