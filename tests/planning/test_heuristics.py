@@ -53,3 +53,12 @@ def test_missing_constant_is_a_model_file_error(tmp_path):
     path.write_text(json.dumps({"heuristic": {"G_up": 5.5, "beta": 1.7}}))
     with pytest.raises(ModelFileError, match="G_down"):
         heuristic_constants(path)
+
+
+def test_constants_from_a_ramp_model_object():
+    from joulepath.models.ramp import Heuristic, RampModel
+
+    model = RampModel()
+    model.heuristic_ = Heuristic(G_up=5.0, G_down=1.0, beta=2.5)
+    consts, origin = heuristic_constants(model)
+    assert consts == {"G_up": 5.0, "G_down": 1.0, "beta": 2.5} and origin == "model ramp"

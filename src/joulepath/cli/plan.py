@@ -39,8 +39,10 @@ def _choice(value: str, choices: tuple[str, ...], option: str) -> str:
 
 def _load_models(names: list[str]) -> list[Any]:
     from joulepath.models import load_model
+    from joulepath.rover import default_spec
 
-    return [load_model(n) for n in names]
+    spec = default_spec()  # given once, so models do not re-read marcel.toml on every predict
+    return [load_model(n, spec=spec) for n in names]
 
 
 def _simulator_for(models: list[Any], terrain: Any) -> Any:

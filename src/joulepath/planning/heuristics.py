@@ -114,7 +114,7 @@ def heuristic_constants(source: Any = None) -> tuple[dict[str, float], str]:
         return _constants_from(source.get("heuristic", source), "dict"), "given"
     for attr in ("heuristic_", "heuristic", "heuristic_constants_"):
         value = getattr(source, attr, None)
-        if value is not None and not callable(value):
+        if isinstance(value, dict) or all(hasattr(value, k) for k in ("G_up", "G_down", "beta")):
             name = getattr(source, "name", type(source).__name__)
             return _constants_from(value, name), f"model {name}"
     raise ModelFileError(f"{type(source).__name__}: has no heuristic constants (G_up, G_down, beta)")
