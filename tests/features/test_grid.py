@@ -190,3 +190,33 @@ def test_edge_batch_features_and_grids():
     assert batch.features is batch.features  # computed once
     np.testing.assert_allclose(batch.features.pitch[4], np.arctan(0.1), atol=1e-4)
     assert S_START == -SPEC.geometry.wheelbase / 2 and CELL * 32 == LAT.length + SPEC.geometry.wheelbase
+
+
+def test_cloud_preparation_is_cached_per_object_and_released():
+    import gc
+    import pickle
+
+    from joulepath.features import grid
+
+    cloud = surface_cloud(lambda x, y: 0 * x, lo=(0, 0), hi=(2, 2))
+    assert grid.cloud_data(cloud) is grid.cloud_data(cloud)
+    assert len(pickle.dumps(cloud)) < 1.2 * cloud.points.nbytes  # the cache does not travel with the cloud
+    key = id(cloud)
+    del cloud
+    gc.collect()
+    assert key not in grid._CACHE
+    # A plain array works too (prepared per call) and gives the same features as its PointCloud.
+    pts = surface_cloud(lambda x, y: 0.1 * x).points
+    a = features(pts, [0.0, 0.0, 0.3], 2)
+    b = features(PointCloud(pts), [0.0, 0.0, 0.3], 2)
+    np.testing.assert_array_equal(a.grids, b.grids)
+
+
+def test_take_and_concatenate():
+    cloud = surface_cloud(lambda x, y: 0.05 * x * y)
+    poses = np.c_[np.linspace(-1, 1, 6), np.zeros(6), np.linspace(0, 3, 6)]
+    f = features(cloud, poses, np.arange(6))
+    g = type(f).concatenate([f.take(np.arange(3)), f.take(np.arange(3, 6))])
+    for name in ("grids", "pitch", "flags", "reference_z", "max_belly"):
+        np.testing.assert_array_equal(getattr(g, name), getattr(f, name))
+    assert len(f.take(f.traversable)) == int(f.traversable.sum())

@@ -19,6 +19,7 @@ points of all edges at once (no Python loop over edges).
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -150,7 +151,8 @@ def edge_features(
     Parameters
     ----------
     cloud : PointCloud or (N, 3) float
-        Terrain points [m]. For a ``PointCloud`` the spatial index is built once and cached on the object.
+        Terrain points [m]. For a ``PointCloud`` the spatial index is built once and cached for the object's
+        lifetime (``cloud_data``).
     poses : (n, 3) float
         Start poses (x [m], y [m], yaw [rad]) of the rover's pivot.
     primitives : (n,) int
@@ -200,11 +202,11 @@ class CloudData:
     Attributes
     ----------
     index : GridIndex
-        Over the cloud's xy; ``index.order`` is the identity because the coordinates below are already in
-        bucket order.
+        Over the cloud's xy (6.25 cm buckets).
     x, y, z : (N,) float32
-        Coordinates minus ``centre`` [m], in bucket order. Centring keeps float32 exact to ~1e-7 of the map's
-        extent (0.1 mm on a 1 km map) even for georeferenced coordinates.
+        Coordinates minus ``centre`` [m], in the index's bucket order (``points[index.order]``), so the points
+        of bucket b are ``index.starts[b] : index.starts[b + 1]``. Centring keeps float32 exact to ~1e-7 of the
+        map's extent (0.1 mm on a 1 km map) even for georeferenced coordinates.
     centre : (3,) float64
         Mean of the points [m].
     """
@@ -216,11 +218,15 @@ class CloudData:
     centre: np.ndarray
 
 
+_CACHE: dict[int, CloudData] = {}
+"""CloudData of live PointCloud objects, keyed by id() and dropped by weakref.finalize when the cloud dies (not
+stored on the cloud, so pickling a cloud stays cheap)."""
+
+
 def cloud_data(cloud: PointCloud | np.ndarray) -> CloudData:
-    """Prepare ``cloud`` (PointCloud or (N, 3) float) for :func:`edge_features`; cached on a PointCloud."""
-    cached = getattr(cloud, "_joulepath_cloud_data", None)
-    if isinstance(cached, CloudData):
-        return cached
+    """Prepare ``cloud`` (PointCloud or (N, 3) float) for :func:`edge_features`; cached per PointCloud object."""
+    if isinstance(cloud, PointCloud) and id(cloud) in _CACHE:
+        return _CACHE[id(cloud)]
     points = cloud.points if isinstance(cloud, PointCloud) else np.asarray(cloud, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
         raise ValueError(f"cloud must be a non-empty (N, 3) array of points, got shape {points.shape}")
@@ -230,10 +236,11 @@ def cloud_data(cloud: PointCloud | np.ndarray) -> CloudData:
     centre = points.mean(axis=0)
     ordered = points[index.order] - centre
     x, y, z = (np.ascontiguousarray(ordered[:, i], dtype=np.float32) for i in range(3))
-    index.order = np.arange(points.shape[0], dtype=np.int64)
     data = CloudData(index=index, x=x, y=y, z=z, centre=centre)
     if isinstance(cloud, PointCloud):
-        object.__setattr__(cloud, "_joulepath_cloud_data", data)  # a cache on a frozen dataclass, not state
+        key = id(cloud)
+        _CACHE[key] = data
+        weakref.finalize(cloud, _CACHE.pop, key, None)
     return data
 
 
