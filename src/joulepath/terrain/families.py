@@ -128,7 +128,7 @@ class QuarryParams:
     bench: float = 7.0
     bank_height: tuple[float, float] = (0.5, 1.2)
     bank_slope: float = 30.0 * _DEG
-    warp: float = 2.0
+    warp: float = 1.0
     step_density: float = 0.25
     step_height: tuple[float, float] = (0.05, 0.20)
     slope_rms: float = 3.0 * _DEG
@@ -186,8 +186,8 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
               "roughness_mean": (0.003, 0.007)},
     "seeker": {"slope_mean_deg": (7.0, 18.0), "slope_p95_deg": (15.0, 28.0), "slope_p99_deg": (20.0, 32.0),
                "roughness_mean": (0.0015, 0.0035)},
-    "quarry": {"slope_mean_deg": (7.0, 16.0), "slope_p95_deg": (28.0, 52.0), "slope_p99_deg": (45.0, 65.0),
-               "roughness_mean": (0.008, 0.018)},
+    "quarry": {"slope_mean_deg": (7.0, 16.0), "slope_p95_deg": (26.0, 45.0), "slope_p99_deg": (38.0, 65.0),
+               "roughness_mean": (0.006, 0.018)},
     "gravelpit": {"slope_mean_deg": (5.0, 13.0), "slope_p95_deg": (12.0, 30.0), "slope_p99_deg": (20.0, 36.0),
                   "roughness_mean": (0.006, 0.011)},
 }
@@ -450,7 +450,7 @@ def _quarry(p: QuarryParams, n: int, res: float, rng: np.random.Generator) -> np
     xx, yy = _coords(n, res)
     size = (n - 1) * res
     az = r_dir.uniform(0, 2 * np.pi)
-    warp = _field(n, res, r_warp, (10.0, 40.0), 3.0)
+    warp = _field(n, res, r_warp, (15.0, 40.0), 3.0)
     warp *= p.warp / max(np.std(warp), 1e-300)
     u = np.cos(az) * (xx - size / 2) + np.sin(az) * (yy - size / 2) + warp
     u -= u.min()

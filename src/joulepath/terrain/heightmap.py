@@ -270,15 +270,14 @@ def fill_nodata(z: np.ndarray, policy: FillPolicy = "linear") -> np.ndarray:
     if policy not in ("linear", "nearest"):
         raise ValueError(f"unknown fill policy {policy!r} (use 'linear', 'nearest' or 'raise')")
     if policy == "linear":
-        zr, gr = _interp_rows(z)
-        zc, gc = _interp_rows(z.T)
-        zc, gc = zc.T, gc.T
+        hi, hj = np.nonzero(holes)
+        zr, gr = _interp_line(z, hi, hj, axis=1)
+        zc, gc = _interp_line(z, hi, hj, axis=0)
         wr = np.where(np.isfinite(zr), 1.0 / gr, 0.0)
         wc = np.where(np.isfinite(zc), 1.0 / gc, 0.0)
         w = wr + wc
-        with np.errstate(invalid="ignore"):
-            est = (np.nan_to_num(zr) * wr + np.nan_to_num(zc) * wc) / w
-        z = np.where(holes & (w > 0), est, z)
+        good = w > 0
+        z[hi[good], hj[good]] = (np.nan_to_num(zr[good]) * wr[good] + np.nan_to_num(zc[good]) * wc[good]) / w[good]
         holes = np.isnan(z)
         if not holes.any():
             return z
@@ -286,21 +285,25 @@ def fill_nodata(z: np.ndarray, policy: FillPolicy = "linear") -> np.ndarray:
     return z[ni, nj]
 
 
-def _interp_rows(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Linear interpolation of each NaN cell of ``z`` (ny, nx) between the nearest valid cells left and right of it
-    in its row. Returns the estimates (NaN where the row has no valid cell on one side) and the gap lengths
-    [cells] between those two valid cells (inf where undefined)."""
-    ny, nx = z.shape
+def _interp_line(z: np.ndarray, hi: np.ndarray, hj: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation of the NaN cells (hi, hj) of ``z`` (ny, nx) between the nearest valid cells on either
+    side along ``axis`` (1: in the row, 0: in the column). Returns (k,) estimates (NaN where one side has no valid
+    cell) and (k,) gap lengths [cells] between the two bracketing cells (inf where undefined)."""
+    n = z.shape[axis]
     valid = np.isfinite(z)
-    col = np.broadcast_to(np.arange(nx), (ny, nx))
-    prev = np.maximum.accumulate(np.where(valid, col, -1), axis=1)
-    nxt = np.minimum.accumulate(np.where(valid, col, nx)[:, ::-1], axis=1)[:, ::-1]
-    ok = ~valid & (prev >= 0) & (nxt < nx)
-    rows = np.broadcast_to(np.arange(ny)[:, None], (ny, nx))
-    pc = np.clip(prev, 0, nx - 1)
-    nc = np.clip(nxt, 0, nx - 1)
-    gap = (nc - pc).astype(np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = (col - pc) / gap
-        est = (1 - t) * z[rows, pc] + t * z[rows, nc]
-    return np.where(ok, est, np.nan), np.where(ok, gap, np.inf)
+    idx = np.arange(n, dtype=np.int32).reshape((1, n) if axis == 1 else (n, 1))
+    prev = np.maximum.accumulate(np.where(valid, idx, np.int32(-1)), axis=axis)
+    nxt = np.flip(np.minimum.accumulate(np.flip(np.where(valid, idx, np.int32(n)), axis), axis=axis), axis)
+    p = prev[hi, hj].astype(np.int64)
+    q = nxt[hi, hj].astype(np.int64)
+    ok = (p >= 0) & (q < n)
+    pos = hj if axis == 1 else hi
+    est = np.full(hi.shape, np.nan)
+    gap = np.full(hi.shape, np.inf)
+    p, q, pos, i_, j_ = p[ok], q[ok], pos[ok], hi[ok], hj[ok]
+    t = (pos - p) / (q - p)
+    lo = z[i_, p] if axis == 1 else z[p, j_]
+    up = z[i_, q] if axis == 1 else z[q, j_]
+    est[ok] = (1 - t) * lo + t * up
+    gap[ok] = q - p
+    return est, gap
