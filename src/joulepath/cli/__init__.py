@@ -38,6 +38,7 @@ def _root(
 def _register() -> None:
     # Each module adds its commands to `app`; imported here so `joulepath --help` lists them all.
     from joulepath.cli import collect  # noqa: F401
+    from joulepath.cli import demo  # noqa: F401
     from joulepath.cli import models  # noqa: F401
     from joulepath.cli import plan  # noqa: F401
     from joulepath.cli import terrain  # noqa: F401
@@ -54,6 +55,8 @@ def run(argv: list[str] | None = None, *, typer_app: typer.Typer | None = None) 
     from joulepath.cli.config import Abort, ClickException, Exit
 
     argv = list(sys.argv[1:] if argv is None else argv)
+    if typer_app is None:
+        _register()
     try:
         root = typer.main.get_command(typer_app or app)
         _config.add_config_option(root)

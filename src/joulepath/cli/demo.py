@@ -1,0 +1,71 @@
+"""``joulepath demo``: terrain → plans by conv1d, ramp and the simulator → simulator check → report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from joulepath.cli import app, console
+from joulepath.errors import JoulepathError
+
+
+def headline_rich(headline: list[dict], title: str = "headline") -> Table:
+    """The headline rows of `joulepath.evaluation.report.headline_table` as a Rich table."""
+    from joulepath.evaluation.report import HEADLINE_COLUMNS, format_cell
+
+    t = Table(title=title)
+    for key, header, _ in HEADLINE_COLUMNS:
+        t.add_column(header, justify="left" if key == "model" else "right")
+    for row in headline:
+        t.add_row(*(format_cell(row, k, f) for k, _, f in HEADLINE_COLUMNS))
+    return t
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option("--out", help="Report directory.")] = Path("joulepath-demo"),
+    terrain: Annotated[Path | None, typer.Option(
+        "--terrain", help="Real terrain file (TIF, LAZ, NPY, …): a 16 m window is resampled to 6.25 cm.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the terrain, problems and roughness.")] = 0,
+    models: Annotated[str, typer.Option("--models", help="Comma-separated model names or files.")] =
+        "conv1d,ramp,sim",
+    problems: Annotated[int, typer.Option("--problems", help="Number of start–goal problems.")] = 3,
+    sim_nodes: Annotated[int, typer.Option("--sim-nodes", help="Node budget of the simulator planner.")] = 40,
+    sim_problems: Annotated[int, typer.Option(
+        "--sim-problems", help="How many (shortest) problems the simulator planner solves.")] = 1,
+    max_nodes: Annotated[int, typer.Option("--max-nodes", help="Node budget of the other models.")] = 20_000,
+) -> None:
+    """Plan a few problems with conv1d, ramp and the simulator, verify them in the simulator, write a report."""
+    from joulepath.evaluation.demo import run_demo
+
+    names = [m.strip() for m in models.split(",") if m.strip()]
+    if not names:
+        raise JoulepathError("--models is empty")
+    if problems < 1:
+        raise JoulepathError(f"--problems must be ≥ 1, got {problems}")
+    if sim_nodes < 1 or max_nodes < 1:
+        raise JoulepathError("--sim-nodes and --max-nodes must be ≥ 1")
+    if terrain is not None and not terrain.exists():
+        raise JoulepathError(f"--terrain {terrain}: no such file")
+
+    with console.status("[cyan]demo[/] starting…") as status:
+
+        def progress(msg: str) -> None:
+            console.print(f"[dim]·[/] {msg}", highlight=False)
+            status.update(f"[cyan]demo[/] {msg[:70]}")
+
+        res = run_demo(out, terrain=terrain, seed=seed, models=names, n_problems=problems,
+                       sim_max_nodes=sim_nodes, sim_problems=sim_problems,
+                       max_nodes=max_nodes, progress=progress)
+    console.print(headline_rich(res.headline, title="joulepath demo: energy per model (all problems)"))
+    faults = sum(int(e.extra.get("real_faults", 0)) for e in res.plans)
+    if faults:
+        console.print(f"[yellow]note:[/] {faults} planned edges faulted in the simulator check (see report.md)")
+    t = res.timings
+    console.print(f"time: {t['total_s']:.1f} s (planning {t['planning_s']:.1f} s, simulator check "
+                  f"{t['verification_s']:.1f} s)")
+    console.print(f"report: [bold]{res.files['html']}[/] (also {res.files['markdown'].name}, "
+                  f"{res.files['paths_png'].name}, {res.files['energy_png'].name})")

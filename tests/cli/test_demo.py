@@ -1,0 +1,167 @@
+"""`joulepath demo`: terrain → plans → simulator check → report, on the library and through the CLI.
+
+Until the shipped models are installed, the models come from `synth_models.trained_models` (trained here on
+physical synthetic data) and are passed to ``--models`` as files.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from synth_models import trained_models  # noqa: E402
+
+from joulepath.cli import run  # noqa: E402
+from joulepath.evaluation.demo import (  # noqa: E402
+    ROUGHNESS_RMS,
+    DemoProblem,
+    add_roughness,
+    choose_window,
+    real_terrain,
+    run_demo,
+)
+from joulepath.lattice import Lattice  # noqa: E402
+from joulepath.planning import DEFAULT_GRID, DEFAULT_TOLERANCE  # noqa: E402
+from joulepath.terrain import HeightMap  # noqa: E402
+
+REAL = Path("/work/shared/data/real")
+if not REAL.is_dir():
+    REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+
+
+@pytest.fixture(scope="module")
+def model_files(tmp_path_factory):
+    conv, ramp = trained_models(seed=0)
+    d = tmp_path_factory.mktemp("models")
+    return conv.save(d / "conv1d.ckpt"), ramp.save(d / "ramp.json")
+
+
+def _check_chain(poses: np.ndarray, prims: np.ndarray, start, goal) -> None:
+    lat = Lattice()
+    np.testing.assert_allclose(poses[0], start, atol=1e-6)
+    ends = lat.end_poses(poses[:-1], prims)
+    # lattice mode: each edge ends in the cell (and heading bin) of the next pose
+    assert np.all(np.abs(ends[:, :2] - poses[1:, :2]) <= DEFAULT_GRID.cell / 2 + 1e-6)
+    dyaw = np.angle(np.exp(1j * (ends[:, 2] - poses[1:, 2])))
+    assert np.all(np.abs(dyaw) <= np.pi / DEFAULT_GRID.heading_bins + 1e-6)
+    assert np.hypot(*(poses[-1, :2] - goal)) <= DEFAULT_TOLERANCE + 1e-9
+
+
+def test_demo_cli_end_to_end(tmp_path, model_files, capsys):
+    conv, ramp = model_files
+    out = tmp_path / "demo"
+    rc = run(["demo", "--out", str(out), "--models", f"{conv},{ramp}", "--problems", "1", "--seed", "3"])
+    stdout, stderr = capsys.readouterr()
+    assert rc == 0, stderr
+    assert f"report: {out / 'report.html'}" in " ".join(stdout.split())
+    for name in ("report.md", "report.html", "report.json", "paths.png", "energy.png"):
+        assert (out / name).is_file()
+    rep = json.loads((out / "report.json").read_text())
+    assert [p["model"] for p in rep["plans"]] == ["conv1d", "ramp"]
+    for p in rep["plans"]:
+        assert p["found"], p
+        poses, prims = np.array(p["poses"]), np.array(p["primitives"])
+        _check_chain(poses, prims, poses[0], np.array([0.0, 0.0]) + poses[-1, :2])
+        # predicted and real totals are the sums of their edges; real comes from the simulator (E_c > 0 on
+        # every edge: the wheels always do work against rolling resistance)
+        assert p["predicted_energy"] == pytest.approx(sum(p["energy_consumed"]) - sum(p["energy_recovered"]))
+        real_c, real_r = np.array(p["real_energy_consumed"]), np.array(p["real_energy_recovered"])
+        assert real_c.shape == prims.shape and np.all(real_c > 0) and np.all(real_r >= 0)
+        assert p["real_energy"] == pytest.approx(float(real_c.sum() - real_r.sum()))
+    row = {r["model"]: r for r in rep["headline"]}
+    assert row["ramp"]["error"] == pytest.approx(row["ramp"]["predicted_energy"] - row["ramp"]["real_energy"])
+    assert "predicted" in stdout and "P1 conv1d: found" in stdout and "P1 ramp: found" in stdout
+
+
+def test_demo_problems_share_start_and_goal(tmp_path, model_files):
+    from joulepath.models import load_model
+
+    conv, ramp = (load_model(p) for p in model_files)
+    prob = DemoProblem("P1", np.array([6.0, 6.0, 0.0]), np.array([9.0, 6.0]))
+    res = run_demo(tmp_path / "d", models=[conv, ramp], problems=[prob], seed=0)
+    assert len(res.plans) == 2
+    for e in res.plans:
+        assert e.found and e.problem == "P1"
+        _check_chain(e.poses, e.primitives, prob.start, prob.goal)
+        assert e.real_net is not None and np.isfinite(e.real_energy)
+    # the same edge driven from the same pose gets the same real energy, whichever model planned it
+    a, b = res.plans
+    if len(a.primitives) and len(b.primitives) and a.primitives[0] == b.primitives[0]:
+        assert a.real_consumed[0] == pytest.approx(b.real_consumed[0], rel=1e-9)
+    page = res.files["html"].read_text()
+    assert str(round(float(a.poses[1, 0]), 4)) in page
+
+
+@pytest.mark.slow
+def test_demo_with_simulator_planner_has_zero_error(tmp_path, model_files):
+    """DynSim's cost is the simulator's energy of each edge from its nominal start pose, which is also the real
+    energy: its prediction error is exactly zero (paper, Table II)."""
+    from joulepath.models import SimulatorModel, load_model
+
+    conv, ramp = (load_model(p) for p in model_files)
+    res = run_demo(tmp_path / "d", models=[conv, ramp, SimulatorModel()], n_problems=1, distances=(3.0,),
+                   sim_max_nodes=30, seed=0)
+    sim = next(e for e in res.plans if e.model == "sim")
+    if sim.found:
+        np.testing.assert_allclose(sim.predicted_net, sim.real_net, atol=1e-9)
+        row = next(r for r in res.headline if r["model"] == "sim")
+        assert abs(row["error"]) < 1e-6
+
+
+def test_real_terrain_resampled_window():
+    for name in ("hirise_mars_crater_wall_1m.npy", "Pozo_USGS_UTM11_NAD83_cat17_clg_cl2_1m.tif"):
+        path = REAL / name
+        if not path.exists():
+            pytest.skip(f"{path} is absent")
+        t = real_terrain(path, seed=0)
+        hm = t.heightmap
+        assert hm.resolution == 0.0625 and hm.shape == (257, 257)
+        assert np.isfinite(hm.z).all()
+        assert len(t.cloud) == pytest.approx(256 * 16 * 16, rel=0.01)
+        # the same window without roughness differs by the documented roughness (RMS 5 mm)
+        smooth = real_terrain(path, seed=0, roughness=0.0).heightmap
+        assert np.std(hm.z - smooth.z) == pytest.approx(ROUGHNESS_RMS, rel=1e-6)
+        # bilinear resampling of a metre grid: the smooth map is piecewise linear between the survey's samples
+        step = int(round(1.0 / 0.0625))
+        row = smooth.z[0, :]
+        mid = row[step // 2 : -step : step]
+        ends = 0.5 * (row[0:-step:step] + row[step::step])
+        if name.endswith(".tif"):
+            np.testing.assert_allclose(mid[: len(ends)], ends[: len(mid)], atol=1e-6)
+
+
+def test_add_roughness_and_window_choice():
+    hm = HeightMap(np.zeros((100, 100)), 0.0625)
+    r = add_roughness(hm, 0.01, seed=1)
+    assert np.std(r.z) == pytest.approx(0.01)
+    np.testing.assert_array_equal(r.z, add_roughness(hm, 0.01, seed=1).z)
+    # lag-1 correlation is high for a 12.5 cm correlation length on 6.25 cm cells
+    c = np.corrcoef(r.z[:, :-1].ravel(), r.z[:, 1:].ravel())[0, 1]
+    assert c > 0.7
+    # a map steep on its left half and flat on its right: the flattest window is chosen
+    x = np.arange(81) * 1.0
+    z = np.where(x[None, :] < 40, 0.5 * x[None, :], 20.0) + 0 * x[:, None]
+    xmin, _ = choose_window(HeightMap(z, 1.0), 16.0)
+    assert xmin >= 40
+
+
+def test_demo_bad_terrain_file(tmp_path, capsys):
+    bad = tmp_path / "bad.npy"
+    bad.write_bytes(b"not numpy")
+    rc = run(["demo", "--out", str(tmp_path / "o"), "--terrain", str(bad), "--models", "sim"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "bad.npy" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    rc = run(["demo", "--out", str(tmp_path / "o"), "--terrain", str(tmp_path / "none.tif")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "no such file" in err
+    rc = run(["demo", "--out", str(tmp_path / "o"), "--models", str(tmp_path / "missing.ckpt")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "missing.ckpt" in err and len(err.strip().splitlines()) == 1
+    assert re.search(r"error", err)
