@@ -23,7 +23,11 @@ PAPER_CONSTANTS = {"G_up": 6.13, "G_down": 1.18, "beta": 1.90}
 
 
 class Heuristic(Protocol):
-    """Estimate of the remaining net energy [J]."""
+    """Estimate of the remaining net energy [J].
+
+    A heuristic may also offer ``prepare(goal, tolerance) -> callable(poses) -> (n,)``, which the planner calls
+    once per query to precompute what depends only on the goal.
+    """
 
     name: str
 
@@ -76,16 +80,26 @@ class PaperHeuristic:
     name: str = "paper"
 
     def __call__(self, poses: np.ndarray, goal: np.ndarray, tolerance: float) -> np.ndarray:
-        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        dh = np.hypot(poses[:, 0] - goal[0], poses[:, 1] - goal[1])
-        z_node = height_at(self.heightmap, poses[:, 0], poses[:, 1])
-        z_goal = float(height_at(self.heightmap, np.array([goal[0]]), np.array([goal[1]]))[0])
-        dz = np.nan_to_num(z_goal - z_node)
-        theta = np.degrees(np.arctan2(dz, dh))
-        g = np.where(theta > 0, self.G_up, self.G_down)
-        scale = np.divide(np.maximum(dh - tolerance, 0.0), dh, out=np.zeros_like(dh), where=dh > 0)
-        d = np.hypot(dh, dz) * scale
-        return (g * theta + self.beta) * d
+        return self.prepare(goal, tolerance)(poses)
+
+    def prepare(self, goal: np.ndarray, tolerance: float):  # noqa: ANN201 - returns a closure
+        """``h(poses (n, 3)) -> (n,)`` for this goal, with the goal's height looked up once."""
+        gx, gy = float(goal[0]), float(goal[1])
+        z_goal = float(height_at(self.heightmap, np.array([gx]), np.array([gy]))[0])
+        hm, g_up, g_down, beta, tol = self.heightmap, self.G_up, self.G_down, self.beta, float(tolerance)
+
+        def h(poses: np.ndarray) -> np.ndarray:
+            poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+            dh = np.hypot(poses[:, 0] - gx, poses[:, 1] - gy)
+            dz = z_goal - height_at(hm, poses[:, 0], poses[:, 1])
+            dz[~np.isfinite(dz)] = 0.0
+            theta = np.degrees(np.arctan2(dz, dh))
+            g = np.where(theta > 0, g_up, g_down)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                scale = np.where(dh > 0, np.maximum(dh - tol, 0.0) / dh, 0.0)
+            return (g * theta + beta) * (np.hypot(dh, dz) * scale)
+
+        return h
 
 
 def heuristic_constants(source: Any = None) -> tuple[dict[str, float], str]:

@@ -275,9 +275,15 @@ class Planner:
             return (p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2 <= tol2
 
         weight = self.weight
+        prepare = getattr(self.heuristic, "prepare", None)
+        if callable(prepare):
+            base = prepare(goal, self.tolerance)
+        else:
+            def base(p: np.ndarray) -> np.ndarray:
+                return self.heuristic(p, goal, self.tolerance)
 
         def heuristic(p: np.ndarray) -> np.ndarray:
-            h = self.heuristic(p, goal, self.tolerance)
+            h = base(p)
             return h if weight == 1.0 else weight * h
 
         out = astar(

@@ -19,18 +19,14 @@ def height_at(hm: HeightMap, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     u = (x - hm.origin[0]) / hm.resolution
     v = (y - hm.origin[1]) / hm.resolution
     inside = (u >= 0) & (u <= nx - 1) & (v >= 0) & (v <= ny - 1)
-    u = np.clip(u, 0, nx - 1)
-    v = np.clip(v, 0, ny - 1)
-    j0 = np.minimum(np.floor(u).astype(np.int64), nx - 2)
-    i0 = np.minimum(np.floor(v).astype(np.int64), ny - 2)
+    u = np.minimum(np.maximum(u, 0.0), nx - 1)
+    v = np.minimum(np.maximum(v, 0.0), ny - 1)
+    j0 = np.minimum(u.astype(np.int64), nx - 2)
+    i0 = np.minimum(v.astype(np.int64), ny - 2)
     fu, fv = u - j0, v - i0
     z = hm.z
-    h = (
-        z[i0, j0] * (1 - fu) * (1 - fv)
-        + z[i0, j0 + 1] * fu * (1 - fv)
-        + z[i0 + 1, j0] * (1 - fu) * fv
-        + z[i0 + 1, j0 + 1] * fu * fv
-    )
+    z00, z01, z10, z11 = z[i0, j0], z[i0, j0 + 1], z[i0 + 1, j0], z[i0 + 1, j0 + 1]
+    h = (1 - fv) * ((1 - fu) * z00 + fu * z01) + fv * ((1 - fu) * z10 + fu * z11)
     return np.where(inside, h, np.nan)
 
 
