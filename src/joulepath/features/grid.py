@@ -73,7 +73,7 @@ _CHUNK = 256
 """Edges processed per internal chunk: small enough that the per-candidate arrays stay in the CPU cache."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class EdgeFeatures:
     """Features and safety-check results of n edges.
 
@@ -422,6 +422,75 @@ def _segment_sum(values: np.ndarray, starts: np.ndarray, present: np.ndarray) ->
     return np.where(present, np.add.reduceat(values, np.minimum(starts, values.size - 1)), 0.0)
 
 
+def _candidate_cells(
+    data: CloudData, pos: np.ndarray, edge: np.ndarray, poses: np.ndarray, curvature: np.ndarray, s_start: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Row and lateral cell (int32, may lie outside the swath) and start-frame (u, v) of candidate points.
+
+    The same arithmetic as :func:`arc_coordinates`, in float32 and in place to keep the working set small. Cell
+    indices: truncating a value shifted by +64 is floor() for anything within 4 m of the swath, so that points
+    just behind the start or beyond the edges get negative or too large indices.
+
+    Parameters
+    ----------
+    data : CloudData
+    pos : (k,) int
+        Candidate positions into ``data.x/y/z``.
+    edge : (k,) int
+        Edge of each candidate (into ``poses`` / ``curvature``).
+    poses : (n, 3) float
+    curvature : (n,) float
+    s_start : float
+        Arc length of row 0's start [m].
+    """
+    f32 = np.float32
+    c0 = np.cos(poses[:, 2]).astype(f32)
+    s0 = np.sin(poses[:, 2]).astype(f32)
+    k32 = curvature.astype(f32)
+    straight = k32 == 0.0
+    invk = np.where(straight, f32(0.0), f32(1.0) / np.where(straight, f32(1.0), k32)).astype(f32)
+    x = data.x[pos]
+    x -= ((poses[:, 0] - data.centre[0]).astype(f32))[edge]
+    y = data.y[pos]
+    y -= ((poses[:, 1] - data.centre[1]).astype(f32))[edge]
+    ce, se = c0[edge], s0[edge]
+    u = ce * x
+    t = se * y
+    u += t
+    v = np.multiply(ce, y, out=ce)
+    v -= np.multiply(se, x, out=t)
+    k = k32[edge]
+    # s = atan2(κu, 1 − κv) / κ  (= u on straight edges)
+    np.multiply(k, u, out=x)
+    np.multiply(k, v, out=y)
+    np.subtract(f32(1.0), y, out=y)
+    np.arctan2(x, y, out=x)
+    x *= invk[edge]
+    x += np.multiply(u, straight.astype(f32)[edge], out=t)
+    # d = A / (1 + sqrt(1 − κA)),  A = 2v − κ(u² + v²)
+    np.multiply(u, u, out=t)
+    t += np.multiply(v, v, out=y)
+    t *= k
+    np.add(v, v, out=y)
+    y -= t
+    np.multiply(k, y, out=t)
+    np.subtract(f32(1.0), t, out=t)
+    np.maximum(t, f32(0.0), out=t)
+    np.sqrt(t, out=t)
+    t += f32(1.0)
+    y /= t
+    # Cell indices.
+    x *= f32(1.0 / CELL)
+    x += f32(64.0 - s_start / CELL)
+    row = x.astype(np.int32)
+    row -= np.int32(64)
+    y *= f32(-1.0 / CELL)
+    y += f32(64.0 + HALF_WIDTH / CELL)
+    lat = y.astype(np.int32)
+    lat -= np.int32(64)
+    return row, lat, u, v
+
+
 def _features_chunk(
     data: CloudData,
     poses: np.ndarray,
@@ -442,21 +511,7 @@ def _features_chunk(
     edge = np.repeat(run_edge, length)
 
     # 2. Exact arc coordinates (float32, in the start frame); keep the points inside the swath.
-    px = (poses[:, 0] - data.centre[0]).astype(f32)
-    py = (poses[:, 1] - data.centre[1]).astype(f32)
-    c0 = np.cos(poses[:, 2]).astype(f32)
-    s0 = np.sin(poses[:, 2]).astype(f32)
-    k32 = curvature.astype(f32)
-    dx = data.x[pos] - px[edge]
-    dy = data.y[pos] - py[edge]
-    ce, se = c0[edge], s0[edge]
-    u = ce * dx + se * dy
-    v = ce * dy - se * dx
-    s, d = arc_coordinates(u, v, k32[edge], (k32 == 0.0)[edge])
-    # Cell indices: truncation of a value shifted by +64 is floor() for anything within 4 m of the swath; viewed
-    # as unsigned, one comparison tests 0 ≤ index < size.
-    row = (s * f32(1.0 / CELL) + f32(64.0 - s_start / CELL)).astype(np.int32) - np.int32(64)
-    lat = (d * f32(-1.0 / CELL) + f32(64.0 + HALF_WIDTH / CELL)).astype(np.int32) - np.int32(64)
+    row, lat, u, v = _candidate_cells(data, pos, edge, poses, curvature, s_start)
     keep = np.flatnonzero((row.view(np.uint32) < N_ROWS) & (lat.view(np.uint32) < N_LATERAL))
     edge, row, lat = edge[keep], row[keep], lat[keep]
     u = u[keep].astype(np.float64)
