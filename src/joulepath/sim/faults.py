@@ -57,6 +57,7 @@ def classify(
     nominal_start: np.ndarray,
     nominal_end: np.ndarray,
     completed: np.ndarray,
+    valid: np.ndarray | None = None,
 ) -> np.ndarray:
     """(b,) object array of status strings.
 
@@ -72,13 +73,18 @@ def classify(
         Nominal arc start and end poses.
     completed : (b,) bool
         Whether the pivot crossed the arc's end line within the simulated time.
+    valid : (b,) int, optional
+        Simulated steps of each drive (rows past it repeat the last one); default all.
     """
     b = state.shape[0]
     status = np.full(b, OK, dtype=object)
 
     finite = np.isfinite(state).all(axis=(1, 2)) & np.isfinite(sens).all(axis=(1, 2))
     t = state[:, :, 0]
-    monotonic = (np.diff(t, axis=1) > 0).all(axis=1)
+    steps = state.shape[1]
+    n_valid = np.full(b, steps) if valid is None else np.asarray(valid)
+    later = np.arange(1, steps)[None, :] >= n_valid[:, None]
+    monotonic = ((np.diff(t, axis=1) > 0) | later).all(axis=1)
     speed_ok = np.ones(b, dtype=bool)
     om = sens[:, :, slices["omega"]]
     with np.errstate(invalid="ignore"):

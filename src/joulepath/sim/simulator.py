@@ -27,6 +27,8 @@ from joulepath.sim.terrain import fill_nans, height, hfield_for
 from joulepath.terrain.heightmap import HeightMap
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+FIRST_STRETCH = 1.04
+"""Arc time [× nominal] every drive is simulated for before only the unfinished ones are carried on."""
 DROP_CLEARANCE = 0.003
 """Gap [m] left under the lowest wheel when the rover is placed; it drops onto the ground while settling."""
 
@@ -35,12 +37,12 @@ DROP_CLEARANCE = 0.003
 class Protocol:
     """Timing of one drive [s]: settle with wheels held, linear acceleration, constant-speed hold, then the arc."""
 
-    settle: float = 0.3
+    settle: float = 0.2
     accel: float = 0.5
     hold: float = 0.25
-    time_margin: float = 1.15
-    """Simulated arc time as a multiple of ``length / speed``: room for the longer surface path on slopes (up to
-    29.6°) and bumps; a drive that has not crossed the arc's end line by then is a ``stall``."""
+    time_margin: float = 1.25
+    """Longest simulated arc time as a multiple of ``length / speed``: room for the longer surface path on slopes
+    (1/cos 25° = 1.10) and over bumps; a drive that has not crossed the arc's end line by then is a ``stall``."""
 
     def run_in_distance(self, speed: float) -> float:
         """Distance [m] the pivot covers before the arc starts (acceleration + hold)."""
@@ -186,7 +188,8 @@ class Simulator:
         p = self.protocol
         self._n_settle = int(round(p.settle / self.timestep))
         self._n_pre = int(round((p.settle + p.accel + p.hold) / self.timestep))
-        self._n_arc = int(np.ceil(p.time_margin * self.lattice.length / self.speed / self.timestep))
+        self._n_nominal = self.lattice.length / self.speed / self.timestep
+        self._n_arc = int(np.ceil(p.time_margin * self._n_nominal))
 
     # ------------------------------------------------------------------ placement
     def ground_height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -304,12 +307,43 @@ class Simulator:
         place = self.lattice.sample(poses, primitives, np.array([-run_in]))[:, 0, :]
         x0 = self.initial_states(place, k)
         u = self.controls(k)
-        state, sens = self._rollout.rollout(self.model, self._data, x0, u, control_spec=mujoco.mjtState.mjSTATE_CTRL,
-                                            nstep=u.shape[1])
-        self._evaluate(state, sens, poses, primitives, out, sl)
+        state, sens, valid = self._simulate(x0, u, poses, k)
+        self._evaluate(state, sens, valid, poses, primitives, out, sl)
 
-    def _evaluate(self, state: np.ndarray, sens: np.ndarray, poses: np.ndarray, primitives: np.ndarray,
-                  out: dict, sl: slice) -> None:
+    def _rollout_steps(self, x0: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._rollout.rollout(self.model, self._data, x0, u, control_spec=mujoco.mjtState.mjSTATE_CTRL,
+                                     nstep=u.shape[1])
+
+    def _simulate(self, x0: np.ndarray, u: np.ndarray, poses: np.ndarray,
+                  k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Roll out in two stretches: all drives up to `FIRST_STRETCH` × the nominal arc time, then only those
+        that have not crossed the arc's end line yet, up to ``Protocol.time_margin`` × (saves most of the margin).
+
+        Returns state (b, steps, nstate) and sensors (b, steps, nsens), rows past a drive's ``valid`` (b,) count
+        repeating its last row.
+        """
+        steps = u.shape[1]
+        n1 = min(steps, self._n_pre + int(np.ceil(FIRST_STRETCH * self._n_nominal)))
+        state, sens = self._rollout_steps(x0, u[:, :n1])
+        b = x0.shape[0]
+        valid = np.full(b, n1)
+        if n1 == steps:
+            return state, sens, valid
+        with np.errstate(invalid="ignore"):
+            s_last = arc_progress(poses, k, sens[:, -1:, self._sens["pivot"]][..., :2])[:, 0]
+        healthy = np.isfinite(state[:, -1]).all(axis=1) & np.isfinite(sens[:, -1]).all(axis=1)
+        more = healthy & ~(s_last >= self.lattice.length)
+        full_state = np.repeat(state[:, -1:], steps, axis=1)
+        full_sens = np.repeat(sens[:, -1:], steps, axis=1)
+        full_state[:, :n1], full_sens[:, :n1] = state, sens
+        if more.any():
+            st2, se2 = self._rollout_steps(state[more, -1], u[more, n1:])
+            full_state[more, n1:], full_sens[more, n1:] = st2, se2
+            valid[more] = steps
+        return full_state, full_sens, valid
+
+    def _evaluate(self, state: np.ndarray, sens: np.ndarray, valid: np.ndarray, poses: np.ndarray,
+                  primitives: np.ndarray, out: dict, sl: slice) -> None:
         ss = self._sens
         b, steps = sens.shape[0], sens.shape[1]
         k = self.lattice.curvature(primitives)
@@ -317,11 +351,12 @@ class Simulator:
             s = arc_progress(poses, k, sens[:, :, ss["pivot"]][..., :2])  # (b, steps)
         s = np.where(np.isfinite(s), s, -np.inf)
         s[:, : self._n_settle] = -np.inf  # the start line only counts once the run-in is under way
+        s[np.arange(steps)[None, :] >= valid[:, None]] = -np.inf
         i0 = _first_at_least(s, 0.0)
         i1 = _first_at_least(s, self.lattice.length)
         reached = i1 < steps
-        i0 = np.minimum(i0, steps - 1)
-        i1 = np.where(reached, i1, steps - 1)
+        i0 = np.minimum(i0, valid - 1)
+        i1 = np.where(reached, i1, valid - 1)
         idx = np.arange(steps)
         window = (idx[None, :] >= i0[:, None]) & (idx[None, :] < i1[:, None])  # (b, steps)
         p = motor_power(sens[:, :, ss["omega"]], sens[:, :, ss["tau"]], self.spec) * self.timestep
@@ -334,7 +369,7 @@ class Simulator:
         nominal_end = self.lattice.end_poses(poses, primitives)
         status = faults.classify(
             state=state, sens=sens, slices=ss, heightmap=self.heightmap,
-            start=start, end=end, nominal_start=poses, nominal_end=nominal_end, completed=reached,
+            start=start, end=end, nominal_start=poses, nominal_end=nominal_end, completed=reached, valid=valid,
         )
         out["ec"][sl], out["er"][sl] = consumed, recovered
         out["status"][sl] = status
