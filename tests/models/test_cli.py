@@ -101,7 +101,9 @@ def test_fit_ramp_train_evaluate_export(dataset, tmp_path):
                             "--fraction", "0.5", "--variant", "conv1d+"])
     assert r.exit_code == 0, r.output
     c = load_model(ckpt)
-    assert c.variant == "conv1d+" and c.metadata_["n_samples"] == round(0.5 * len(data))
+    n_val = round(0.2 * len(data))
+    assert c.variant == "conv1d+" and c.metadata_["n_train"] == round(0.5 * (len(data) - n_val))
+    assert c.metadata_["n_val"] == n_val and c.val_split_["plane"].size == n_val
     assert c.metadata_["epochs"] == 3 and c.metadata_["seed"] == 0 and "date" in c.metadata_
     assert "val loss" in r.output
 
@@ -119,6 +121,13 @@ def test_fit_ramp_train_evaluate_export(dataset, tmp_path):
     assert entry["models"]["ramp"]["total"]["r2"] > 0.999  # the data came from this physics
     assert "| plane |" in out_md.read_text()
     assert (plots / "plane.png").stat().st_size > 1000
+
+    # MET (val)-style row: only the checkpoint's validation rows of the dataset it was trained on.
+    r = runner.invoke(app, ["evaluate", "--model", str(ramp), "--data", str(dataset), "--val-split-of", str(ckpt),
+                            "--json", str(out_json)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out_json.read_text())
+    assert doc["datasets"]["plane (val)"]["samples"] == n_val
 
     onnx_path = tmp_path / "m.onnx"
     r = runner.invoke(app, ["export-onnx", "--model", str(ckpt), "--out", str(onnx_path)])

@@ -66,6 +66,16 @@ def test_training_is_deterministic_given_the_seed(data):
     assert not np.array_equal(a.state()["fc2.weight"], c.state()["fc2.weight"])
 
 
+def test_training_fraction_keeps_the_validation_split(data):
+    """The paper's 25 % model: a quarter of the training split, validated on the same 20 % as the full model."""
+    g, ec, er = data["grids"][:400], data["ec"][:400], data["er"][:400]
+    full = Conv1DEnergyModel(epochs=1, seed=5).fit(g, ec, er)
+    part = Conv1DEnergyModel(epochs=1, seed=5, train_fraction=0.25).fit(g, ec, er)
+    np.testing.assert_array_equal(full.val_index_, part.val_index_)
+    assert part.n_train_ == 80 and full.n_train_ == 320
+    assert np.isin(part.train_index_, full.train_index_).all()
+
+
 def test_early_stopping_keeps_the_best_epoch(data):
     seen = []
     m = Conv1DEnergyModel(epochs=40, learning_rate=3e-2, patience=2, seed=0).fit(

@@ -47,7 +47,7 @@ def _unique(names: list[str]) -> list[str]:
 def train(
     data: Annotated[list[Path], typer.Option("--data", help="Dataset directory (repeatable).")],
     out: Annotated[Path, typer.Option("--out", help="Checkpoint to write (.ckpt).")],
-    fraction: Annotated[float, typer.Option("--fraction", help="Random fraction of samples to use (0.25).")] = 1.0,
+    fraction: Annotated[float, typer.Option("--fraction", help="Fraction of the training split (0.25).")] = 1.0,
     epochs: Annotated[int, typer.Option("--epochs", help="Training epochs (paper: 100).")] = 100,
     variant: Annotated[str, typer.Option("--variant", help="conv1d (paper) or conv1d+.")] = "conv1d",
     seed: Annotated[int, typer.Option("--seed", help="Seed: subset, split, weights, batches.")] = 0,
@@ -72,16 +72,16 @@ def train(
     er = np.concatenate([d.energy_recovered for d in sets])
     curv = np.concatenate([d.curvature for d in sets])
     speed = np.concatenate([d.speed for d in sets])
-    n_all = grids.shape[0]
-    if fraction < 1.0:
-        idx = np.sort(np.random.default_rng(seed).permutation(n_all)[: max(int(round(fraction * n_all)), 2)])
-        grids, ec, er, curv, speed = grids[idx], ec[idx], er[idx], curv[idx], speed[idx]
+    names = _unique([d.name for d in sets])
+    owner = np.concatenate([np.full(len(d), i) for i, d in enumerate(sets)])
+    ids = np.concatenate([d.sample_id for d in sets])
     n = grids.shape[0]
     if n < 5:
         raise DatasetError(f"only {n} usable samples in {', '.join(map(str, data))}; collect more")
     model = Conv1DEnergyModel(variant=variant, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
-                              seed=seed, patience=patience, num_threads=threads)
-    console.print(f"training {variant} on {n} samples ({fraction:.0%} of {n_all}), {epochs} epochs, seed {seed}")
+                              train_fraction=fraction, seed=seed, patience=patience, num_threads=threads)
+    console.print(f"training {variant} on {fraction:.0%} of the 80 % training split of {n} samples, "
+                  f"{epochs} epochs, seed {seed}")
     t0 = time.perf_counter()
     with Progress(TextColumn("[cyan]train[/]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("train loss [bold]{task.fields[train]}[/]  val loss [bold]{task.fields[val]}[/]"),
@@ -93,13 +93,15 @@ def train(
 
         model.fit(grids, ec, er, curvature=curv, speed=speed, callback=cb)
     meta = {
-        "data": [str(p) for p in data], "datasets": [d.name for d in sets], "n_samples": int(n),
-        "n_available": int(n_all), "fraction": fraction, "epochs": epochs, "epochs_run": len(model.history_),
+        "data": [str(p) for p in data], "datasets": names, "n_samples": int(model.n_train_ + model.n_val_),
+        "n_available": int(n), "fraction": fraction, "epochs": epochs, "epochs_run": len(model.history_),
         "seed": seed, "patience": patience, "metrics": model.val_metrics_, "n_train": model.n_train_,
         "n_val": model.n_val_, "train_seconds": round(time.perf_counter() - t0, 2),
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
-    model.save(out, metadata=meta, spec_hash=default_spec().hash)
+    val = model.val_index_
+    split = {names[i]: ids[val[owner[val] == i]] for i in range(len(sets))}
+    model.save(out, metadata=meta, spec_hash=default_spec().hash, val_split=split)
     m = model.val_metrics_
     console.print(f"wrote {out}: validation R² consumption {m['consumption']['r2']:.3f}, "
                   f"recovery {m['recovery']['r2']:.3f}, total {m['total']['r2']:.3f} "
@@ -143,6 +145,8 @@ def evaluate(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the table as JSON.")] = None,
     markdown: Annotated[Path | None, typer.Option("--markdown", help="Write the table as Markdown.")] = None,
     plots: Annotated[Path | None, typer.Option("--plots", help="Directory for scatter plots.")] = None,
+    val_split_of: Annotated[
+        Path | None, typer.Option("--val-split-of", help="Use only this checkpoint's validation rows.")] = None,
 ) -> None:
     """Print the paper's Table I (MAE, MSE, R² of consumption, recovery, total) for models on datasets."""
     from joulepath.evaluation.table1 import evaluate_table1
@@ -153,6 +157,17 @@ def evaluate(
     sets = _load(data)
     for name, d in zip(_unique([d.name for d in sets]), sets, strict=True):
         d.name = name
+    if val_split_of is not None:
+        from joulepath.models.checkpoint import load_checkpoint
+
+        split = getattr(load_checkpoint(val_split_of), "val_split_", {})
+        for i, d in enumerate(sets):
+            if d.name in split:
+                sets[i] = d.take(np.flatnonzero(np.isin(d.sample_id, split[d.name])))
+                sets[i].name = f"{d.name} (val)"
+        if not any(d.name.endswith(" (val)") for d in sets):
+            raise DatasetError(f"--val-split-of {val_split_of}: none of the datasets was used to train it "
+                               f"(it holds {', '.join(split) or 'no split'})")
     with console.status("evaluating") as status:
         table = evaluate_table1(models, sets, progress=lambda ds, m: status.update(f"evaluating {m} on {ds}"))
     console.print(table.rich_table())

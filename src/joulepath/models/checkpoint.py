@@ -17,6 +17,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from joulepath.errors import ModelFileError
 from joulepath.models.conv1d import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, Conv1DEnergyModel, Normalisation
 from joulepath.rover import RoverSpec, default_spec
@@ -28,8 +30,12 @@ def _jsonable(obj: Any) -> Any:
 
 
 def save_checkpoint(model: Conv1DEnergyModel, path: str | Path, *, metadata: dict[str, Any] | None = None,
-                    spec_hash: str | None = None) -> Path:
-    """Write ``model`` to ``path`` (.ckpt). ``spec_hash`` defaults to the model's own (or the default spec's)."""
+                    spec_hash: str | None = None, val_split: dict[str, Any] | None = None) -> Path:
+    """Write ``model`` to ``path`` (.ckpt). ``spec_hash`` defaults to the model's own (or the default spec's).
+
+    ``val_split`` maps dataset names to the ``sample_id`` values of the validation rows (so ``joulepath evaluate
+    --val-split-of`` can evaluate on exactly the held-out part); default: the model's own, if loaded with one.
+    """
     import torch
 
     model._check_fitted()
@@ -47,6 +53,8 @@ def save_checkpoint(model: Conv1DEnergyModel, path: str | Path, *, metadata: dic
         "spec_hash": spec_hash or getattr(model, "spec_hash_", None) or default_spec().hash,
         "metadata": _jsonable(meta),
         "history": _jsonable(getattr(model, "history_", [])),
+        "val_split": {str(k): torch.as_tensor(np.asarray(v, dtype=np.int64))
+                      for k, v in (val_split if val_split is not None else getattr(model, "val_split_", {})).items()},
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save(blob, path)
@@ -106,5 +114,6 @@ def load_checkpoint(path: str | Path, spec: RoverSpec | None = None) -> Conv1DEn
     model.history_ = blob.get("history", [])
     model.val_metrics_ = model.metadata_.get("metrics")
     model.best_epoch_ = model.metadata_.get("best_epoch")
+    model.val_split_ = {str(k): v.numpy().astype(np.int64) for k, v in (blob.get("val_split") or {}).items()}
     model._reset_runtimes()
     return model

@@ -173,6 +173,9 @@ class Conv1DEnergyModel:
         Paper: 100, 64, 1e-4 (RMSprop, MSE).
     val_fraction : float
         Random validation split (paper: 0.2).
+    train_fraction : float
+        Train on this random fraction of the training split only (the paper's "25 %" model). The split itself
+        depends only on ``seed`` and n, so models of different fractions with one seed share the validation set.
     seed : int
         Seeds the split, the initial weights and the batch order: same seed, same data, same threads → same weights.
     patience : int or None
@@ -187,7 +190,7 @@ class Conv1DEnergyModel:
 
     def __init__(self, variant: str = "conv1d", widths: tuple[int, int, int] = (32, 64, 128), fc_units: int = 128,
                  epochs: int = 100, batch_size: int = 64, learning_rate: float = 1e-4, val_fraction: float = 0.2,
-                 seed: int = 0, patience: int | None = None, num_threads: int | None = 1,
+                 train_fraction: float = 1.0, seed: int = 0, patience: int | None = None, num_threads: int | None = 1,
                  runtime: str = "auto") -> None:
         self.variant = variant
         self.widths = widths
@@ -196,6 +199,7 @@ class Conv1DEnergyModel:
         self.batch_size = batch_size
         self.learning_rate = learning_rate
         self.val_fraction = val_fraction
+        self.train_fraction = train_fraction
         self.seed = seed
         self.patience = patience
         self.num_threads = num_threads
@@ -215,6 +219,7 @@ class Conv1DEnergyModel:
         return {"variant": self.variant, "widths": [int(w) for w in self.widths], "fc_units": int(self.fc_units),
                 "epochs": int(self.epochs), "batch_size": int(self.batch_size),
                 "learning_rate": float(self.learning_rate), "val_fraction": float(self.val_fraction),
+                "train_fraction": float(self.train_fraction),
                 "seed": int(self.seed), "patience": None if self.patience is None else int(self.patience),
                 "num_threads": self.num_threads, "runtime": self.runtime}
 
@@ -271,6 +276,12 @@ class Conv1DEnergyModel:
         if n_val < 1 or n - n_val < 1:
             raise ValueError(f"{n} samples are too few for a {self.val_fraction:.0%} validation split")
         val_idx, train_idx = np.sort(perm[:n_val]), np.sort(perm[n_val:])
+        if not 0.0 < self.train_fraction <= 1.0:
+            raise ValueError(f"train_fraction must be in (0, 1], got {self.train_fraction}")
+        if self.train_fraction < 1.0:
+            keep = max(int(round(self.train_fraction * train_idx.size)), 1)
+            sub = np.random.default_rng([self.seed, 1]).permutation(train_idx.size)[:keep]
+            train_idx = np.sort(train_idx[sub])
 
         xt = x[train_idx]
         norm = Normalisation(
@@ -328,6 +339,8 @@ class Conv1DEnergyModel:
         self.train_seconds_ = time.perf_counter() - t0
         self.n_train_ = int(train_idx.size)
         self.n_val_ = int(val_idx.size)
+        self.train_index_ = train_idx
+        self.val_index_ = val_idx
         self._reset_runtimes()
         from joulepath.evaluation.metrics import energy_metrics
 
@@ -426,11 +439,15 @@ class Conv1DEnergyModel:
         self._check_fitted()
         return {k: v.detach().cpu().numpy().astype(np.float32) for k, v in self.net_.state_dict().items()}
 
-    def save(self, path: str | Path, metadata: dict[str, Any] | None = None, spec_hash: str | None = None) -> Path:
-        """Write a ``.ckpt`` (``torch.save`` of plain dicts, lists, numbers and tensors; loads with weights_only)."""
+    def save(self, path: str | Path, metadata: dict[str, Any] | None = None, spec_hash: str | None = None,
+             val_split: dict[str, Any] | None = None) -> Path:
+        """Write a ``.ckpt`` (``torch.save`` of plain dicts, lists, numbers and tensors; loads with weights_only).
+
+        ``val_split``: dataset name → sample ids of the validation rows (see `joulepath.models.checkpoint`).
+        """
         from joulepath.models.checkpoint import save_checkpoint
 
-        return save_checkpoint(self, path, metadata=metadata, spec_hash=spec_hash)
+        return save_checkpoint(self, path, metadata=metadata, spec_hash=spec_hash, val_split=val_split)
 
     @classmethod
     def load(cls, path: str | Path, spec: Any = None) -> Conv1DEnergyModel:

@@ -95,6 +95,8 @@ class DatasetArrays:
     ----------
     name : str
         Dataset directory name.
+    sample_id : (n,) int64
+        The rows' ``sample_id`` in the dataset.
     poses : (n, 3) float64
         Start poses (x, y, yaw).
     primitives : (n,) int64
@@ -112,6 +114,7 @@ class DatasetArrays:
     """
 
     name: str
+    sample_id: np.ndarray
     poses: np.ndarray
     primitives: np.ndarray
     curvature: np.ndarray
@@ -132,7 +135,8 @@ class DatasetArrays:
     def take(self, index: np.ndarray) -> DatasetArrays:
         """Rows ``index`` (int or bool array)."""
         return dataclasses.replace(
-            self, poses=self.poses[index], primitives=self.primitives[index], curvature=self.curvature[index],
+            self, sample_id=self.sample_id[index],
+            poses=self.poses[index], primitives=self.primitives[index], curvature=self.curvature[index],
             speed=self.speed[index], energy_consumed=self.energy_consumed[index],
             energy_recovered=self.energy_recovered[index], end_poses=self.end_poses[index],
             features=self.features.take(index))
@@ -223,7 +227,7 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
                            f"but the current rover spec is {spec.hash}")
     table = read_dataset(path)
     col = {c: table.column(c).to_numpy() for c in
-           ("x", "y", "yaw", "primitive", "curvature", "speed", "energy_consumed", "energy_recovered",
+           ("sample_id", "x", "y", "yaw", "primitive", "curvature", "speed", "energy_consumed", "energy_recovered",
             "end_x", "end_y", "end_yaw")}
     status = np.asarray(table.column("status").to_pylist(), dtype=object)
     ok = status == "ok"
@@ -253,7 +257,8 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
             except OSError:
                 pass  # read-only dataset: recompute next time
     data = DatasetArrays(
-        name=path.resolve().name, poses=poses, primitives=prims, curvature=col["curvature"][ok],
+        name=path.resolve().name, sample_id=col["sample_id"].astype(np.int64)[ok],
+        poses=poses, primitives=prims, curvature=col["curvature"][ok],
         speed=col["speed"][ok], energy_consumed=col["energy_consumed"][ok],
         energy_recovered=col["energy_recovered"][ok],
         end_poses=np.stack([col["end_x"], col["end_y"], col["end_yaw"]], axis=1)[ok],
