@@ -526,15 +526,17 @@ def _features_chunk(
     present = count > 0
     safe = np.maximum(count, 1).astype(np.float64)
     z0 = np.where(present, z[np.minimum(starts, max(z.size - 1, 0))] if z.size else 0.0, 0.0)
-    zc = z - z0[edge]
+    zc = z
+    zc -= z0[edge]
     su, sv, sz = (_segment_sum(x, starts, present) for x in (u, v, zc))
     ubar, vbar, zbar = su / safe, sv / safe, sz / safe
-    cuu = _segment_sum(u * u, starts, present) - su * ubar
-    cvv = _segment_sum(v * v, starts, present) - sv * vbar
-    cuv = _segment_sum(u * v, starts, present) - su * vbar
-    cuz = _segment_sum(u * zc, starts, present) - su * zbar
-    cvz = _segment_sum(v * zc, starts, present) - sv * zbar
-    czz = _segment_sum(zc * zc, starts, present) - sz * zbar
+    tmp = np.empty_like(u)
+    cuu = _segment_sum(np.multiply(u, u, out=tmp), starts, present) - su * ubar
+    cvv = _segment_sum(np.multiply(v, v, out=tmp), starts, present) - sv * vbar
+    cuv = _segment_sum(np.multiply(u, v, out=tmp), starts, present) - su * vbar
+    cuz = _segment_sum(np.multiply(u, zc, out=tmp), starts, present) - su * zbar
+    cvz = _segment_sum(np.multiply(v, zc, out=tmp), starts, present) - sv * zbar
+    czz = _segment_sum(np.multiply(zc, zc, out=tmp), starts, present) - sz * zbar
     det = cuu * cvv - cuv * cuv
     ok = (count >= 3) & (det > 1e-9 * np.maximum(cuu * cvv, 1e-300))
     sdet = np.where(ok, det, 1.0)
@@ -553,15 +555,23 @@ def _features_chunk(
     roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
 
     # 4. Belly clearance: the highest central-band point above the plane.
-    central = np.flatnonzero((lat >= N_CENTRAL) & (lat < N_LATERAL - N_CENTRAL))
+    central = np.flatnonzero((lat - np.int32(N_CENTRAL)).view(np.uint32) < N_LATERAL - 2 * N_CENTRAL)
     ec = edge[central]
-    height = zc[central] - ref_rel[ec] - gu[ec] * u[central] - gv[ec] * v[central]
+    height = zc[central]
+    height -= ref_rel[ec]
+    height -= np.multiply(gu[ec], u[central], out=tmp[: central.size])
+    height -= np.multiply(gv[ec], v[central], out=tmp[: central.size])
+    cstart = np.searchsorted(ec, np.arange(n))
+    has_central = np.diff(np.append(cstart, ec.size)) > 0
     max_belly = np.full(n, -np.inf)
     if ec.size:
-        np.maximum.at(max_belly, ec, height)
+        max_belly[has_central] = np.maximum.reduceat(height, cstart[has_central])
 
     # 5. Grid: cell means of the 12 × 32 swath (column-major here: (n, lateral, row)) relative to the reference.
-    flat = (edge * N_LATERAL + lat) * N_ROWS + row
+    flat = edge * N_LATERAL
+    flat += lat
+    flat *= N_ROWS
+    flat += row
     cells = n * N_LATERAL * N_ROWS
     ccount = np.bincount(flat, minlength=cells).reshape(n, N_LATERAL, N_ROWS)
     csum = np.bincount(flat, zc, minlength=cells).reshape(n, N_LATERAL, N_ROWS)
