@@ -276,3 +276,15 @@ def test_height_query_matches_heightmap_height():
 
     np.testing.assert_allclose(height_at(hm, x, y), hm.height(x, y), atol=1e-12)
     assert np.isnan(height_at(hm, np.array([-0.1]), np.array([5.0])))[0]
+
+
+def test_validate_does_not_reuse_another_starts_edges():
+    # Regression: the start's cached edges must belong to the start being validated.
+    def fn(x, y):
+        return np.where((np.abs(x - 3.0) < 0.3) & (np.abs(y - 3.0) < 0.3), 0.5, 0.0)
+
+    hm = grid_map(12.0, fn=fn)
+    planner = Planner(ConstantModel(), make_terrain(hm), heuristic="zero", safety=StepCheck(hm))
+    planner.validate(np.array([6.0, 6.0, 0.0]), np.array([9.0, 9.0]))  # fine
+    with pytest.raises(PlanningError, match="start .* untraversable"):
+        planner.validate(np.array([3.0, 3.0, 0.0]), np.array([9.0, 9.0]))

@@ -218,7 +218,14 @@ class Planner:
     # --- queries ---------------------------------------------------------------------------------------------
 
     def validate(self, start: np.ndarray, goal: np.ndarray) -> None:
-        """Raise `PlanningError` (one line) for a start or goal off the map, or an untraversable start or goal."""
+        """Raise `PlanningError` (one line) for a start or goal off the map, or an untraversable start or goal.
+
+        Starts a new query: the edge-cost caches and counters are reset (the start's edges, evaluated here, stay
+        cached for the search).
+        """
+        self._cache.clear()
+        self._succ_cache.clear()
+        self._reset_counters()
         hm = self.terrain.heightmap
         xmin, ymin, xmax, ymax = hm.bounds
         for what, p in (("start", start), ("goal", goal)):
@@ -265,9 +272,6 @@ class Planner:
         t0 = time.perf_counter()
         start = np.asarray(start, dtype=np.float64).reshape(3)
         goal = np.asarray(goal, dtype=np.float64).reshape(-1)[:2]
-        self._cache.clear()
-        self._succ_cache.clear()
-        self._reset_counters()
         self.validate(start, goal)
         tol2 = self.tolerance**2
 
