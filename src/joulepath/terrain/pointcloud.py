@@ -14,6 +14,7 @@ INDEX_CELL = 0.25
 """Bucket size [m] of the `GridIndex` behind `PointCloud.query_band` (about a third of the 0.75 m swath)."""
 
 _STRAIGHT = 1e-12  # |curvature| [1/m] below which an arc is treated as a straight segment
+_CHUNK = 64  # bands per vectorised pass of query_band
 
 
 class BandPoints(NamedTuple):
@@ -143,6 +144,15 @@ class PointCloud:
         k = np.broadcast_to(np.asarray(curvature, dtype=np.float64).reshape(-1), (m,))
         if np.any(np.abs(k) * length >= 2 * np.pi) or np.any(np.abs(k) * half_width >= 1.0):
             raise ValueError("band too long or too wide for its curvature (need |k|·length < 2π, |k|·half_width < 1)")
+        if m > _CHUNK:  # keep each pass's temporaries in cache: ~2× faster per band on large batches
+            parts = [self.query_band(poses[i : i + _CHUNK], k[i : i + _CHUNK], length, half_width, start)
+                     for i in range(0, m, _CHUNK)]
+            return BandPoints(
+                np.concatenate([p.point_idx for p in parts]),
+                np.concatenate([p.band_idx + i * _CHUNK for i, p in enumerate(parts)]),
+                np.concatenate([p.s for p in parts]),
+                np.concatenate([p.lateral for p in parts]),
+            )
         # Split each band into pieces along s, one axis-aligned box per piece: tighter than one box per band.
         n_pieces = max(1, int(np.ceil(length / 0.5)))
         edges = start + length * np.arange(n_pieces + 1) / n_pieces  # (p+1,) piece limits along s
