@@ -3,8 +3,9 @@
 * Per-edge (the Table II number): every edge ``i`` is driven alone from its nominal start pose ``poses[i]``
   (settle, run-in, arc: exactly what `SimulatorModel` computes as a cost), all edges in one ``Simulator.drive``
   batch. For a DynSim plan this equals its prediction, so its prediction error is exactly zero.
-* Continuous (stricter, reported separately): the whole primitive sequence driven in one go from the start pose
-  when the simulator offers ``drive_path``; the rover carries its speed and its tracking errors from edge to edge.
+* Continuous (stricter, reported separately): the whole primitive sequence driven in one go (``Simulator.drive_path``,
+  when the simulator offers it); the rover carries its speed and its tracking errors from edge to edge, and
+  ``goal_error_m`` says how far from the goal the achieved end pose is.
 """
 
 from __future__ import annotations
@@ -103,18 +104,19 @@ def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, 
 
 
 def _continuous(drive_path: Any, result: PlanResult) -> dict[str, Any]:
-    """Summarise ``Simulator.drive_path(start_pose (3,), primitives (k,))`` into plan.json fields."""
-    r = drive_path(result.poses[0], result.primitives)
-    ec = float(np.sum(np.asarray(getattr(r, "energy_consumed", np.nan))))
-    er = float(np.sum(np.asarray(getattr(r, "energy_recovered", np.nan))))
-    status = getattr(r, "status", "ok")
-    status = str(status if np.ndim(status) == 0 else next((s for s in status if s != "ok"), "ok"))
-    end = getattr(r, "end_pose", None)
-    if end is None:
-        end = getattr(r, "end_poses", None)
-    d: dict[str, Any] = {"energy_consumed": ec, "energy_recovered": er, "real_energy": ec - er, "status": status}
-    if end is not None:
-        end = np.asarray(end, dtype=np.float64).reshape(-1, 3)[-1]
-        d["end_pose"] = [float(v) for v in end]
-        d["goal_error_m"] = float(np.hypot(end[0] - result.goal[0], end[1] - result.goal[1]))
-    return d
+    """Summarise ``Simulator.drive_path(poses (k, 3), primitives (k,)) -> DriveResult`` (per edge, one drive)."""
+    r = drive_path(result.poses[:-1], result.primitives)
+    ec = np.asarray(r.energy_consumed, dtype=np.float64).reshape(-1)
+    er = np.asarray(r.energy_recovered, dtype=np.float64).reshape(-1)
+    status = [str(s) for s in np.asarray(r.status, dtype=object).reshape(-1)]
+    end = np.asarray(r.end_poses, dtype=np.float64).reshape(-1, 3)[-1]
+    ok = status[-1] == "ok"
+    return {
+        "energy_consumed": float(ec.sum()),
+        "energy_recovered": float(er.sum()),
+        "real_energy": float(ec.sum() - er.sum()),
+        "status": next((s for s in status if s != "ok"), "ok"),
+        "edge_energy": [float(v) for v in ec - er],
+        "end_pose": [float(v) for v in end] if ok else None,
+        "goal_error_m": float(np.hypot(end[0] - result.goal[0], end[1] - result.goal[1])) if ok else None,
+    }
