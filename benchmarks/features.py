@@ -201,6 +201,7 @@ def main() -> None:
         "ratio_9_vs_loop": rate["batch_9"] / rate["baseline_loop_edge_features"],
         "target_edges_per_s": 20000,
         "meets_target": rate["batch_4096"] >= 20000,
+        "meets_target_per_cpu_second": 4096 / CPU_TIMES["batch_4096"] >= 20000,
         "reference_check": {"edges": n_ref, "max_grid_diff_m": grid_err, "max_point_count_diff": count_err},
         "mean_points_per_edge": float(vec.n_points.mean()),
         "timing": f"best of {rep} (shared 2-core machine)",
@@ -216,7 +217,8 @@ def main() -> None:
     print(f"  ratio 4096-batch / reference     {result['ratio_4096_vs_reference']:10.1f}×")
     print(f"  ratio 9-batch / per-edge loop    {result['ratio_9_vs_loop']:10.1f}×")
     print(f"  reference check on {n_ref} edges: max grid diff {grid_err:.2e} m, max point-count diff {count_err}")
-    print(f"  target ≥ 20,000 edges/s in big batches: {'met' if result['meets_target'] else 'NOT met'}")
+    print(f"  target ≥ 20,000 edges/s in big batches: wall {'met' if result['meets_target'] else 'NOT met'}, "
+          f"per CPU-second {'met' if result['meets_target_per_cpu_second'] else 'NOT met'}")
     if args.families:
         result["families"] = family_stats(lattice, spec)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
