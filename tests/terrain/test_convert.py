@@ -69,3 +69,15 @@ def test_sparse_cloud_raises_clear_error():
 def test_auto_resolution():
     assert auto_resolution(256.0) == 0.0625
     assert auto_resolution(11.0) == 0.5
+
+
+def test_terrain_bundle_constructors():
+    from joulepath.terrain import Terrain
+
+    hm = smooth_map()
+    t = Terrain.from_heightmap(hm, density=64.0, noise=0.01, seed=2, name="s")
+    assert t.heightmap is hm and t.name == "s"
+    assert len(t.cloud) == round(64.0 * (159 * 0.0625) ** 2)
+    back = Terrain.from_cloud(sample_cloud(hm, 1024.0, seed=0))
+    assert back.heightmap.resolution == 0.0625 and back.heightmap.shape == hm.shape
+    assert np.sqrt(np.mean((back.heightmap.z - hm.z) ** 2)) < 0.01
