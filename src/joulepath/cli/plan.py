@@ -57,11 +57,13 @@ def _simulator_for(models: list[Any], terrain: Any) -> Any:
 
 
 def _planner(model: Any, terrain: Any, heuristic: str, constants: Path | None, max_nodes: int, mode: str,
-             tolerance: float, weight: float) -> Any:
+             tolerance: float, weight: float, max_reopen: int) -> Any:
     from joulepath.planning import Planner
 
+    if max_reopen < -1:
+        raise PlanningError(f"--max-reopen {max_reopen}: use -1 (unlimited) or a count ≥ 0")
     return Planner(model, terrain, heuristic=heuristic, heuristic_constants=constants, max_nodes=max_nodes,
-                   mode=mode, tolerance=tolerance, weight=weight)
+                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=None if max_reopen == -1 else max_reopen)
 
 
 def _summary_table(entries: list[dict[str, Any]], title: str) -> Table:
@@ -93,6 +95,7 @@ def plan(
     mode: Annotated[str, typer.Option("--mode", help="hybrid (exact arcs) or lattice (snapped states).")] = "hybrid",
     tolerance: Annotated[float, typer.Option("--tolerance", help="Goal radius [m].")] = 0.5,
     weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (weighted A*; 1 = A*).")] = 1.0,
+    max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
     verify: Annotated[bool, typer.Option("--verify", help="Simulate each plan's edges (real energy).")] = False,
     out: Annotated[Path | None, typer.Option("--out", help="Write plan.json here.")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the paths on the hillshade (PNG).")] = None,
@@ -113,7 +116,7 @@ def plan(
     entries = []
     results = []
     for m in models:
-        planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight)
+        planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen)
         res = planner.plan(start_pose, goal_xy)
         entry = res.to_dict()
         if verify and res.found:
@@ -154,6 +157,7 @@ def benchmark_planner(
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Expansion budget per problem.")] = 20_000,
     mode: Annotated[str, typer.Option("--mode", help="hybrid or lattice.")] = "hybrid",
     weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (1 = A*).")] = 1.0,
+    max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
     min_distance: Annotated[float, typer.Option("--min-distance", help="Shortest start–goal distance [m].")] = 3.0,
     max_distance: Annotated[float, typer.Option("--max-distance", help="Longest start–goal distance [m].")] = 15.0,
     verify: Annotated[bool, typer.Option("--verify/--no-verify", help="Simulate chosen paths (real energy).")] = True,
@@ -190,7 +194,8 @@ def benchmark_planner(
         with console.status("drawing problems"):
             plist = sample_problems(terrains, problems, seed, min_distance=min_distance, max_distance=max_distance)
         ppath.write_text(json.dumps({"spec": spec, "problems": [p.to_dict() for p in plist]}, indent=1) + "\n")
-    settings = {"heuristic": heuristic, "max_nodes": max_nodes, "mode": mode, "weight": weight, "verify": verify}
+    settings = {"heuristic": heuristic, "max_nodes": max_nodes, "mode": mode, "weight": weight,
+                "max_reopen": max_reopen, "verify": verify}
     jobs = [(p, name, m) for p in plist for name, m in zip(names, loaded, strict=True)
             if not (name == "sim" and sim_subset is not None and int(p.id[1:]) >= sim_subset)]
     sims: dict[int, Any] = {}
@@ -205,7 +210,7 @@ def benchmark_planner(
                 continue
             prog.update(task, description=f"{p.id} {name}")
             terr = terrains[p.terrain]
-            planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, 0.5, weight)
+            planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, 0.5, weight, max_reopen)
             try:
                 res = planner.plan(np.array(p.start), np.array(p.goal))
             except PlanningError as exc:  # cannot happen for validated problems, but keep the run going

@@ -72,7 +72,8 @@ class Planner:
     max_nodes : int
         Expansion budget per query.
     max_reopen : int or None
-        Most re-openings per state (None: unlimited).
+        Most re-openings per state (None: unlimited). Default 2: with negative downhill costs and the paper
+        heuristic (negative on descents) unlimited re-opening can flood a descent (docs/planning.md).
     safety : SafetyCheck or None
         Edge safety check; default `FeatureSafetyCheck` (features' pitch/roll/residual), applied for every model.
     batched : bool
@@ -94,7 +95,7 @@ class Planner:
         weight: float = 1.0,
         tolerance: float = DEFAULT_TOLERANCE,
         max_nodes: int = 50_000,
-        max_reopen: int | None = 8,
+        max_reopen: int | None = 2,
         safety: SafetyCheck | None = None,
         batched: bool = True,
     ) -> None:

@@ -77,7 +77,7 @@ def astar(
     is_goal: Callable[[np.ndarray], bool],
     *,
     max_nodes: int = 50_000,
-    max_reopen: int | None = 8,
+    max_reopen: int | None = 2,
 ) -> SearchOutcome:
     """Best-first search on P = g + H from ``start_pose`` until a goal state is *popped*.
 
