@@ -41,6 +41,7 @@ def _register() -> None:
     from joulepath.cli import demo  # noqa: F401
     from joulepath.cli import models  # noqa: F401
     from joulepath.cli import plan  # noqa: F401
+    from joulepath.cli import reproduce  # noqa: F401
     from joulepath.cli import terrain  # noqa: F401
 
 
