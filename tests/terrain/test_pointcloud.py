@@ -35,14 +35,19 @@ def test_arc_coordinates_of_points_built_from_arc_coordinates():
     np.testing.assert_allclose(lat2, lat, atol=1e-9)
 
 
-def test_band_query_matches_brute_force():
+@pytest.mark.parametrize("case", ["random", "sharpest-turns-near-edges"])
+def test_band_query_matches_brute_force(case):
     rng = np.random.default_rng(2)
     pts = np.c_[rng.uniform(0, 12, (60000, 2)), rng.normal(size=60000)]
     pc = PointCloud(pts)
     lat = Lattice()
-    m = 40
-    poses = np.c_[rng.uniform(2, 10, (m, 2)), rng.uniform(-np.pi, np.pi, m)]
-    prim = rng.integers(0, 9, m)
+    m = 150 if case == "random" else 80  # > 64: exercises the chunked path
+    if case == "random":
+        poses = np.c_[rng.uniform(2, 10, (m, 2)), rng.uniform(-np.pi, np.pi, m)]
+        prim = rng.integers(0, 9, m)
+    else:  # bands that leave the cloud, on the tightest arcs (outer edge stretched by 1 + |k|·w)
+        poses = np.c_[rng.uniform(-0.5, 12.5, (m, 2)), rng.uniform(-np.pi, np.pi, m)]
+        prim = rng.choice([0, 8], m)
     k = lat.curvature(prim)
     hits = pc.query_band(poses, k, 2.0, 0.375, start=-0.3125)
     assert np.all(np.diff(hits.band_idx) >= 0)
@@ -51,5 +56,5 @@ def test_band_query_matches_brute_force():
         truth = np.flatnonzero((np.abs(d) <= 0.375) & (s >= -0.3125) & (s <= 1.6875))
         got = hits.point_idx[hits.band_idx == b]
         np.testing.assert_array_equal(np.sort(got), truth)
-    # 2 m × 0.75 m at ~416 pts/m²: about 625 points per band.
-    assert len(hits.point_idx) / m == pytest.approx(60000 / 144 * 1.5, rel=0.15)
+    if case == "random":  # 2 m × 0.75 m at ~416 pts/m²: about 625 points per band
+        assert len(hits.point_idx) / m == pytest.approx(60000 / 144 * 1.5, rel=0.1)

@@ -78,6 +78,39 @@ class GridIndex:
         return point_pos, np.repeat(run_box, lengths)
 
 
+    def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bucket column and row (ix, iy) of points ``xy`` (..., 2) [m], not clipped to the grid."""
+        xy = np.asarray(xy, dtype=np.float64)
+        return (np.floor((xy[..., 0] - self.lo[0]) / self.cell).astype(np.int64),
+                np.floor((xy[..., 1] - self.lo[1]) / self.cell).astype(np.int64))
+
+    def query_cells(self, ix: np.ndarray, iy: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every point of the buckets (ix, iy), one visit per distinct (group, bucket); buckets outside the grid
+        are ignored.
+
+        Parameters
+        ----------
+        ix, iy, group : (k,) int
+            Bucket column, row and the query each bucket belongs to.
+
+        Returns
+        -------
+        pos : (j,) int64
+            Positions into `order` (point indices are ``order[pos]``).
+        group : (j,) int64
+            The query of each candidate, non-decreasing.
+        """
+        nx, ny = self.shape
+        ix, iy, group = (np.asarray(v, dtype=np.int64).ravel() for v in (ix, iy, group))
+        ok = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        nb = nx * ny
+        key = np.unique(group[ok] * nb + iy[ok] * nx + ix[ok])
+        bucket = key % nb
+        first = self.starts[bucket]
+        lengths = self.starts[bucket + 1] - first
+        return np.repeat(first, lengths) + _ragged_arange(lengths), np.repeat(key // nb, lengths)
+
+
 def _ragged_arange(lengths: np.ndarray) -> np.ndarray:
     """Concatenation of arange(l) for each l in ``lengths`` (k,) int."""
     lengths = np.asarray(lengths, dtype=np.int64)

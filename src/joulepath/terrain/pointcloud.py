@@ -153,34 +153,30 @@ class PointCloud:
                 np.concatenate([p.s for p in parts]),
                 np.concatenate([p.lateral for p in parts]),
             )
-        # Split each band into pieces along s, one axis-aligned box per piece: tighter than one box per band.
-        n_pieces = max(1, int(np.ceil(length / 0.5)))
-        edges = start + length * np.arange(n_pieces + 1) / n_pieces  # (p+1,) piece limits along s
-        n_sub = 4  # samples per piece to bound the arc; the chord sagitta k·Δs²/8 is added as margin
-        s_samp = start + length * np.arange(n_pieces * n_sub + 1) / (n_pieces * n_sub)
-        c = _arc_points(poses, k, s_samp)  # (m, q, 2)
-        c = c[:, : n_pieces * n_sub + 1]
-        margin = half_width + np.abs(k) * (length / (n_pieces * n_sub)) ** 2 / 8 + 1e-9
-        piece_pts = np.stack([c[:, p * n_sub : (p + 1) * n_sub + 1] for p in range(n_pieces)], axis=1)
-        lo = (piece_pts.min(axis=2) - margin[:, None, None]).reshape(-1, 2)
-        hi = (piece_pts.max(axis=2) + margin[:, None, None]).reshape(-1, 2)
-        pos, box = self.index.query_positions(lo, hi)
-        band = box // n_pieces
-        piece = box % n_pieces
+        # Buckets the band touches: sample the band on an (s, lateral) grid finer than a bucket in x and y (the
+        # outer edge of a turn stretches s by 1 + |k|·half_width), take each sample's bucket and its 8 neighbours.
+        # Every band point lies within 0.71 bucket of a sample in each axis, so its bucket is among them.
+        idx = self.index
+        cell = idx.cell
+        stretch = 1.0 + float(np.max(np.abs(k), initial=0.0)) * half_width
+        s_samp = start + np.linspace(0.0, length, int(np.ceil(length * stretch / cell)) + 1)
+        l_samp = np.linspace(-half_width, half_width, int(np.ceil(2 * half_width / cell)) + 1)
+        from joulepath.lattice.primitives import arc_poses
+
+        ap = arc_poses(poses, k, s_samp)  # (m, ns, 3)
+        nxv, nyv = -np.sin(ap[..., 2]), np.cos(ap[..., 2])
+        sx = ap[..., 0, None] + l_samp * nxv[..., None]  # (m, ns, nl)
+        sy = ap[..., 1, None] + l_samp * nyv[..., None]
+        ix, iy = idx.cells(np.stack([sx, sy], axis=-1))
+        d = np.array([-1, 0, 1])
+        ix, iy = np.broadcast_arrays(ix[..., None, None] + d[:, None], iy[..., None, None] + d[None, :])
+        ix, iy = ix.reshape(m, -1), iy.reshape(m, -1)
+        group = np.broadcast_to(np.arange(m)[:, None], ix.shape)
+        pos, band = idx.query_cells(ix, iy, group)
         xs, ys = self._sorted_xy
         s, lat = arc_coordinates((np.take(xs, pos), np.take(ys, pos)), poses, k, start + 0.5 * length, which=band)
-        lo_s = edges[piece]
-        hi_s = edges[piece + 1]
-        last = piece == n_pieces - 1
-        keep = (np.abs(lat) <= half_width) & (s >= lo_s) & ((s < hi_s) | (last & (s <= hi_s)))
+        keep = (np.abs(lat) <= half_width) & (s >= start) & (s <= start + length)
         return BandPoints(self.index.order[pos[keep]], band[keep], s[keep], lat[keep])
-
-
-def _arc_points(poses: np.ndarray, k: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(m, q, 2) x-y [m] at arc lengths ``s`` (q,) along arcs from ``poses`` (m, 3) with curvatures ``k`` (m,)."""
-    from joulepath.lattice.primitives import arc_poses
-
-    return arc_poses(poses, k, s)[..., :2]
 
 
 def arc_coordinates(
