@@ -34,3 +34,23 @@ def test_table2_pools_edges_of_common_problems():
     assert conv["real_vs_sim"] == pytest.approx(0.0)
     md = table2_markdown(t)
     assert "| conv1d | 2/2 | 10 | 1.00 |" in md and md.count("\n| ") == 3
+
+
+def test_sim_on_a_subset_gets_a_wider_table_without_it():
+    entries = [
+        entry("p000", "conv1d", [10.0], [11.0]), entry("p000", "ramp", [8.0], [12.0]),
+        entry("p000", "sim", [10.5], [10.5]),
+        entry("p001", "conv1d", [20.0], [21.0]), entry("p001", "ramp", [15.0], [25.0]),
+    ]
+    t = table2(entries, ["conv1d", "ramp", "sim"])
+    assert t["common"] == ["p000"] and t["rows"][1]["real_vs_sim"] == pytest.approx(12.0 / 10.5 - 1)
+    w = t["wider"]
+    assert w["compared"] == ["conv1d", "ramp"] and w["common"] == ["p000", "p001"]
+    assert w["rows"][0]["real_energy"] == 32.0 and w["rows"][1]["real_energy"] == 37.0
+    assert table2_markdown(t).count("Table II") == 2
+
+
+def test_a_model_that_ran_nothing_does_not_empty_the_table():
+    entries = [entry("p000", "conv1d", [10.0], [11.0]), entry("p000", "ramp", [8.0], [12.0])]
+    t = table2(entries, ["conv1d", "ramp", "sim"])
+    assert t["n_common"] == 1 and t["rows"][2]["ran"] == 0 and "wider" not in t

@@ -52,17 +52,32 @@ def table2(entries: Sequence[dict[str, Any]], models: Sequence[str] | None = Non
     ``mse`` [J²], ``mae`` [J], ``r2`` of per-edge net energy, ``edges``, ``faulted_edges``,
     ``predicted_energy`` and ``real_energy`` [J] (sums), ``continuous_energy`` [J] (sum of the continuous drives,
     None unless all were driven), and ``real_vs_sim`` (real energy relative to the ``sim`` row, when present).
+
+    Models that ran no problem get a row but do not restrict the common set. When the models ran different
+    numbers of problems (DynSim on a subset), ``"wider"`` holds the same table for the models that ran the most
+    problems, over their (larger) common set.
     """
     models = list(models) if models is not None else list(dict.fromkeys(e["model"] for e in entries))
     by: dict[str, dict[str, dict[str, Any]]] = {}
     for e in entries:
         by.setdefault(e["problem"], {})[e["model"]] = e
+    out = _table(by, models)
+    ran = {r["model"]: r["ran"] for r in out["rows"]}
+    most = max(ran.values(), default=0)
+    wide = [m for m in models if ran[m] == most]
+    if 0 < len(wide) < len([m for m in models if ran[m] > 0]):
+        out["wider"] = _table(by, wide)
+    return out
+
+
+def _table(by: dict[str, dict[str, dict[str, Any]]], models: list[str]) -> dict[str, Any]:
     problems = sorted(by)
-    common = [p for p in problems if all(m in by[p] and by[p][m].get("found") for m in models)]
+    counted = [m for m in models if any(m in by[p] for p in problems)]
+    common = [p for p in problems if all(m in by[p] and by[p][m].get("found") for m in counted)]
     rows = []
     for m in models:
         mine = [by[p][m] for p in problems if m in by[p]]
-        sel = [by[p][m] for p in common]
+        sel = [by[p][m] for p in common if m in by[p]]
         nodes = sum(int(e.get("nodes_expanded", 0)) for e in sel)
         expand = sum(float(e.get("node_time_s", 0.0)) * int(e.get("nodes_expanded", 0)) for e in sel)
         pred, real, ok = _pooled_edges(sel)
@@ -91,7 +106,8 @@ def table2(entries: Sequence[dict[str, Any]], models: Sequence[str] | None = Non
     for r in rows:
         r["real_vs_sim"] = (r["real_energy"] / sim["real_energy"] - 1.0
                             if sim is not None and r["real_energy"] is not None else None)
-    return {"models": models, "n_problems": len(problems), "n_common": len(common), "common": common, "rows": rows}
+    return {"models": models, "compared": counted, "n_problems": len(problems), "n_common": len(common),
+            "common": common, "rows": rows}
 
 
 def _scaled(v: float | None, k: float) -> float | None:
@@ -103,16 +119,24 @@ def _cell(v: Any, fmt: str) -> str:
 
 
 def table2_markdown(table: dict[str, Any]) -> str:
-    """Table II as a Markdown table (energies in kJ, node time in ms)."""
+    """Table II as Markdown (energies in kJ, node time in ms); a second table for ``table["wider"]``."""
+    text = _markdown(table)
+    if "wider" in table:
+        text += "\n" + _markdown(table["wider"])
+    return text
+
+
+def _markdown(table: dict[str, Any]) -> str:
     head = ("| model | solved | nodes expanded | avg node time [ms] | total time [s] | MSE [J²] | MAE [J] | R² "
-            "| predicted [kJ] | real [kJ] | real vs sim |")
+            "| predicted [kJ] | real [kJ] | real vs sim | continuous [kJ] |")
     lines = [
         f"Table II — {table['n_common']} of {table['n_problems']} problems solved by every model "
-        f"({', '.join(table['models'])}); per-edge metrics on predicted vs simulated net energy along the chosen "
-        "paths.",
+        f"({', '.join(table.get('compared', table['models']))}); per-edge metrics on predicted vs simulated net "
+        "energy along the chosen paths; real = each edge simulated from its nominal start pose, continuous = the "
+        "whole path driven in one go.",
         "",
         head,
-        "|" + "---|" * 11,
+        "|" + "---|" * 12,
     ]
     for r in table["rows"]:
         cells = [
@@ -127,6 +151,7 @@ def table2_markdown(table: dict[str, Any]) -> str:
             _cell(_scaled(r["predicted_energy"], 1e-3), ".3f"),
             _cell(_scaled(r["real_energy"], 1e-3), ".3f"),
             "—" if r["real_vs_sim"] is None else f"{100 * r['real_vs_sim']:+.1f} %",
+            _cell(_scaled(r["continuous_energy"], 1e-3), ".3f"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
