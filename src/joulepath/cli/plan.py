@@ -150,7 +150,9 @@ def benchmark_planner(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the problems.")] = 0,
     resume: Annotated[bool, typer.Option("--resume", help="Keep finished problem-model results.")] = False,
     sim_subset: Annotated[int | None, typer.Option(
-        "--sim-subset", help="Run the sim model on only the first K problems (DynSim is slow).")] = None,
+        "--sim-subset", help="Run the sim model only on the K shortest problems (DynSim is slow).")] = None,
+    sim_max_nodes: Annotated[int | None, typer.Option(
+        "--sim-max-nodes", help="Expansion budget of the sim model (default: --max-nodes).")] = None,
     heuristic: Annotated[str, typer.Option("--heuristic", help="paper, beta or zero.")] = "paper",
     heuristic_constants: Annotated[Path | None, typer.Option(
         "--heuristic-constants", help="RampModel JSON with G_up, G_down, beta (default: the shipped ramp).")] = None,
@@ -194,10 +196,12 @@ def benchmark_planner(
         with console.status("drawing problems"):
             plist = sample_problems(terrains, problems, seed, min_distance=min_distance, max_distance=max_distance)
         ppath.write_text(json.dumps({"spec": spec, "problems": [p.to_dict() for p in plist]}, indent=1) + "\n")
-    settings = {"heuristic": heuristic, "max_nodes": max_nodes, "mode": mode, "weight": weight,
-                "max_reopen": max_reopen, "verify": verify}
+    settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
+                "weight": weight, "max_reopen": max_reopen, "verify": verify}
+    sim_ids = {p.id for p in sorted(plist, key=lambda p: (p.distance, p.id))[: sim_subset if sim_subset is not None
+                                                                                else len(plist)]}
     jobs = [(p, name, m) for p in plist for name, m in zip(names, loaded, strict=True)
-            if not (name == "sim" and sim_subset is not None and int(p.id[1:]) >= sim_subset)]
+            if not (name == "sim" and p.id not in sim_ids)]
     sims: dict[int, Any] = {}
     t_start = time.perf_counter()
     with Progress(TextColumn("[cyan]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -210,7 +214,8 @@ def benchmark_planner(
                 continue
             prog.update(task, description=f"{p.id} {name}")
             terr = terrains[p.terrain]
-            planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, 0.5, weight, max_reopen)
+            budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
+            planner = _planner(m, terr, heuristic, heuristic_constants, budget, mode, 0.5, weight, max_reopen)
             try:
                 res = planner.plan(np.array(p.start), np.array(p.goal))
             except PlanningError as exc:  # cannot happen for validated problems, but keep the run going
