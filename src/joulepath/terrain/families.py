@@ -179,7 +179,8 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
     # (low, high) of each family's slope statistics [degrees here, for reading] and mean roughness [m] with the
     # default parameters, any seed, size ≥ 20 m, resolution 6.25 cm. Measured over seeds 0–9 at 20 m and 0–5 at
     # 40 m (docs/terrain.md gives the figures), widened by a margin; tests/terrain/test_families.py checks them.
-    "ramps": {"slope_mean_deg": (0.0, 36.0), "slope_p99_deg": (0.0, 36.0), "roughness_mean": (0.0, 1e-6)},
+    # ramps: |pitch|, |roll| ≤ 25° give a plane slope of at most 36.7°.
+    "ramps": {"slope_mean_deg": (0.0, 37.0), "slope_p99_deg": (0.0, 37.0), "roughness_mean": (0.0, 1e-6)},
     "met": {"slope_mean_deg": (8.0, 12.0), "slope_p95_deg": (16.0, 22.0), "slope_p99_deg": (20.0, 32.0),
             "roughness_mean": (0.006, 0.010)},
     "utias": {"slope_mean_deg": (3.0, 12.0), "slope_p95_deg": (10.0, 30.0), "slope_p99_deg": (20.0, 38.0),
