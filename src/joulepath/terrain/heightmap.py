@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -87,6 +88,10 @@ class HeightMap:
         pts = np.stack([xx.ravel(), yy.ravel(), self.z.ravel()], axis=1)
         return pts[np.isfinite(pts[:, 2])] if drop_nodata else pts
 
+    @cached_property
+    def _has_nodata(self) -> bool:
+        return bool(np.isnan(self.z).any())
+
     # ------------------------------------------------------------------ queries
     def _locate(self, x: np.ndarray, y: np.ndarray):
         x = np.asarray(x, dtype=np.float64)
@@ -111,6 +116,9 @@ class HeightMap:
         NaN outside the map and wherever a no-data corner has a non-zero weight (exactly on a valid cell centre,
         or on a line between two valid centres, the height is defined even next to no-data)."""
         inside, fu, fv, z00, z01, z10, z11 = self._locate(x, y)
+        if not self._has_nodata:
+            h = (1 - fv) * ((1 - fu) * z00 + fu * z01) + fv * ((1 - fu) * z10 + fu * z11)
+            return np.where(inside, h, np.nan)
         h = np.zeros(fu.shape)
         for w, zc in (((1 - fu) * (1 - fv), z00), (fu * (1 - fv), z01), ((1 - fu) * fv, z10), (fu * fv, z11)):
             h += np.where(w > 0, w * zc, 0.0)  # a no-data corner of weight 0 (on a cell line) does not count
