@@ -36,7 +36,7 @@ def test_mass_and_geometry(model):
 
 
 def test_joints_and_actuators(model):
-    assert model.nu == 9 and model.na == 4
+    assert model.nu == 6 and model.na == 1
     for w in WHEELS:
         j = _id(model, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")
         assert model.jnt_actfrcrange[j].tolist() == [-SPEC.motor.max_wheel_torque, SPEC.motor.max_wheel_torque]
@@ -49,16 +49,26 @@ def test_joints_and_actuators(model):
     assert model.opt.timestep == SPEC.control.timestep
 
 
-def test_pi_controller_holds_speed_in_the_air(model):
-    # Lift the rover (free fall disabled by fixing gravity to 0): each wheel should reach its set-point.
-    m = mujoco.MjModel.from_xml_string(rover_mjcf(SPEC).replace('gravity="0 0 -9.81"', 'gravity="0 0 0"'))
+@pytest.mark.parametrize("timestep", ["0.001", "0.002"])
+def test_pi_controller_holds_speed_in_the_air(model, timestep):
+    # The rover's front body fixed 5 m above the plane (no free joint): each wheel should reach its set-point.
+    xml = rover_mjcf(SPEC).replace('<freejoint name="root"/>', "").replace('name="front" pos="0 0 0.1"',
+                                                                         'name="front" pos="0 0 5"')
+    xml = xml.replace('timestep="0.001"', f'timestep="{timestep}"')
+    m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
-    d.qpos[2] = 5.0
-    d.ctrl[:8] = [1.0, 2.0, 3.0, -1.0] * 2
-    d.ctrl[8] = 0.3
+    d.ctrl[:4] = [1.0, 2.0, 3.0, -1.0]
+    d.ctrl[4] = np.mean(d.ctrl[:4])
+    d.ctrl[5] = 0.3
     for _ in range(6000):
         mujoco.mj_step(m, d)
+    wheel_dofs = [m.jnt_dofadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")] for w in WHEELS]
+    before = d.qvel[wheel_dofs].copy()
+    mujoco.mj_step(m, d)
+    # Steady, not a step-to-step oscillation of a clamped loop.
+    np.testing.assert_allclose(d.qvel[wheel_dofs], before, atol=1e-3)
     vel = [d.qvel[m.jnt_dofadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")]] for w in WHEELS]
-    # In the air the wheels carry only bearing friction: the PI reaches the set-point.
-    np.testing.assert_allclose(vel, [1.0, 2.0, 3.0, -1.0], atol=0.02)
+    # In the air the wheels carry only the rolling-resistance friction (0.12 N·m): the shared integral removes the
+    # mean error, the rest is at most 2·0.12 N·m / K_p = 0.006 rad/s.
+    np.testing.assert_allclose(vel, [1.0, 2.0, 3.0, -1.0], atol=0.01)
     assert d.qpos[m.jnt_qposadr[_id(m, mujoco.mjtObj.mjOBJ_JOINT, "steer")]] == pytest.approx(0.3, abs=0.01)

@@ -19,14 +19,19 @@ Axle boxes collide with the terrain (belly contact on obstacles) but never with 
 
 Actuators (all control runs inside MuJoCo at the physics rate):
 
-* wheel PI speed controller, two actuators per wheel sharing one set-point ω* [rad/s]:
-  ``wp_*`` a ``velocity`` actuator, τ_P = K_p (ω* − ω), and ``wi_*`` a ``general`` integrator actuator whose
-  activation integrates ω* (a position set-point), τ_I = K_i (∫ω* dt − q) = K_i ∫(ω* − ω) dt when both start at 0.
-  The joint's ``actuatorfrcrange`` clamps the sum to ±``max_wheel_torque``.
+* wheel PI speed control: ``wp_*`` a ``velocity`` actuator per wheel, τ_P = K_p (ω*_i − ω_i), on each wheel's own
+  set-point, and one integral term shared by the four wheels, ``wi``: a ``general`` integrator actuator on the
+  fixed tendon ``mean_wheel`` (the mean wheel angle, coefficients 1/4) whose activation integrates the mean
+  set-point, F = 4 K_i (∫ mean ω* dt − mean q), i.e. τ_I = K_i ∫(mean ω* − mean ω) dt on every wheel. With
+  four independent integrators the over-constrained drive (4 wheel angles, 1 forward degree of freedom) stores
+  every kinematic mismatch as a lasting torque fight between wheels (measured: 3–4× the energy after a steering
+  change, 2× on cross slopes; docs/sim.md); the shared integral removes the steady-state speed error without
+  that. Each wheel joint's ``actuatorfrcrange`` clamps its total to ±``max_wheel_torque``.
 * steering: a ``position`` actuator (PD: K_p, K_d) on the articulation angle, clamped to ±``max_steer_torque``.
 
-Control vector layout (``nu = 9``): ``[wp_fl, wp_fr, wp_rl, wp_rr, wi_fl, wi_fr, wi_rl, wi_rr, steer]``; the
-wheel order is that of `joulepath.rover.kinematics.wheel_speeds` (front-left, front-right, rear-left, rear-right).
+Control vector layout (`NU` = 6): ``[wp_fl, wp_fr, wp_rl, wp_rr, wi, steer]`` (`CTRL_P`, `CTRL_I`, `CTRL_STEER`);
+the wheel order is that of `joulepath.rover.kinematics.wheel_speeds` (front-left, front-right, rear-left,
+rear-right); ``wi`` takes the mean of the four wheel set-points.
 See `SENSORS` for the sensor layout.
 """
 
@@ -50,11 +55,23 @@ SENSORS = (
 )
 """Sensor layout: (name, width) in ``sensordata`` order."""
 
+NU = 6
+"""Number of controls."""
+CTRL_P = slice(0, 4)
+"""Controls of the per-wheel proportional speed actuators (set-points ω*_i [rad/s])."""
+CTRL_I = 4
+"""Control of the shared integral actuator (mean wheel set-point [rad/s])."""
+CTRL_STEER = 5
+"""Control of the steering actuator (articulation angle [rad])."""
+
 GRAVITY = 9.81
 """Gravitational acceleration [m/s²]."""
 
 # Numerical (not physical) model constants; documented in docs/sim.md.
-WHEEL_ARMATURE = 0.002  # reflected rotor inertia on each wheel joint [kg·m²]; also steadies the PI loop
+# Reflected rotor inertia on each wheel joint [kg·m²] (a 1.3e-5 kg·m² rotor × g_r²). Also numerical: MuJoCo's
+# implicit integration does not see the joint torque clamp, so a clamped wheel (in the air, stalled) is stable
+# only while K_p·Δt / J < 2; 0.05 keeps that at Δt = 2 ms (0.002 oscillated ±25 N·m in the air).
+WHEEL_ARMATURE = 0.05
 STEER_ARMATURE = 0.01  # [kg·m²]
 ROLL_DAMPING = 2.0  # passive rocker damping [N·m·s/rad]
 ROLL_RANGE = 0.6  # rocker travel ± [rad]
@@ -157,11 +174,11 @@ def rover_mjcf(spec: RoverSpec, hfield: HField | None = None, timestep: float | 
     wheel_act = []
     for w in WHEELS:
         wheel_act.append(f'<velocity name="wp_{w}" joint="wheel_{w}" kv="{_f(ctl.wheel_kp)}"/>')
-    for w in WHEELS:
-        wheel_act.append(
-            f'<general name="wi_{w}" joint="wheel_{w}" dyntype="integrator" gaintype="fixed" '
-            f'gainprm="{_f(ctl.wheel_ki)}" biastype="affine" biasprm="{_f(0.0, -ctl.wheel_ki, 0.0)}"/>'
-        )
+    wheel_act.append(
+        f'<general name="wi" tendon="mean_wheel" dyntype="integrator" gaintype="fixed" '
+        f'gainprm="{_f(4.0 * ctl.wheel_ki)}" biastype="affine" biasprm="{_f(0.0, -4.0 * ctl.wheel_ki, 0.0)}"/>'
+    )
+    tendon = "".join(f'<joint joint="wheel_{w}" coef="0.25"/>' for w in WHEELS)
     sensors = (
         [f'<jointvel joint="wheel_{w}"/>' for w in WHEELS]
         + [f'<jointactuatorfrc joint="wheel_{w}"/>' for w in WHEELS]
@@ -207,6 +224,7 @@ def rover_mjcf(spec: RoverSpec, hfield: HField | None = None, timestep: float | 
       </body>
     </body>
   </worldbody>
+  <tendon><fixed name="mean_wheel">{tendon}</fixed></tendon>
   <actuator>
     {"".join(wheel_act)}
     <position name="steer" joint="steer" kp="{_f(ctl.steer_kp)}" kv="{_f(ctl.steer_kd)}"

@@ -20,7 +20,7 @@ from mujoco import rollout as mj_rollout
 from joulepath.lattice import Lattice, wrap_angle
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.rover.kinematics import articulation_angle, wheel_speeds
-from joulepath.rover.mjcf import rover_mjcf, sensor_slices
+from joulepath.rover.mjcf import CTRL_I, CTRL_P, CTRL_STEER, NU, rover_mjcf, sensor_slices
 from joulepath.sim import faults
 from joulepath.sim.energy import motor_power
 from joulepath.sim.terrain import fill_nans, height, hfield_for
@@ -270,16 +270,16 @@ class Simulator:
         return np.clip((tk - p.settle) / max(p.accel, 1e-9), 0.0, 1.0)
 
     def controls(self, curvatures: np.ndarray) -> np.ndarray:
-        """(n, steps, 9) actuator set-points: wheel speeds (P and I actuators) and the steering angle."""
+        """(n, steps, 6) actuator set-points: wheel speeds, their mean (shared integral) and the steering angle."""
         k = np.asarray(curvatures, dtype=np.float64).reshape(-1)
         w = wheel_speeds(k, self.speed, self.spec)  # (n, 4)
         phi = articulation_angle(k, self.spec)
         f = self._speed_profile()
         steps = f.shape[0]
-        u = np.empty((k.shape[0], steps, 9))
-        u[:, :, 0:4] = f[None, :, None] * w[:, None, :]
-        u[:, :, 4:8] = u[:, :, 0:4]
-        u[:, :, 8] = phi[:, None]
+        u = np.empty((k.shape[0], steps, NU))
+        u[:, :, CTRL_P] = f[None, :, None] * w[:, None, :]
+        u[:, :, CTRL_I] = u[:, :, CTRL_P].mean(axis=2)
+        u[:, :, CTRL_STEER] = phi[:, None]
         return u
 
     # ------------------------------------------------------------------ driving
@@ -343,14 +343,14 @@ class Simulator:
         return full_state, full_sens, valid
 
     def _evaluate(self, state: np.ndarray, sens: np.ndarray, valid: np.ndarray, poses: np.ndarray,
-                  primitives: np.ndarray, out: dict, sl: slice) -> None:
+                  primitives: np.ndarray, out: dict, sl: slice, settle: int | None = None) -> None:
         ss = self._sens
         b, steps = sens.shape[0], sens.shape[1]
         k = self.lattice.curvature(primitives)
         with np.errstate(invalid="ignore"):
             s = arc_progress(poses, k, sens[:, :, ss["pivot"]][..., :2])  # (b, steps)
         s = np.where(np.isfinite(s), s, -np.inf)
-        s[:, : self._n_settle] = -np.inf  # the start line only counts once the run-in is under way
+        s[:, : self._n_settle if settle is None else settle] = -np.inf  # start line counts once the run-in is on
         s[np.arange(steps)[None, :] >= valid[:, None]] = -np.inf
         i0 = _first_at_least(s, 0.0)
         i1 = _first_at_least(s, self.lattice.length)
@@ -388,6 +388,56 @@ class Simulator:
         q = x[:, 1:1 + self.model.nq]
         yaw = _yaw_of_quat(q[:, 3:7]) - 0.5 * q[:, self._qadr("steer")]
         return np.stack([q[:, 0], q[:, 1], wrap_angle(yaw)], axis=1)
+
+    def drive_path(self, poses: np.ndarray, primitives: np.ndarray) -> DriveResult:
+        """Drive a chain of primitives without stopping and meter each edge.
+
+        Parameters
+        ----------
+        poses : (k, 3) float
+            Nominal start pose of each edge (a lattice path: edge j+1 starts where edge j ends).
+        primitives : (k,) int
+
+        Returns
+        -------
+        DriveResult
+            Per edge. The rover is placed and run in before edge 0 as in `drive`; each later edge continues from
+            the simulated state at the moment the pivot crossed the previous edge's end line, with that edge's
+            set-points switched in at once (the lattice's curvature steps), so transients are charged to the edge
+            that causes them. A faulty edge ends the drive: it and every later edge carry its status.
+        """
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
+        if poses.shape[0] != primitives.shape[0] or poses.shape[0] == 0:
+            raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+        kk = poses.shape[0]
+        k = self.lattice.curvature(primitives)
+        run_in = self.protocol.run_in_distance(self.speed)
+        place = self.lattice.sample(poses[:1], primitives[:1], np.array([-run_in]))[:, 0, :]
+        x = self.initial_states(place, k[:1])
+        ss = self._sens
+        out = {
+            "ec": np.zeros(kk), "er": np.zeros(kk), "status": np.full(kk, faults.OK, dtype=object),
+            "end": np.zeros((kk, 3)), "start": np.zeros((kk, 3)), "wheel": np.zeros((kk, 4)),
+            "duration": np.zeros(kk),
+        }
+        for j in range(kk):
+            u = self.controls(k[j:j + 1])
+            if j:
+                u = u[:, -self._n_arc:]  # constant set-points of edge j, no settle / run-in
+            state, sens = self._rollout_steps(x, u)
+            sl = slice(j, j + 1)
+            self._evaluate(state, sens, np.array([u.shape[1]]), poses[sl], primitives[sl], out, sl,
+                           settle=self._n_settle if j == 0 else 0)
+            if out["status"][j] != faults.OK:
+                out["status"][j + 1:] = out["status"][j]
+                break
+            with np.errstate(invalid="ignore"):
+                s_end = arc_progress(poses[sl], k[sl], sens[:, :, ss["pivot"]][..., :2])[0]
+            i1 = int(np.argmax(s_end >= self.lattice.length))
+            x = state[:, max(i1 - 1, 0)]  # the state whose sensors first crossed the end line
+        return DriveResult(out["ec"], out["er"], out["status"], out["end"], out["start"], out["wheel"],
+                           out["duration"])
 
     def close(self) -> None:
         """Stop the rollout thread pool."""
