@@ -48,17 +48,29 @@ def test_same_seed_same_bytes_and_fast_at_full_size(family):
     assert generate(family, size=40.0, seed=8).z.tobytes() != a.z.tobytes()
 
 
-@pytest.mark.parametrize("family", ["met", "utias", "quarry", "gravelpit"])
-def test_rocks_or_steps_of_2_to_20_cm(family):
-    hm = generate(family, size=20.0, seed=3)
-    # Local relief over 0.5 m (max − min in a 9 × 9 window) after removing the ground trend: rocks and ledges
-    # stand 2–20 cm above their surroundings, so that relief often exceeds 2 cm and rarely 25 cm + slope term.
+@pytest.mark.parametrize("family, top", [("met", 0.20), ("utias", 0.20), ("gravelpit", 0.08)])
+def test_rocks_are_2_to_20_cm_bumps(family, top):
     from scipy import ndimage
 
-    rough = hm.roughness(0.5)
-    assert np.percentile(rough, 99) > 0.01
-    relief = ndimage.maximum_filter(hm.z, 9) - ndimage.minimum_filter(hm.z, 9)
-    assert np.mean(relief > 0.05) > 0.01
+    # Each ingredient has its own child generator, so the map minus the same map without rocks is the rocks.
+    rocks = generate(family, size=20.0, seed=3).z - generate(family, size=20.0, seed=3, rock_density=0.0).z
+    assert rocks.min() >= -1e-12 and rocks.max() <= top + 1e-9
+    labels, n = ndimage.label(rocks > 1e-9)
+    peaks = np.asarray(ndimage.maximum(rocks, labels, np.arange(1, n + 1)))
+    area = 20.0 * 20.0
+    density = {"met": 0.6, "utias": 0.3, "gravelpit": 4.0}[family]
+    assert n > 0.6 * density * area  # most rocks show up (merged or sub-cell ones do not)
+    assert np.median(peaks) >= 0.02  # power law from 2 cm: half the visible rocks stand 2 cm or more
+    if top == 0.20:
+        assert np.sum(peaks >= 0.10) >= 3  # and some are 10–20 cm, large for a 0.1 m wheel
+
+
+def test_quarry_ledges_are_5_to_20_cm_steps():
+    z = generate("quarry", size=20.0, seed=2).z
+    flat = generate("quarry", size=20.0, seed=2, step_density=0.0).z
+    levels = np.unique(np.round(z - flat, 9))  # piecewise constant: the sum of the ledges crossed so far
+    steps = np.diff(levels)
+    assert steps.size >= 2 and np.all((steps >= 0.05 - 1e-9) & (steps <= 0.20 + 1e-9))
 
 
 def test_ramps_single_plane_is_planar_and_has_requested_pitch_roll():
