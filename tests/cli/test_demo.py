@@ -101,7 +101,8 @@ def test_demo_problems_share_start_and_goal(tmp_path, model_files):
 @pytest.mark.slow
 def test_demo_with_simulator_planner_has_zero_error(tmp_path, model_files):
     """DynSim's cost is the simulator's energy of each edge from its nominal start pose, which is also the real
-    energy: its prediction error is exactly zero (paper, Table II)."""
+    energy: its prediction error is exactly zero (paper, Table II) — provided the check drives the exact poses
+    (poses rounded to 1 µm, as in plan.json, already change an edge's energy by ~1e-4 J)."""
     from joulepath.models import SimulatorModel, load_model
 
     conv, ramp = (load_model(p) for p in model_files)
@@ -109,9 +110,9 @@ def test_demo_with_simulator_planner_has_zero_error(tmp_path, model_files):
                    sim_max_nodes=30, seed=0)
     sim = next(e for e in res.plans if e.model == "sim")
     if sim.found:
-        np.testing.assert_allclose(sim.predicted_net, sim.real_net, atol=1e-9)
+        np.testing.assert_allclose(sim.predicted_net, sim.real_net, rtol=1e-12, atol=1e-9)
         row = next(r for r in res.headline if r["model"] == "sim")
-        assert abs(row["error"]) < 1e-6
+        assert abs(row["error"]) < 1e-9
 
 
 def test_real_terrain_resampled_window():

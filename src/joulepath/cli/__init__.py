@@ -66,6 +66,8 @@ def run(argv: list[str] | None = None, *, typer_app: typer.Typer | None = None) 
         if cfg_path is not None:
             default_map = _config.default_map(root, argv, _config.load_config(cfg_path), cfg_path)
         rc = root.main(args=argv, prog_name="joulepath", standalone_mode=False, default_map=default_map)
+        if rc == 130:  # Typer turns Ctrl-C into exit status 130
+            err_console.print("interrupted: finished work is kept; rerun with --resume where the command has it")
         return rc if isinstance(rc, int) else 0
     except JoulepathError as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)

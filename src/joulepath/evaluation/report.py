@@ -118,6 +118,8 @@ def plan_entry(plan: Any, problem: str = "") -> PlanEntry:
     """A `PlanEntry` from a `PlanResult` (or anything with its attributes) or a plan.json dict."""
     if not isinstance(plan, Mapping):
         d = plan.to_dict() if hasattr(plan, "to_dict") else dict(vars(plan))
+        if hasattr(plan, "poses"):  # full precision (to_dict rounds to 1 µm; the simulator check needs the exact pose)
+            d["poses"] = np.asarray(plan.poses, dtype=np.float64)
         for key in ("real_energy_consumed", "real_energy_recovered", "problem"):
             if hasattr(plan, key) and key not in d:
                 d[key] = getattr(plan, key)
