@@ -56,14 +56,28 @@ def _simulator_for(models: list[Any], terrain: Any) -> Any:
     return make_simulator(terrain)
 
 
+def _grid(cell: float | None, heading_bins: int | None, mode: str) -> Any:
+    """The closed-set StateGrid from the CLI options (None: the mode's default)."""
+    from joulepath.lattice import StateGrid
+    from joulepath.planning import HYBRID_GRID, LATTICE_GRID
+
+    base = HYBRID_GRID if mode == "hybrid" else LATTICE_GRID
+    cell = base.cell if cell is None else cell
+    bins = base.heading_bins if heading_bins is None else heading_bins
+    if not (cell > 0 and np.isfinite(cell)) or bins < 1:
+        raise PlanningError(f"--cell {cell} / --heading-bins {bins}: need a positive cell size and ≥ 1 bin")
+    return StateGrid(cell=float(cell), heading_bins=int(bins))
+
+
 def _planner(model: Any, terrain: Any, heuristic: str, constants: Path | None, max_nodes: int, mode: str,
-             tolerance: float, weight: float, max_reopen: int) -> Any:
+             tolerance: float, weight: float, max_reopen: int, grid: Any = None) -> Any:
     from joulepath.planning import Planner
 
     if max_reopen < -1:
         raise PlanningError(f"--max-reopen {max_reopen}: use -1 (unlimited) or a count ≥ 0")
     return Planner(model, terrain, heuristic=heuristic, heuristic_constants=constants, max_nodes=max_nodes,
-                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=None if max_reopen == -1 else max_reopen)
+                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=None if max_reopen == -1 else max_reopen,
+                   grid=grid)
 
 
 def _summary_table(entries: list[dict[str, Any]], title: str) -> Table:
@@ -96,6 +110,8 @@ def plan(
     tolerance: Annotated[float, typer.Option("--tolerance", help="Goal radius [m].")] = 0.5,
     weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (weighted A*; 1 = A*).")] = 1.0,
     max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
+    cell: Annotated[float | None, typer.Option("--cell", help="Closed-set cell [m] (default by mode).")] = None,
+    heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = None,
     verify: Annotated[bool, typer.Option("--verify", help="Simulate each plan's edges (real energy).")] = False,
     out: Annotated[Path | None, typer.Option("--out", help="Write plan.json here.")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the paths on the hillshade (PNG).")] = None,
@@ -110,13 +126,15 @@ def plan(
     _choice(mode, MODES, "--mode")
     if max_nodes < 1:
         raise PlanningError(f"--max-nodes {max_nodes}: must be at least 1")
+    grid = _grid(cell, heading_bins, mode)
     terr = load_terrain(terrain)
     models = _load_models(model)
     sim = None
     entries = []
     results = []
     for m in models:
-        planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen)
+        planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen,
+                           grid)
         res = planner.plan(start_pose, goal_xy)
         entry = res.to_dict()
         if verify and res.found:
@@ -160,6 +178,8 @@ def benchmark_planner(
     mode: Annotated[str, typer.Option("--mode", help="hybrid or lattice.")] = "hybrid",
     weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (1 = A*).")] = 1.0,
     max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
+    cell: Annotated[float | None, typer.Option("--cell", help="Closed-set cell [m] (default by mode).")] = None,
+    heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = None,
     min_distance: Annotated[float, typer.Option("--min-distance", help="Shortest start–goal distance [m].")] = 3.0,
     max_distance: Annotated[float, typer.Option("--max-distance", help="Longest start–goal distance [m].")] = 15.0,
     verify: Annotated[bool, typer.Option("--verify/--no-verify", help="Simulate chosen paths (real energy).")] = True,
@@ -180,6 +200,7 @@ def benchmark_planner(
         raise PlanningError(f"--models {models!r}: two models would share the label of their results")
     if problems < 1:
         raise PlanningError(f"--problems {problems}: must be at least 1")
+    grid = _grid(cell, heading_bins, mode)
     terrains = [load_terrain(t) for t in terrain]
     loaded = _load_models(specs)
     out.mkdir(parents=True, exist_ok=True)
@@ -197,7 +218,8 @@ def benchmark_planner(
             plist = sample_problems(terrains, problems, seed, min_distance=min_distance, max_distance=max_distance)
         ppath.write_text(json.dumps({"spec": spec, "problems": [p.to_dict() for p in plist]}, indent=1) + "\n")
     settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
-                "weight": weight, "max_reopen": max_reopen, "verify": verify}
+                "weight": weight, "max_reopen": max_reopen, "cell": grid.cell, "heading_bins": grid.heading_bins,
+                "verify": verify}
     sim_ids = {p.id for p in sorted(plist, key=lambda p: (p.distance, p.id))[: sim_subset if sim_subset is not None
                                                                                 else len(plist)]}
     jobs = [(p, name, m) for p in plist for name, m in zip(names, loaded, strict=True)
@@ -215,7 +237,7 @@ def benchmark_planner(
             prog.update(task, description=f"{p.id} {name}")
             terr = terrains[p.terrain]
             budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
-            planner = _planner(m, terr, heuristic, heuristic_constants, budget, mode, 0.5, weight, max_reopen)
+            planner = _planner(m, terr, heuristic, heuristic_constants, budget, mode, 0.5, weight, max_reopen, grid)
             try:
                 res = planner.plan(np.array(p.start), np.array(p.goal))
             except PlanningError as exc:  # cannot happen for validated problems, but keep the run going
