@@ -90,3 +90,14 @@ def test_slope_and_roughness_of_plane_and_of_known_bumps():
     noisy = HeightMap(rng.normal(0, 0.01, (200, 200)), 0.0625)
     rough = noisy.roughness(0.5)[10:-10, 10:-10]
     assert np.mean(rough**2) ** 0.5 == pytest.approx(0.01 * np.sqrt(1 - 3 / 81), rel=0.03)
+
+
+def test_roughness_next_to_nodata_is_local():
+    rng = np.random.default_rng(3)
+    z = rng.normal(0, 0.01, (60, 60))
+    z[30, 30] = np.nan
+    rough = HeightMap(z, 0.0625).roughness(0.5)  # 9 × 9 windows
+    assert np.isnan(rough[26:35, 26:35]).all()
+    assert np.isfinite(rough[:25]).all() and np.isfinite(rough[:, 36:]).all()
+    clean = HeightMap(np.where(np.isnan(z), 0.0, z), 0.0625).roughness(0.5)
+    np.testing.assert_allclose(rough[:20], clean[:20], atol=1e-6)  # same plane fits away from the hole

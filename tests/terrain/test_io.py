@@ -165,6 +165,8 @@ def test_real_geotiff_nodata_orientation_and_crs():
     np.testing.assert_allclose(hm.height(np.array(xs), np.array(ys)), expected, atol=1e-4)
     # Rows go +y: a row further north has a larger y.
     assert hm.y[1] > hm.y[0]
+    st = hm.stats()  # no-data stays local: statistics over the surveyed third-less area are finite
+    assert np.isfinite(st.roughness_mean) and 0.2 < st.nodata_fraction < 0.45
 
 
 @needs_real

@@ -201,6 +201,8 @@ class HeightMap:
         h = max(1, int(round(window / (2 * r))))
         k = 2 * h + 1
         z = self.z - _global_plane(self)  # remove the trend first: small values, no cancellation
+        valid = np.isfinite(z)
+        z = np.where(valid, z, 0.0)  # the running sums of uniform_filter would carry a NaN along its whole line
         off = np.arange(-h, h + 1) * r
         kx = np.broadcast_to(off[None, :], (k, k)) / k**2
         ky = np.broadcast_to(off[:, None], (k, k)) / k**2
@@ -211,7 +213,11 @@ class HeightMap:
         mxz = ndimage.correlate(z, kx, mode="nearest")
         myz = ndimage.correlate(z, ky, mode="nearest")
         var = mzz - mz**2 - (mxz**2 + myz**2) / s2
-        return np.sqrt(np.clip(var, 0.0, None))
+        rough = np.sqrt(np.clip(var, 0.0, None))
+        if not valid.all():
+            full = ndimage.uniform_filter(valid.astype(np.float64), k, mode="nearest") > 1.0 - 1e-9
+            rough[~full] = np.nan
+        return rough
 
     def stats(self, window: float = ROUGHNESS_WINDOW) -> TerrainStats:
         """Summary statistics of slope and roughness over the cells with data."""
