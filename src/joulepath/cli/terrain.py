@@ -164,6 +164,7 @@ def render(hm, out: Path, title: str = "") -> Path:
     im = ax.imshow(np.where(nodata, np.nan, slope), cmap="turbo", origin="lower", extent=extent, alpha=0.45,
                    vmin=0, vmax=max(30.0, float(np.nanpercentile(slope, 99))))
     fig.colorbar(im, ax=ax, label="slope [°]", shrink=0.85)
+    ax.ticklabel_format(useOffset=False, style="plain")  # UTM coordinates in full
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title, fontsize=10)
