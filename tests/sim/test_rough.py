@@ -43,3 +43,26 @@ def test_bumps_cost_more_than_the_mean_inclination():
     extra = bumpy_res.energy_net.sum() - predicted.sum()
     assert extra > 0.25 * np.abs(predicted).sum()
     assert (bumpy_res.energy_net > predicted).sum() >= 5
+
+
+def test_met_costs_more_than_its_net_inclination_predicts():
+    from joulepath.lattice import Lattice
+    from joulepath.sim.terrain import fill_nans, height
+    from joulepath.terrain.families import generate
+
+    hm = generate("met", size=12.0, seed=1)
+    rng = np.random.default_rng(11)
+    n = 8
+    poses = np.stack([rng.uniform(3, 9, n), rng.uniform(3, 9, n), rng.uniform(-np.pi, np.pi, n)], axis=1)
+    prims = rng.integers(0, 9, n)
+    with Simulator(hm) as sim:
+        res = sim.drive(poses, prims)
+    ok = res.status == "ok"
+    assert ok.sum() >= 6
+    # Ramp prediction from the net inclination: ground height difference between end and start over the arc.
+    lat = Lattice()
+    zf = fill_nans(hm.z)
+    end = lat.end_poses(poses, prims)
+    dz = height(hm, zf, end[:, 0], end[:, 1]) - height(hm, zf, poses[:, 0], poses[:, 1])
+    predicted = ramp_energy(np.arctan(dz / lat.length), SPEC, lat.length).net
+    assert res.energy_net[ok].sum() > 1.2 * predicted[ok].sum()

@@ -7,6 +7,7 @@ from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
 from joulepath.sim import Simulator
 from joulepath.sim.analytic import plane_heightmap, ramp_energy
+from joulepath.sim.validation import ramp_sweep
 
 SPEC = default_spec()
 LAT = Lattice()
@@ -83,14 +84,15 @@ def test_ramps_fast_subset_match_analytic():
 
 @pytest.mark.slow
 def test_ramp_full_sweep():
-    pitches = np.arange(-20.0, 20.1, 5.0)
-    rolls = [0.0, 5.0, 10.0, 15.0]
-    got, want = [], []
-    for roll in rolls:
-        for pitch in pitches:
-            with Simulator(plane_heightmap(np.deg2rad(pitch), np.deg2rad(roll))) as sim:
-                res = sim.drive(np.array([[-0.7, 0.0, 0.0]]), np.array([4]))
-            assert res.status[0] == "ok"
-            got.append(res.energy_net[0])
-            want.append(ramp_energy(np.deg2rad([pitch]), SPEC, LAT.length).net[0])
-    assert r2(np.array(got), np.array(want)) >= 0.99
+    # Pitch −20…+20° in 5° steps × roll 0, 5, 10, 15°: 36 planar ramps.
+    r = ramp_sweep(np.arange(-20.0, 20.1, 5.0), [0.0, 5.0, 10.0, 15.0])
+    assert (r["status"] == "ok").all()
+    assert r["r2"] >= 0.99
+
+
+@pytest.mark.slow
+def test_two_millisecond_step_agrees_on_ramps():
+    a = ramp_sweep(np.arange(-20.0, 20.1, 10.0), [0.0, 15.0], timestep=0.001)
+    b = ramp_sweep(np.arange(-20.0, 20.1, 10.0), [0.0, 15.0], timestep=0.002)
+    scale = np.abs(a["sim"]).clip(min=5.0)
+    assert np.max(np.abs(b["sim"] - a["sim"]) / scale) < 0.01

@@ -1,0 +1,64 @@
+"""Physics validation runs (ramps against the analytic model, 1 ms against 2 ms): used by tests and docs/sim.md."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.sim.analytic import plane_heightmap, ramp_energy
+from joulepath.sim.simulator import Simulator
+from joulepath.terrain.heightmap import HeightMap
+
+
+def r2_score(y: np.ndarray, yhat: np.ndarray) -> float:
+    """Coefficient of determination of predictions ``yhat`` (n,) for targets ``y`` (n,)."""
+    y, yhat = np.asarray(y, dtype=np.float64), np.asarray(yhat, dtype=np.float64)
+    return 1.0 - float(np.sum((y - yhat) ** 2) / np.sum((y - y.mean()) ** 2))
+
+
+def ramp_sweep(pitches_deg: np.ndarray, rolls_deg: np.ndarray, *, timestep: float | None = None,
+               spec: RoverSpec | None = None, nthread: int | None = None) -> dict[str, np.ndarray]:
+    """Straight drives over planar ramps of every (pitch, roll) pair [deg]; simulated vs analytic net energy.
+
+    One 6 m × 6 m planar map per pair, driven at heading 0 from 0.7 m before its centre.
+
+    Returns
+    -------
+    dict
+        ``pitch``, ``roll`` [deg], ``sim``, ``analytic`` net energies [J], ``status`` (n,) and ``r2`` (float, over
+        the ``ok`` samples).
+    """
+    spec = default_spec() if spec is None else spec
+    rows = []
+    for roll in np.asarray(rolls_deg, dtype=np.float64):
+        for pitch in np.asarray(pitches_deg, dtype=np.float64):
+            hm = plane_heightmap(np.deg2rad(pitch), np.deg2rad(roll))
+            with Simulator(hm, spec=spec, timestep=timestep, nthread=nthread) as sim:
+                res = sim.drive(np.array([[-0.7, 0.0, 0.0]]), np.array([4]))
+            ref = ramp_energy(np.deg2rad([pitch]), spec, sim.lattice.length).net[0]
+            rows.append((pitch, roll, res.energy_net[0], ref, res.status[0]))
+    pitch, roll, e_sim, e_ref, status = (np.array(c) for c in zip(*rows, strict=True))
+    ok = status == "ok"
+    return {"pitch": pitch, "roll": roll, "sim": e_sim, "analytic": e_ref, "status": status,
+            "r2": r2_score(e_ref[ok], e_sim[ok])}
+
+
+def timestep_comparison(heightmap: HeightMap, poses: np.ndarray, primitives: np.ndarray,
+                        timesteps: tuple[float, float] = (0.001, 0.002), nthread: int | None = None,
+                        spec: RoverSpec | None = None) -> dict[str, object]:
+    """Drive the same samples at two physics steps; energies, statuses and wall/CPU times of each.
+
+    Returns
+    -------
+    dict
+        For each step ``dt`` (key ``f"{dt:g}"``): a `DriveResult` and ``wall_s``, ``cpu_s``.
+    """
+    out: dict[str, object] = {}
+    for dt in timesteps:
+        with Simulator(heightmap, spec=spec, timestep=dt, nthread=nthread) as sim:
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = sim.drive(poses, primitives)
+            out[f"{dt:g}"] = {"result": res, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
+    return out
