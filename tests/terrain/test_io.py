@@ -241,3 +241,13 @@ def test_truncated_laz(tmp_path, utm_cloud):
     p = _bad(tmp_path, "cut.laz", full[: len(full) // 2])
     with pytest.raises(TerrainFileError, match="cut.laz: cannot read as LAZ"):
         io.read(p)
+
+
+def test_load_terrain_bare_npy_resolution_is_its_cell_size(tmp_path):
+    z = np.add.outer(np.arange(6.0), np.arange(8.0))  # z = row + col
+    np.save(tmp_path / "m.npy", z)
+    t = load_terrain(tmp_path / "m.npy", resolution=0.5, density=100.0)
+    assert t.heightmap.resolution == 0.5 and t.heightmap.shape == (6, 8)
+    assert t.heightmap.height(1.0, 0.5) == pytest.approx(2.0 + 1.0)  # col 2, row 1
+    t = load_terrain(io.write(HeightMap(z, 1.0), tmp_path / "m.npz"), resolution=0.5, density=4.0)
+    assert t.heightmap.resolution == 0.5 and t.heightmap.shape == (11, 15)  # other formats: resampled

@@ -159,12 +159,15 @@ def load_terrain(
 
     A cloud is rasterised for the physics at ``resolution`` [m] (default `auto_resolution` of its density, 6.25 cm
     for ≥ 256 pts/m²); a height map is resampled to ``resolution`` when given, and sampled into a cloud at
-    ``density`` pts/m² (no noise) with ``seed``. No-data cells stay NaN unless ``fill`` names a policy
-    ("linear", "nearest", "raise"). ``recentre`` moves both into local coordinates (see `PointCloud.recentred`).
+    ``density`` pts/m² (no noise) with ``seed``. For a bare 2-D ``.npy`` array, which has no cell size of its own,
+    ``resolution`` is its cell size (default 1 m) rather than a resampling target. No-data cells stay NaN unless
+    ``fill`` names a policy ("linear", "nearest", "raise"). ``recentre`` moves both into local coordinates (see
+    `PointCloud.recentred`).
     A map whose sampled cloud would exceed ``max_points`` raises `TerrainFileError` (pass a lower ``density``).
     """
     path = Path(path)
-    obj = read(path)
+    bare = path.suffix.lower() == ".npy"
+    obj = read(path, resolution=resolution if bare else None)
     try:
         if isinstance(obj, PointCloud):
             if recentre:
@@ -173,7 +176,7 @@ def load_terrain(
             cloud = obj
         else:
             hm = obj.recentred() if recentre else obj
-            if resolution is not None and abs(resolution - hm.resolution) > 1e-12:
+            if resolution is not None and not bare and abs(resolution - hm.resolution) > 1e-12:
                 hm = hm.resample(resolution)
             xmin, ymin, xmax, ymax = hm.bounds
             n = density * (xmax - xmin) * (ymax - ymin)
