@@ -39,6 +39,18 @@ def test_sim_model_reproduces_the_dataset(collected):
     check_energy_model(sim, data.take(np.arange(2)).edges())
 
 
+def test_sim_model_uses_the_dataset_timestep(collected):
+    """A dataset collected at a 2 ms step is reproduced by the default sim model (it adopts the 2 ms step)."""
+    from joulepath.sim.collect import collect
+
+    root = collected.parent
+    collect(root / "bumpy.npz", root / "ds2ms", 3, 4, shard_size=3, timestep=0.002)
+    data = load_dataset(root / "ds2ms")
+    assert data.timestep == 0.002
+    m = evaluate_table1({"sim": SimulatorModel()}, [data]).to_json()["datasets"][data.name]["models"]["sim"]
+    assert m["total"]["mae"] < 1e-9
+
+
 def test_ramp_and_conv1d_fit_real_data(collected):
     data = load_dataset(collected)
     f = data.features

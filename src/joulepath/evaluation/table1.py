@@ -137,7 +137,14 @@ def _safe(name: str) -> str:
 
 
 def predict_dataset(model: EnergyModel, data: DatasetArrays, chunk: int = PREDICT_CHUNK) -> EnergyPrediction:
-    """Predictions of ``model`` for every row of ``data``, ``chunk`` edges per call."""
+    """Predictions of ``model`` for every row of ``data``, ``chunk`` edges per call.
+
+    A `SimulatorModel` without its own timestep simulates at the dataset's collection timestep.
+    """
+    from joulepath.models.sim import SimulatorModel
+
+    if isinstance(model, SimulatorModel) and model.timestep is None and data.timestep is not None:
+        model = model.with_timestep(data.timestep)
     edges = data.edges()
     parts = [model.predict(subset_edges(edges, slice(i, i + chunk))) for i in range(0, len(edges), chunk)]
     return EnergyPrediction(np.concatenate([p.energy_consumed for p in parts]),

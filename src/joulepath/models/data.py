@@ -111,6 +111,8 @@ class DatasetArrays:
         Rows read (status "ok") before dropping untraversable ones.
     n_untraversable : int
         Rows dropped by the safety check.
+    timestep : float or None
+        Physics step [s] the dataset was collected with (from its manifest).
     """
 
     name: str
@@ -128,6 +130,7 @@ class DatasetArrays:
     spec: RoverSpec
     n_rows: int = 0
     n_untraversable: int = 0
+    timestep: float | None = None
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
@@ -221,7 +224,8 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
     path = Path(path)
     spec = spec or default_spec()
     lattice = lattice or Lattice()
-    collected_for = read_manifest(path).get("config", {}).get("spec_hash")
+    config = read_manifest(path).get("config", {})
+    collected_for = config.get("spec_hash")
     if collected_for is not None and collected_for != spec.hash:
         raise DatasetError(f"dataset {path} was collected for rover spec {collected_for}, "
                            f"but the current rover spec is {spec.hash}")
@@ -262,7 +266,8 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
         speed=col["speed"][ok], energy_consumed=col["energy_consumed"][ok],
         energy_recovered=col["energy_recovered"][ok],
         end_poses=np.stack([col["end_x"], col["end_y"], col["end_yaw"]], axis=1)[ok],
-        features=feats, terrain=terrain, lattice=lattice, spec=spec, n_rows=n)
+        features=feats, terrain=terrain, lattice=lattice, spec=spec, n_rows=n,
+        timestep=None if config.get("timestep") is None else float(config["timestep"]))
     if drop_untraversable:
         keep = np.asarray(feats.traversable, bool) & np.isfinite(feats.grids).all(axis=(1, 2))
         data = data.take(np.flatnonzero(keep))

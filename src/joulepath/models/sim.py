@@ -41,6 +41,14 @@ class SimulatorModel:
         self.timestep = timestep
         self.nthread = nthread
         self._sims: dict[int, tuple[Any, Any]] = {}
+        self._variants: dict[tuple[str, float], SimulatorModel] = {}
+
+    def with_timestep(self, timestep: float) -> SimulatorModel:
+        """This model at physics step ``timestep`` [s] (cached simulators are kept per timestep)."""
+        key = ("timestep", float(timestep))
+        if key not in self._variants:
+            self._variants[key] = SimulatorModel(self.terrain, self.spec, float(timestep), self.nthread)
+        return self._variants[key]
 
     def _heightmap(self, edges: EdgeBatch) -> HeightMap:
         t = self.terrain if self.terrain is not None else edges.terrain
@@ -75,3 +83,6 @@ class SimulatorModel:
             if hasattr(sim, "close"):
                 sim.close()
         self._sims.clear()
+        for v in self._variants.values():
+            v.close()
+        self._variants.clear()
