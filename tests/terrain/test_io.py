@@ -41,7 +41,7 @@ def test_cloud_round_trip(tmp_path, utm_cloud, ext, binary):
     back = io.read(path)
     assert isinstance(back, PointCloud) and len(back) == len(utm_cloud)
     assert np.max(np.abs(back.points - utm_cloud.points)) <= CLOUD_TOL[ext]
-    if ext in (".las", ".laz", ".npz"):
+    if ext in (".las", ".laz", ".npz", ".ply"):  # PLY: as a "crs …" header comment
         assert back.crs == "EPSG:26911"
 
 

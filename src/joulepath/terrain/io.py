@@ -227,7 +227,8 @@ def _read_ply(path: Path) -> PointCloud:
     missing = [c for c in "xyz" if c not in names]
     if missing:
         raise _fail(path, f"PLY vertices lack {', '.join(missing)} (have: {', '.join(names)})")
-    return _as_cloud(path, np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64))
+    crs = next((c[4:].strip() for c in data.comments if c.startswith("crs ")), None)  # as `_write_ply` records it
+    return _as_cloud(path, np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64), crs or None)
 
 
 def _write_ply(cloud: PointCloud, path: Path, binary: bool) -> None:
