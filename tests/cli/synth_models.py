@@ -32,10 +32,10 @@ def planar_samples(n: int, seed: int = 0) -> dict[str, np.ndarray]:
 
 
 def trained_models(seed: int = 0):
-    """(conv1d, ramp): a Conv1D trained 4 epochs on 600 planar samples and a RampModel fitted on 200."""
+    """(conv1d, ramp): a Conv1D trained 3 epochs on 500 planar samples and a RampModel fitted on 200."""
     from joulepath.models import Conv1DEnergyModel, RampModel
 
-    d = planar_samples(600, seed)
-    conv = Conv1DEnergyModel(epochs=4, learning_rate=1e-3, seed=seed).fit(d["grids"], d["ec"], d["er"])
+    d = planar_samples(500, seed)
+    conv = Conv1DEnergyModel(epochs=3, learning_rate=1e-3, seed=seed).fit(d["grids"], d["ec"], d["er"])
     ramp = RampModel().fit(d["pitch"][:200], d["roll"][:200], d["curvature"][:200], d["ec"][:200], d["er"][:200])
     return conv, ramp

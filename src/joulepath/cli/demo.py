@@ -6,19 +6,26 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich import box
 from rich.table import Table
 
 from joulepath.cli import app, console
 from joulepath.errors import JoulepathError
 
+SHORT_HEADERS = {"predicted_energy": "pred J", "real_energy": "real J", "error": "err J", "error_pct": "err %",
+                 "edge_mae": "edge MAE J", "planning_time_s": "plan s", "node_time_s": "node s"}
+
 
 def headline_rich(headline: list[dict], title: str = "headline") -> Table:
-    """The headline rows of `joulepath.evaluation.report.headline_table` as a Rich table."""
+    """The headline rows of `joulepath.evaluation.report.headline_table` as a Rich table (short headers, so it
+    fits 80 columns)."""
     from joulepath.evaluation.report import HEADLINE_COLUMNS, format_cell
 
-    t = Table(title=title)
+    t = Table(title=title, box=box.SIMPLE_HEAD, padding=(0, 1), pad_edge=False,
+              caption="net energy E_c − E_r summed over each model's problems; real = simulator")
     for key, header, _ in HEADLINE_COLUMNS:
-        t.add_column(header, justify="left" if key == "model" else "right")
+        t.add_column(SHORT_HEADERS.get(key, header), justify="left" if key == "model" else "right",
+                     no_wrap=key == "model")
     for row in headline:
         t.add_row(*(format_cell(row, k, f) for k, _, f in HEADLINE_COLUMNS))
     return t

@@ -172,7 +172,7 @@ def headline_table(plans: Iterable[PlanEntry | Any]) -> list[dict[str, Any]]:
         ``model``, ``problems``, ``found``, ``predicted_energy`` and ``real_energy`` [J] (sums over the found
         plans that were verified, else over the found plans), ``error`` = predicted − real [J], ``error_pct``
         [% of |real|], ``edge_mae`` [J] (mean |predicted − real| net energy per edge), ``planning_time_s``
-        (sum of total times), ``node_time_ms`` (mean per expanded node), ``nodes_expanded`` (sum),
+        (sum of total times), ``node_time_s`` (mean per expanded node), ``nodes_expanded`` (sum),
         ``length_m`` (sum of path lengths).
     """
     entries = [p if isinstance(p, PlanEntry) else plan_entry(p) for p in plans]
@@ -213,7 +213,7 @@ def headline_table(plans: Iterable[PlanEntry | Any]) -> list[dict[str, Any]]:
             error_pct=100.0 * err / abs(r_sum) if np.isfinite(r_sum) and r_sum != 0 else math.nan,
             edge_mae=float(np.mean(a["edge_err"])) if a["edge_err"] else math.nan,
             planning_time_s=float(np.sum(a["time"])),
-            node_time_ms=1e3 * float(np.mean(a["node"])) if a["node"] else math.nan,
+            node_time_s=float(np.mean(a["node"])) if a["node"] else math.nan,
             nodes_expanded=int(np.sum(a["nodes"])),
             length_m=float(np.sum(a["len"])),
         )
@@ -230,7 +230,7 @@ HEADLINE_COLUMNS = (
     ("error_pct", "error [%]", "{:+.1f}"),
     ("edge_mae", "edge MAE [J]", "{:.2f}"),
     ("planning_time_s", "planning time [s]", "{:.2f}"),
-    ("node_time_ms", "node time [ms]", "{:.2f}"),
+    ("node_time_s", "node time [s]", "{:.3f}"),
     ("nodes_expanded", "nodes", "{}"),
 )
 """(key, header, format) of the headline table's columns."""

@@ -75,7 +75,7 @@ SCALES: dict[str, Scale] = {
                   problems=2, sim_subset=0, min_distance=2.5, max_distance=3.5, max_nodes=2000, shard_size=16),
     # ~30 minutes on 2 cores: 4,000 trajectories, 30 epochs, 12 problems (DynSim on 2).
     "small": Scale("small", map_size=20.0, train_maps=1, n_train=2400, n_ramps=400, n_test=200, epochs=30,
-                   patience=8, problems=12, sim_subset=2, min_distance=3.0, max_distance=6.0, max_nodes=20_000,
+                   patience=8, problems=12, sim_subset=2, min_distance=3.0, max_distance=5.0, max_nodes=20_000,
                    shard_size=128),
     # The paper's sizes (Table I sample counts, 107,606 training trajectories, 259 problems): for Ray.
     "paper": Scale("paper", map_size=40.0, train_maps=8, n_train=107_606, n_ramps=1881, n_test=4699,
