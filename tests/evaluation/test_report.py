@@ -51,7 +51,8 @@ def plans():
         _chain((3.0, 3.0, 0.0), [4, 4, 5, 3], "conv1d"),
         _chain((3.0, 3.0, 0.0), [4, 3, 5, 4], "ramp", ec_scale=1.5),
         _chain((4.0, 10.0, 0.5), [4, 4], "sim"),
-        {"model": "ramp", "found": False, "poses": [], "primitives": [], "edges": [], "predicted_energy": None,
+        {"model": "ramp", "found": False, "reason": "budget_exhausted", "poses": [], "primitives": [], "edges": [],
+         "predicted_energy": None,
          "nodes_expanded": 7, "node_time_s": 0.001, "total_time_s": 0.02},
     ]
 
@@ -77,9 +78,11 @@ def test_report_files_and_html(tmp_path, plans):
         assert files[png].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = files["markdown"].read_text()
     assert "| conv1d | 1/1 | 40.0 | 48.0 | -8.0 |" in md
+    assert "| – | ramp | budget_exhausted | 0 |" in md
     page = files["html"].read_text()
     # Self-contained: plotly.js inlined, no script/link/img loaded from elsewhere.
     assert "Plotly.newPlot" in page and len(page) > 1_000_000
+    assert page.count("<td>budget_exhausted</td>") == 1 and page.count("<td>found</td>") == 3
     assert not re.search(r"""<(script|link|img|iframe)[^>]+(src|href)\s*=\s*["']?(https?:)?//""", page, re.I)
     assert "cdn.plot.ly/plotly" not in page.split("<script type=\"text/javascript\">")[0]
     # The embedded data holds every path's poses, primitives and energies.

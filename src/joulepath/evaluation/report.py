@@ -475,6 +475,18 @@ def _html_table(headline: Sequence[Mapping[str, Any]]) -> str:
     return f'<table id="headline"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
+def _html_plans(entries: Sequence[PlanEntry]) -> str:
+    head = "".join(f"<th>{h}</th>" for h in ("problem", "model", "result", "edges", "length [m]", "predicted [J]",
+                                                "real [J]", "nodes", "time [s]"))
+    rows = []
+    for e in entries:
+        result = "found" if e.found else str(e.extra.get("reason", "not found"))
+        cells = (e.problem or "–", e.model, result, str(len(e.primitives)), f"{e.length:.2f}",
+                 _fmt(e.predicted_energy), _fmt(e.real_energy), str(e.nodes_expanded), f"{e.total_time_s:.2f}")
+        rows.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+    return f'<table id="plans"><thead><tr>{head}</tr></thead><tbody>{"".join(rows)}</tbody></table>'
+
+
 def _entry_json(e: PlanEntry) -> dict[str, Any]:
     d: dict[str, Any] = {
         "model": e.model, "problem": e.problem, "found": e.found,
@@ -525,6 +537,7 @@ def write_html(path: Path, hm: HeightMap, entries: Sequence[PlanEntry], headline
         "driving each edge from its nominal start pose; error = predicted − real; edge MAE = mean absolute "
         "per-edge error; planning time = wall time of all queries.</p>"
         f"{notes_html}<h2>Terrain and paths (drag to rotate)</h2>{div}"
+        f"<h2>Plans</h2>{_html_plans(entries)}"
         f'<script type="application/json" id="joulepath-data">{data}</script>'
         "</body></html>\n"
     )
@@ -549,7 +562,8 @@ def write_markdown(path: Path, entries: Sequence[PlanEntry], headline: Sequence[
               "nodes | time [s] |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for e in entries:
         lines.append(
-            f"| {e.problem or '–'} | {e.model} | {'yes' if e.found else 'no'} | {len(e.primitives)} | "
+            f"| {e.problem or '–'} | {e.model} | {'yes' if e.found else e.extra.get('reason', 'no')} | "
+            f"{len(e.primitives)} | "
             f"{e.length:.2f} | {_fmt(e.predicted_energy)} | {_fmt(e.real_energy)} | {e.nodes_expanded} | "
             f"{e.total_time_s:.2f} |")
     lines.append("")
