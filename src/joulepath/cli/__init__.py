@@ -19,6 +19,8 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=True,
+    # Help texts carry units in square brackets ("[m]"): keep Rich from reading them as markup.
+    rich_markup_mode=None,
 )
 
 

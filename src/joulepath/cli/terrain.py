@@ -12,7 +12,7 @@ import typer
 from joulepath.cli import app, console
 from joulepath.errors import JoulepathError
 
-terrain_app = typer.Typer(help="Generate, inspect and draw terrains.", no_args_is_help=True)
+terrain_app = typer.Typer(help="Generate, inspect and draw terrains.", no_args_is_help=True, rich_markup_mode=None)
 app.add_typer(terrain_app, name="terrain")
 
 
