@@ -101,3 +101,16 @@ def test_roughness_next_to_nodata_is_local():
     assert np.isfinite(rough[:25]).all() and np.isfinite(rough[:, 36:]).all()
     clean = HeightMap(np.where(np.isnan(z), 0.0, z), 0.0625).roughness(0.5)
     np.testing.assert_allclose(rough[:20], clean[:20], atol=1e-6)  # same plane fits away from the hole
+
+
+def test_gradient_is_the_derivative_of_height():
+    rng = np.random.default_rng(4)
+    hm = HeightMap(rng.normal(0, 0.1, (30, 40)), 0.125, (-1.0, 2.0))
+    x = rng.uniform(-0.9, -1.0 + 38.9 * 0.125, 500)
+    y = rng.uniform(2.1, 2.0 + 28.9 * 0.125, 500)
+    h = 1e-6  # inside one cell almost surely: the bilinear patch is smooth there
+    gx, gy = hm.gradient(x, y)
+    fx = (hm.height(x + h, y) - hm.height(x - h, y)) / (2 * h)
+    fy = (hm.height(x, y + h) - hm.height(x, y - h)) / (2 * h)
+    np.testing.assert_allclose(gx, fx, atol=1e-6)
+    np.testing.assert_allclose(gy, fy, atol=1e-6)
