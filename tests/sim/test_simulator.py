@@ -96,3 +96,16 @@ def test_two_millisecond_step_agrees_on_ramps():
     b = ramp_sweep(np.arange(-20.0, 20.1, 10.0), [0.0, 15.0], timestep=0.002)
     scale = np.abs(a["sim"]).clip(min=5.0)
     assert np.max(np.abs(b["sim"] - a["sim"]) / scale) < 0.01
+
+
+def test_bad_input_is_rejected(flat_sim):
+    with pytest.raises(ValueError, match="poses but"):
+        flat_sim.drive(np.zeros((2, 3)), np.array([4]))
+    with pytest.raises(ValueError, match="primitive ids"):
+        flat_sim.drive(np.zeros((1, 3)), np.array([9]))
+    with pytest.raises(ValueError, match="finite"):
+        flat_sim.drive(np.array([[np.nan, 0.0, 0.0]]), np.array([4]))
+    with pytest.raises(ValueError, match="shape"):
+        flat_sim.drive(np.zeros((2, 2)), np.array([4, 4]))
+    empty = flat_sim.drive(np.zeros((0, 3)), np.zeros(0, dtype=int))
+    assert empty.energy_consumed.shape == (0,) and empty.end_poses.shape == (0, 3)

@@ -285,10 +285,7 @@ class Simulator:
     # ------------------------------------------------------------------ driving
     def drive(self, poses: np.ndarray, primitives: np.ndarray) -> DriveResult:
         """Drive primitives ``primitives`` (n,) int from nominal start poses ``poses`` (n, 3); see the module doc."""
-        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
-        if poses.shape[0] != primitives.shape[0]:
-            raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+        poses, primitives = self._check(poses, primitives)
         n = poses.shape[0]
         out = {
             "ec": np.zeros(n), "er": np.zeros(n), "status": np.empty(n, dtype=object),
@@ -300,6 +297,26 @@ class Simulator:
             self._drive_batch(poses[lo:hi], primitives[lo:hi], out, slice(lo, hi))
         return DriveResult(out["ec"], out["er"], out["status"], out["end"], out["start"], out["wheel"],
                            out["duration"])
+
+    def _check(self, poses: np.ndarray, primitives: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Validated (n, 3) float poses and (n,) int primitive ids (ValueError otherwise)."""
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.shape == (3,):
+            poses = poses[None, :]
+        if poses.ndim != 2 or poses.shape[1] != 3:
+            raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
+        raw = np.asarray(primitives).reshape(-1)
+        if raw.size and not np.issubdtype(raw.dtype, np.integer):
+            if not np.all(np.isfinite(raw.astype(np.float64))) or np.any(raw != np.round(raw)):
+                raise ValueError("primitive ids must be integers")
+        prims = raw.astype(np.int64)
+        if poses.shape[0] != prims.shape[0]:
+            raise ValueError(f"{poses.shape[0]} poses but {prims.shape[0]} primitives")
+        if not np.isfinite(poses).all():
+            raise ValueError("poses must be finite")
+        if prims.size and (prims.min() < 0 or prims.max() >= self.lattice.n):
+            raise ValueError(f"primitive ids must lie in [0, {self.lattice.n}), got {prims.min()}…{prims.max()}")
+        return poses, prims
 
     def _drive_batch(self, poses: np.ndarray, primitives: np.ndarray, out: dict, sl: slice) -> None:
         k = self.lattice.curvature(primitives)
@@ -406,10 +423,9 @@ class Simulator:
             set-points switched in at once (the lattice's curvature steps), so transients are charged to the edge
             that causes them. A faulty edge ends the drive: it and every later edge carry its status.
         """
-        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
-        if poses.shape[0] != primitives.shape[0] or poses.shape[0] == 0:
-            raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+        poses, primitives = self._check(poses, primitives)
+        if poses.shape[0] == 0:
+            raise ValueError("drive_path needs at least one edge")
         kk = poses.shape[0]
         k = self.lattice.curvature(primitives)
         run_in = self.protocol.run_in_distance(self.speed)
