@@ -298,9 +298,15 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
         d = data_dir / name
 
         def do_collect(name: str = name, d: Path = d, n: int = n, s: int = s) -> None:
+            shown = [-1]
+            t0 = time.perf_counter()
+
             def prog(done: int, total: int, name: str = name) -> None:
-                if done == total or done % max(total // 10, 1) < sc.shard_size:
-                    say(f"  collect {name}: {done}/{total}")
+                decile = (10 * done) // max(total, 1)
+                if decile > shown[0]:  # every 10 %
+                    shown[0] = decile
+                    rate = done / max(time.perf_counter() - t0, 1e-9)
+                    say(f"  collect {name}: {done}/{total} ({rate:.1f}/s)")
 
             collect(tfiles[name], d, n, seed + s, workers=workers, backend=backend,
                     resume=d.exists() and any(d.iterdir()), shard_size=sc.shard_size, progress=prog)
