@@ -21,7 +21,7 @@ def run(*args):
     return subprocess.run([str(EXE), *map(str, args)], capture_output=True, text=True, timeout=120)
 
 
-def test_generate_show_subprocess(tmp_path):
+def test_generate_subprocess_show_in_process(tmp_path, capsys):
     out = tmp_path / "q.npz"
     r = run("terrain", "generate", "--family", "quarry", "--size", "10", "--seed", "3", "--out", out)
     assert r.returncode == 0, r.stderr
@@ -31,8 +31,7 @@ def test_generate_show_subprocess(tmp_path):
 
     assert hm.z.tobytes() == generate("quarry", size=10.0, seed=3).z.tobytes()
     png = tmp_path / "q.png"
-    r = run("terrain", "show", out, "--out", png)
-    assert r.returncode == 0, r.stderr
+    assert cli_run(["terrain", "show", str(out), "--out", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
 

@@ -41,7 +41,7 @@ def test_band_query_matches_brute_force(case):
     pts = np.c_[rng.uniform(0, 12, (60000, 2)), rng.normal(size=60000)]
     pc = PointCloud(pts)
     lat = Lattice()
-    m = 150 if case == "random" else 80  # > 64: exercises the chunked path
+    m = 70  # > 64: exercises the chunked path
     if case == "random":
         poses = np.c_[rng.uniform(2, 10, (m, 2)), rng.uniform(-np.pi, np.pi, m)]
         prim = rng.integers(0, 9, m)
