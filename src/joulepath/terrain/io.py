@@ -336,7 +336,7 @@ def _read_tif(path: Path) -> HeightMap:
 
 def _write_tif(hm: HeightMap, path: Path) -> None:
     import rasterio
-    from affine import Affine
+    from rasterio.transform import Affine  # re-exported from the affine package rasterio depends on
 
     ny, nx = hm.shape
     r = hm.resolution
