@@ -274,6 +274,9 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     t_all = time.perf_counter()
     timings: dict[str, float] = {}
     spec = default_spec()
+    loaded = _resolve_models(models, spec)  # first, so a missing model fails before any work
+    if not loaded:
+        raise JoulepathError("no models to plan with")
     t0 = time.perf_counter()
     if terrain is None:
         terr = demo_terrain(seed, size=size)
@@ -289,9 +292,6 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     timings["terrain_s"] = time.perf_counter() - t0
     say(f"terrain: {origin} ({hm.shape[1]}×{hm.shape[0]} cells, {len(terr.cloud)} points)")
 
-    loaded = _resolve_models(models, spec)
-    if not loaded:
-        raise JoulepathError("no models to plan with")
     planners = {id(m): Planner(m, terr, spec=spec, max_nodes=sim_max_nodes if _is_sim(m) else max_nodes)
                 for m in loaded}
     cheap = next((m for m in loaded if not _is_sim(m)), loaded[0])
