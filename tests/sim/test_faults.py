@@ -113,3 +113,16 @@ def test_precedence_diverged_over_everything():
     sens[0, 10, 0] = np.inf
     sens[0, :, sl["wheel_pos"]] = -5.0  # also off the map
     assert _classify(state, sens, sl, end=(0.1, 2.0, 1.0), completed=False) == faults.DIVERGED
+
+
+def test_rows_after_the_end_line_do_not_count():
+    state, sens, sl = _traces()
+    sens[0, 40:, sl["wheel_pos"]] = -5.0  # off the map, but only after the drive finished at row 30
+    a = np.deg2rad(60.0)
+    sens[0, 45, sl["front_quat"]] = [np.cos(a / 2), np.sin(a / 2), 0.0, 0.0]
+    hm = HeightMap(np.zeros((33, 33)), RES, (0.0, 0.0))
+    start = np.array([[0.0, 0.0, 0.0]])
+    kw = dict(state=state, sens=sens, slices=sl, heightmap=hm, start=start, end=np.array([[1.0, 0.0, 0.0]]),
+              nominal_start=start, nominal_end=np.array([[1.0, 0.0, 0.0]]), completed=np.array([True]))
+    assert faults.classify(**kw, until=np.array([30]))[0] == faults.OK
+    assert faults.classify(**kw)[0] == faults.OFF_MAP

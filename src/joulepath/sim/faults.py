@@ -58,6 +58,7 @@ def classify(
     nominal_end: np.ndarray,
     completed: np.ndarray,
     valid: np.ndarray | None = None,
+    until: np.ndarray | None = None,
 ) -> np.ndarray:
     """(b,) object array of status strings.
 
@@ -75,6 +76,9 @@ def classify(
         Whether the pivot crossed the arc's end line within the simulated time.
     valid : (b,) int, optional
         Simulated steps of each drive (rows past it repeat the last one); default all.
+    until : (b,) int, optional
+        Last row of the drive proper (the end-line crossing): ``off_map`` and ``tipover`` ignore later rows, when
+        the rover has already finished the arc; default all rows.
     """
     b = state.shape[0]
     status = np.full(b, OK, dtype=object)
@@ -91,13 +95,18 @@ def classify(
         speed_ok &= ~(np.abs(om) > MAX_SPEED).any(axis=(1, 2))
     diverged = ~(finite & monotonic & speed_ok)
 
+    last = np.full(b, steps - 1) if until is None else np.asarray(until)
+    rows = np.arange(steps)
     wp = sens[:, ::MAP_CHECK_STRIDE, slices["wheel_pos"]].reshape(b, -1, 4, 3)
-    off_map = ~on_map(heightmap, wp[..., 0], wp[..., 1]).all(axis=(1, 2))
+    inside = on_map(heightmap, wp[..., 0], wp[..., 1]).all(axis=2)  # (b, rows checked)
+    inside |= rows[None, ::MAP_CHECK_STRIDE] > last[:, None]
+    off_map = ~inside.all(axis=1)
 
     cos_f = _tilt_cos(sens[:, :, slices["front_quat"]])
     cos_r = _tilt_cos(sens[:, :, slices["rear_quat"]])
     with np.errstate(invalid="ignore"):
-        tipped = (np.minimum(cos_f, cos_r) < np.cos(MAX_TILT)).any(axis=1)
+        tilted = np.minimum(cos_f, cos_r) < np.cos(MAX_TILT)
+    tipped = (tilted & (rows[None, :] <= last[:, None])).any(axis=1)
 
     chord = np.linalg.norm(nominal_end[:, :2] - nominal_start[:, :2], axis=1)
     progress = np.linalg.norm(end[:, :2] - start[:, :2], axis=1)

@@ -387,6 +387,7 @@ class Simulator:
         status = faults.classify(
             state=state, sens=sens, slices=ss, heightmap=self.heightmap,
             start=start, end=end, nominal_start=poses, nominal_end=nominal_end, completed=reached, valid=valid,
+            until=i1,
         )
         out["ec"][sl], out["er"][sl] = consumed, recovered
         out["status"][sl] = status
