@@ -2,11 +2,12 @@
 
 Protocol per primitive (`Protocol`): the rover is placed ``run_in_distance`` behind the nominal start pose on
 the primitive's arc extended backwards (``Lattice.sample`` with negative s), steering already at the arc's
-articulation angle, its pivot at the terrain height plus the wheel radius and its axles tilted to the plane
-fitted under its wheels. It settles for ``settle`` s with the wheels held, accelerates linearly to the nominal
-speed in ``accel`` s, holds it for ``hold`` s (so it reaches the nominal start pose at speed, transients gone)
-and then drives the arc for ``length / speed`` s. Energy is metered over the arc only. All control runs inside
-MuJoCo; Python only writes the per-step set-points before a batch is rolled out with `mujoco.rollout`.
+articulation angle, its wheels just clear of the ground and its axles tilted to the plane fitted under them.
+It settles for ``settle`` s with zero set-points, accelerates linearly to the nominal speed in ``accel`` s and
+holds it for ``hold`` s (so it reaches the nominal start pose at speed, transients gone). Energy is metered from
+the step the pivot crosses the arc's start line to the step it crosses the end line (`arc_progress`), within at
+most ``time_margin × length / speed`` s. All control runs inside MuJoCo; Python only writes the per-step
+set-points before a batch is rolled out with `mujoco.rollout` (see docs/sim.md).
 """
 
 from __future__ import annotations
