@@ -146,3 +146,14 @@ def test_shell_completion_script_and_completions():
     env = {**os.environ, "_JOULEPATH_COMPLETE": "complete_bash", "COMP_WORDS": "joulepath tr", "COMP_CWORD": "1"}
     proc = subprocess.run([*JOULEPATH], capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 0 and "train" in proc.stdout.split()
+
+
+def test_config_reaches_a_real_command(tmp_path, capsys):
+    """A Path option and a comma list from TOML reach `joulepath demo` (which then rejects the missing file)."""
+    cfg = _cfg(tmp_path, f'terrain = "{tmp_path / "survey.tif"}"\nmodels = "ramp,sim"\nproblems = 2\n')
+    rc = run(["demo", "--config", str(cfg), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--terrain" in err and "survey.tif: no such file" in err
+    cfg = _cfg(tmp_path, "[demo]\nproblems = 0\n[plan]\nmax-nodes = 5\n")
+    rc = run(["demo", "--config", str(cfg)])
+    assert rc == 2 and "--problems must be ≥ 1, got 0" in capsys.readouterr().err
