@@ -463,6 +463,12 @@ class Simulator:
             self._rollout.close()
             self._rollout = None
 
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown: nothing left to release
+            pass
+
     def __enter__(self) -> Simulator:
         return self
 
