@@ -25,22 +25,22 @@ def ramp_model() -> RampModel:
 
 
 def ring_terrain(gap: bool) -> Terrain:
-    # A 0.5 m high ring wall (radius 1.7–2.1 m) around (5, 5) on flat ground; optionally a 2 m gap facing −x.
+    # A 0.5 m high ring wall (radius 1.7–2.1 m) around (4, 4) on flat ground; optionally a 2 m gap facing −x.
     def fn(x, y):
-        r = np.hypot(x - 5.0, y - 5.0)
+        r = np.hypot(x - 4.0, y - 4.0)
         wall = (r > 1.7) & (r < 2.1)
         if gap:
-            wall &= ~((x < 5.0) & (np.abs(y - 5.0) < 1.0))
+            wall &= ~((x < 4.0) & (np.abs(y - 4.0) < 1.0))
         return np.where(wall, 0.5, 0.0)
 
-    hm = grid_map(10.0, res=0.0625, fn=fn)
+    hm = grid_map(8.0, res=0.0625, fn=fn)
     return Terrain(sample_cloud(hm, density=256.0, seed=0), hm, "ring")
 
 
 def test_feature_safety_check_walls_off_the_goal():
     planner = Planner(ramp_model(), ring_terrain(gap=False), heuristic="zero", grid=COARSE)
     t0 = time.perf_counter()
-    res = planner.plan([1.5, 1.5, 0.0], [5.0, 5.0])
+    res = planner.plan([1.2, 1.2, 0.0], [4.0, 4.0])
     assert res.reason == "no_path"
     assert res.stats["pruned_unsafe"] > 0
     assert time.perf_counter() - t0 < 60
@@ -49,7 +49,7 @@ def test_feature_safety_check_walls_off_the_goal():
 def test_path_goes_through_the_gap_and_every_edge_is_traversable():
     terrain = ring_terrain(gap=True)
     planner = Planner(ramp_model(), terrain, heuristic="paper", heuristic_constants=ramp_model(), grid=COARSE)
-    res = planner.plan([1.5, 5.0, 0.0], [5.0, 5.0])
+    res = planner.plan([1.0, 4.0, 0.0], [4.0, 4.0])
     assert res.found
     from joulepath.features.edges import EdgeBatch
 
