@@ -298,15 +298,17 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
         d = data_dir / name
 
         def do_collect(name: str = name, d: Path = d, n: int = n, s: int = s) -> None:
-            shown = [-1]
-            t0 = time.perf_counter()
+            shown: list[float] = [-1, -1.0, 0.0]  # last decile shown, samples and time at the first report
 
             def prog(done: int, total: int, name: str = name) -> None:
+                if shown[1] < 0:  # the first report counts the shards a resumed run kept
+                    shown[1], shown[2] = done, time.perf_counter()
                 decile = (10 * done) // max(total, 1)
                 if decile > shown[0]:  # every 10 %
                     shown[0] = decile
-                    rate = done / max(time.perf_counter() - t0, 1e-9)
-                    say(f"  collect {name}: {done}/{total} ({rate:.1f}/s)")
+                    dt = time.perf_counter() - shown[2]
+                    rate = f" ({(done - shown[1]) / dt:.1f}/s)" if dt > 0 and done > shown[1] else ""
+                    say(f"  collect {name}: {done}/{total}{rate}")
 
             collect(tfiles[name], d, n, seed + s, workers=workers, backend=backend,
                     resume=d.exists() and any(d.iterdir()), shard_size=sc.shard_size, progress=prog)
