@@ -7,6 +7,7 @@ exactly. End-to-end tests with the real simulator are in test_collect.py.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -161,7 +162,7 @@ def test_write_is_atomic_and_validation_catches_damage(tmp_path):
 
 def test_shard_bytes_do_not_depend_on_chunking(tmp_path):
     hm = flat_map()
-    a, b = job(), CollectJob(**{**job().__dict__, "chunk": 16})
+    a, b = job(), replace(job(), chunk=16)
     write_shard(collect_shard(a, hm, arc_drive, 0), tmp_path / "a.parquet")
     write_shard(collect_shard(b, hm, arc_drive, 0), tmp_path / "b.parquet")
     assert (tmp_path / "a.parquet").read_bytes() == (tmp_path / "b.parquet").read_bytes()
