@@ -180,3 +180,34 @@ def test_outline_containment_equals_full_footprint_containment():
               & (full[..., 1] >= ymin + 0.25) & (full[..., 1] <= ymax - 0.25)).all(axis=1)
     assert 300 < inside.sum() < 2700  # both outcomes well represented
     assert np.array_equal(s.admissible(hm, poses, prims), inside)
+
+
+def test_faults_are_kept_and_filtered_on_read(tmp_path):
+    from joulepath.sim.collect import job_config, read_dataset, write_manifest
+
+    j = job(n=20, shard_size=8)
+    hm = flat_map()
+
+    def faulty_drive(poses: np.ndarray, primitives: np.ndarray) -> SimpleNamespace:
+        res = arc_drive(poses, primitives)
+        res.status = np.array(["stall" if int(x * 1e6) % 3 == 0 else "ok" for x in poses[:, 0]], dtype=object)
+        return res
+
+    for k in range(j.n_shards):
+        write_shard(collect_shard(j, hm, faulty_drive, k), j.shard_path(tmp_path, k))
+    write_manifest(tmp_path, job_config(j, "0" * 64, None), complete=True)
+    everything = read_dataset(tmp_path, include_faults=True)
+    ok = read_dataset(tmp_path)
+    status = np.array(everything.column("status").to_pylist())
+    assert everything.num_rows == 20 and 0 < (status != "ok").sum() < 20
+    assert ok.column("sample_id").to_pylist() == everything.column("sample_id").to_numpy()[status == "ok"].tolist()
+
+
+def test_ray_backend_without_ray_is_a_clear_error(monkeypatch):
+    import sys
+
+    from joulepath.sim.collect import _import_ray
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail as if it were not installed
+    with pytest.raises(DatasetError, match=r"joulepath\[distributed\]"):
+        _import_ray()
