@@ -136,7 +136,7 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(reference, terrain_file
     killed = tmp_path / "killed"
     args = ["collect", "--terrain", str(terrain_file), "--trajectories", str(N), "--seed", str(SEED),
             "--shard-size", str(SHARD), "--timestep", str(DT), "--out", str(killed)]
-    proc = subprocess.Popen(_cli(*args), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(_cli(*args), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not list((killed / "shards").glob("shard-*.parquet")):
         time.sleep(0.01)
