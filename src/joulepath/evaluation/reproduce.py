@@ -73,9 +73,9 @@ SCALES: dict[str, Scale] = {
     # ~1 minute: every stage on toy sizes (tests).
     "tiny": Scale("tiny", map_size=8.0, train_maps=1, n_train=40, n_ramps=24, n_test=8, epochs=2, patience=None,
                   problems=2, sim_subset=0, min_distance=2.5, max_distance=3.5, max_nodes=2000, shard_size=16),
-    # ~30 minutes on 2 cores: 4,000 trajectories, 30 epochs, 12 problems (DynSim on 2).
-    "small": Scale("small", map_size=20.0, train_maps=1, n_train=2400, n_ramps=400, n_test=200, epochs=30,
-                   patience=8, problems=12, sim_subset=2, min_distance=3.0, max_distance=5.0, max_nodes=20_000,
+    # ~30 minutes on 2 cores: 3,600 trajectories (~3.4/s measured), 100 epochs (~1 min), 12 problems (DynSim on 2).
+    "small": Scale("small", map_size=20.0, train_maps=1, n_train=2400, n_ramps=400, n_test=200, epochs=100,
+                   patience=15, problems=12, sim_subset=2, min_distance=3.0, max_distance=5.0, max_nodes=20_000,
                    shard_size=128),
     # The paper's sizes (Table I sample counts, 107,606 training trajectories, 259 problems): for Ray.
     "paper": Scale("paper", map_size=40.0, train_maps=8, n_train=107_606, n_ramps=1881, n_test=4699,
@@ -274,8 +274,10 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     if meta.is_file():
         old = json.loads(meta.read_text())
         if old.get("scale") != asdict(sc) or old.get("seed") != seed:
-            raise JoulepathError(f"--out {out} holds a {old.get('scale', {}).get('name')} run with seed "
-                                 f"{old.get('seed')}; use a new directory for scale {sc.name}, seed {seed}")
+            was = old.get("scale", {}).get("name")
+            what = (f"a {was} run with seed {old.get('seed')}" if was != sc.name or old.get("seed") != seed
+                    else f"a {was} run with other sizes (made by another joulepath version)")
+            raise JoulepathError(f"--out {out} holds {what}; use a new directory for scale {sc.name}, seed {seed}")
     else:
         meta.write_text(json.dumps({"scale": asdict(sc), "seed": seed}, indent=1) + "\n")
     run = Runner(out, resume, say)
