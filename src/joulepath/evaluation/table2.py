@@ -51,7 +51,8 @@ def table2(entries: Sequence[dict[str, Any]], models: Sequence[str] | None = Non
     ``nodes_expanded`` (total), ``node_time_s`` (expansion time / nodes), ``total_time_s`` (sum of query times),
     ``mse`` [J²], ``mae`` [J], ``r2`` of per-edge net energy, ``edges``, ``faulted_edges``,
     ``predicted_energy`` and ``real_energy`` [J] (sums), ``continuous_energy`` [J] (sum of the continuous drives,
-    None unless all were driven), and ``real_vs_sim`` (real energy relative to the ``sim`` row, when present).
+    None unless all were driven), ``real_vs_sim`` (real energy relative to the ``sim`` row, when present) and
+    ``real_minus_sim`` [J] (the same as a difference, meaningful when the totals are near zero downhill).
 
     Models that ran no problem get a row but do not restrict the common set. When the models ran different
     numbers of problems (DynSim on a subset), ``"wider"`` holds the same table for the models that ran the most
@@ -104,8 +105,9 @@ def _table(by: dict[str, dict[str, dict[str, Any]]], models: list[str]) -> dict[
         rows.append(row)
     sim = next((r for r in rows if r["model"] == "sim" and r["real_energy"]), None)
     for r in rows:
-        r["real_vs_sim"] = (r["real_energy"] / sim["real_energy"] - 1.0
-                            if sim is not None and r["real_energy"] is not None else None)
+        known = sim is not None and r["real_energy"] is not None
+        r["real_vs_sim"] = r["real_energy"] / sim["real_energy"] - 1.0 if known else None
+        r["real_minus_sim"] = r["real_energy"] - sim["real_energy"] if known else None
     return {"models": models, "compared": counted, "n_problems": len(problems), "n_common": len(common),
             "common": common, "rows": rows}
 
@@ -128,7 +130,7 @@ def table2_markdown(table: dict[str, Any]) -> str:
 
 def _markdown(table: dict[str, Any]) -> str:
     head = ("| model | solved | nodes expanded | avg node time [ms] | total time [s] | MSE [J²] | MAE [J] | R² "
-            "| predicted [kJ] | real [kJ] | real vs sim | continuous [kJ] |")
+            "| predicted [kJ] | real [kJ] | real − sim [J] (%) | continuous [kJ] |")
     lines = [
         f"Table II — {table['n_common']} of {table['n_problems']} problems solved by every model "
         f"({', '.join(table.get('compared', table['models']))}); per-edge metrics on predicted vs simulated net "
@@ -150,7 +152,7 @@ def _markdown(table: dict[str, Any]) -> str:
             _cell(r["r2"], ".3f"),
             _cell(_scaled(r["predicted_energy"], 1e-3), ".3f"),
             _cell(_scaled(r["real_energy"], 1e-3), ".3f"),
-            "—" if r["real_vs_sim"] is None else f"{100 * r['real_vs_sim']:+.1f} %",
+            "—" if r["real_vs_sim"] is None else f"{r['real_minus_sim']:+.1f} ({100 * r['real_vs_sim']:+.1f} %)",
             _cell(_scaled(r["continuous_energy"], 1e-3), ".3f"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
