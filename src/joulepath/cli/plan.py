@@ -265,11 +265,11 @@ def benchmark_planner(
 
 def plot_solutions_for_problem(entries: list[dict], names: list[str], terrains: list, terrain_paths: list[Path],
                                plist: list, path: Path, plot: Any) -> Path | None:
-    """Draw the first problem every model solved (the paper's Fig. 6); None when there is none."""
+    """Draw the longest problem every model solved (the paper's Fig. 6); None when there is none."""
     by_problem: dict[str, dict[str, dict]] = {}
     for e in entries:
         by_problem.setdefault(e["problem"], {})[e["model"]] = e
-    for p in plist:
+    for p in sorted(plist, key=lambda p: -p.distance):
         got = by_problem.get(p.id, {})
         if all(n in got and got[n].get("found") for n in names):
             hm = terrains[p.terrain].heightmap
