@@ -58,6 +58,8 @@ def test_plan_writes_issue5_json_and_plot(files, tmp_path):
         (["--start", "2,5", "--goal", "6,5"], "--start"),
         (["--start", "2,5,0", "--goal", "60,5"], "goal"),
         (["--start", "2,5,0", "--goal", "6,5", "--heuristic", "magic"], "--heuristic"),
+        (["--start", "2,5,0", "--goal", "6,5", "--cell", "-0.5"], "--cell"),
+        (["--start", "2,5,0", "--goal", "6,5", "--max-reopen", "-3"], "--max-reopen"),
     ],
 )
 def test_plan_bad_input_exits_2_with_one_line(files, capsys, args, needle):
