@@ -178,8 +178,9 @@ def benchmark_planner(
     mode: Annotated[str, typer.Option("--mode", help="hybrid or lattice.")] = "hybrid",
     weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (1 = A*).")] = 1.0,
     max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
-    cell: Annotated[float | None, typer.Option("--cell", help="Closed-set cell [m] (default by mode).")] = None,
-    heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = None,
+    cell: Annotated[float | None, typer.Option(
+        "--cell", help="Closed-set cell [m]; coarser than plan's default so rough-ground queries finish.")] = 0.5,
+    heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = 16,
     min_distance: Annotated[float, typer.Option("--min-distance", help="Shortest start–goal distance [m].")] = 3.0,
     max_distance: Annotated[float, typer.Option("--max-distance", help="Longest start–goal distance [m].")] = 15.0,
     verify: Annotated[bool, typer.Option("--verify/--no-verify", help="Simulate chosen paths (real energy).")] = True,
