@@ -6,6 +6,7 @@ import hashlib
 import json
 import tomllib
 from dataclasses import asdict, dataclass, fields
+from functools import cache
 from importlib import resources
 from pathlib import Path
 
@@ -114,7 +115,8 @@ class RoverSpec:
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
+@cache
 def default_spec() -> RoverSpec:
-    """The MARCEL-like rover shipped with joulepath."""
+    """The MARCEL-like rover shipped with joulepath (parsed once; `RoverSpec` is frozen)."""
     with resources.files("joulepath.rover").joinpath("marcel.toml").open("rb") as f:
         return RoverSpec.from_dict(tomllib.load(f))
