@@ -25,7 +25,7 @@ def headline_rich(headline: list[dict], title: str = "headline") -> Table:
               caption="net energy E_c − E_r summed over each model's problems; real = simulator")
     for key, header, _ in HEADLINE_COLUMNS:
         t.add_column(SHORT_HEADERS.get(key, header), justify="left" if key == "model" else "right",
-                     no_wrap=key == "model")
+                     no_wrap=key == "model", min_width=6 if key == "error" else None)
     for row in headline:
         t.add_row(*(format_cell(row, k, f) for k, _, f in HEADLINE_COLUMNS))
     return t
