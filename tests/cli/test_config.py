@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -139,7 +140,9 @@ def test_version():
 
 
 def test_shell_completion_script_and_completions():
-    proc = subprocess.run([*JOULEPATH, "--show-completion", "bash"], capture_output=True, text=True, timeout=60)
+    # The option detects the user's shell from the parent processes (shellingham): run it from bash, as a user would.
+    line = shlex.join([*JOULEPATH, "--show-completion"]) + "; exit $?"  # '; exit' keeps bash from exec-ing it
+    proc = subprocess.run(["bash", "-c", line], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0
     assert "complete" in proc.stdout and "_JOULEPATH_COMPLETE" in proc.stdout.upper()
     # What the installed script asks for: the command names completing "tr"
