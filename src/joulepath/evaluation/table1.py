@@ -12,7 +12,7 @@ and predicted-vs-true scatter plots (one PNG per dataset).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,6 +64,11 @@ class Table1:
         head = ["Dataset", "Samples", "Model"] + [f"{TARGET_TITLES[t]} {k}" for t in TARGETS
                                                   for k in ("MAE", "MSE", "R²")]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 3 + "---:|" * 9]
+        lines += ["| " + " | ".join(cells) + " |" for cells, _ in self._rows("**{}**")]
+        return "\n".join(lines) + "\n"
+
+    def _rows(self, bold: str) -> Iterator[tuple[list[str], bool]]:
+        """(cells, last row of its dataset) of every table row; the best R² per target formatted with ``bold``."""
         for d in self.datasets:
             best = self._best(d)
             for i, (model, m) in enumerate(d.metrics.items()):
@@ -71,9 +76,8 @@ class Table1:
                 for t in TARGETS:
                     r2 = f"{m[t]['r2']:.3f}"
                     cells += [f"{m[t]['mae']:.3f}", f"{m[t]['mse']:.3f}",
-                              f"**{r2}**" if best.get(t) == model and len(d.metrics) > 1 else r2]
-                lines.append("| " + " | ".join(cells) + " |")
-        return "\n".join(lines) + "\n"
+                              bold.format(r2) if best.get(t) == model and len(d.metrics) > 1 else r2]
+                yield cells, i == len(d.metrics) - 1
 
     def rich_table(self) -> Any:
         from rich.table import Table
@@ -84,15 +88,8 @@ class Table1:
         for t in TARGETS:
             for k in ("MAE", "MSE", "R²"):
                 table.add_column(f"{TARGET_SHORT[t]} {k}", justify="right")
-        for d in self.datasets:
-            best = self._best(d)
-            for i, (model, m) in enumerate(d.metrics.items()):
-                cells = [d.name if i == 0 else "", str(d.samples) if i == 0 else "", model]
-                for t in TARGETS:
-                    r2 = f"{m[t]['r2']:.3f}"
-                    cells += [f"{m[t]['mae']:.3f}", f"{m[t]['mse']:.3f}",
-                              f"[bold]{r2}[/]" if best.get(t) == model and len(d.metrics) > 1 else r2]
-                table.add_row(*cells, end_section=i == len(d.metrics) - 1)
+        for cells, last in self._rows("[bold]{}[/]"):
+            table.add_row(*cells, end_section=last)
         return table
 
     def plot(self, directory: str | Path) -> list[Path]:
