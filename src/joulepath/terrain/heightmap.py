@@ -174,11 +174,7 @@ class HeightMap:
     def recentred(self, offset: np.ndarray | None = None) -> HeightMap:
         """A copy in local coordinates: ``offset`` (3,) [m] is subtracted (default: the centre of the x-y extent,
         z untouched) and added to `offset` so `restored` gives back the world (e.g. UTM) coordinates."""
-        if offset is None:
-            xmin, ymin, xmax, ymax = self.bounds
-            offset = np.array([0.5 * (xmin + xmax), 0.5 * (ymin + ymax), 0.0])
-        off = np.asarray(offset, dtype=np.float64).reshape(3)
-        total = tuple(float(v) for v in np.asarray(self.offset) + off)
+        off, total = recentre_shift(self.bounds, self.offset, offset)
         return replace(self, z=self.z - off[2], origin=(self.origin[0] - off[0], self.origin[1] - off[1]), offset=total)
 
     def restored(self) -> HeightMap:
@@ -321,3 +317,17 @@ def _interp_line(z: np.ndarray, hi: np.ndarray, hj: np.ndarray, axis: int) -> tu
     est[ok] = (1 - t) * lo + t * up
     gap[ok] = q - p
     return est, gap
+
+
+def recentre_shift(bounds: tuple[float, float, float, float], current: tuple[float, float, float],
+                   offset: np.ndarray | None) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """The shift (3,) [m] a `recentred` copy subtracts and the accumulated offset it keeps.
+
+    ``offset`` None means the centre of the x-y ``bounds`` (xmin, ymin, xmax, ymax), z untouched; ``current`` is
+    the offset already applied, so the new total is ``current + shift``.
+    """
+    if offset is None:
+        xmin, ymin, xmax, ymax = bounds
+        offset = np.array([0.5 * (xmin + xmax), 0.5 * (ymin + ymax), 0.0])
+    off = np.asarray(offset, dtype=np.float64).reshape(3)
+    return off, tuple(float(v) for v in np.asarray(current) + off)

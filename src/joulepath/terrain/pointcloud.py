@@ -8,6 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from joulepath.terrain.heightmap import recentre_shift
 from joulepath.terrain.index import GridIndex
 
 INDEX_CELL = 0.25
@@ -87,11 +88,7 @@ class PointCloud:
     def recentred(self, offset: np.ndarray | None = None) -> PointCloud:
         """A copy in local coordinates: ``offset`` (3,) [m] is subtracted (default: the centre of the x-y bounds,
         z untouched) and accumulated in `offset` so `restored` gives back the world (e.g. UTM) coordinates."""
-        if offset is None:
-            xmin, ymin, xmax, ymax = self.bounds
-            offset = np.array([0.5 * (xmin + xmax), 0.5 * (ymin + ymax), 0.0])
-        off = np.asarray(offset, dtype=np.float64).reshape(3)
-        total = tuple(float(v) for v in np.asarray(self.offset) + off)
+        off, total = recentre_shift(self.bounds, self.offset, offset)
         return replace(self, points=self.points - off, offset=total)
 
     def restored(self) -> PointCloud:
