@@ -55,6 +55,7 @@ def run(argv: list[str] | None = None, *, typer_app: typer.Typer | None = None) 
     return 2; Ctrl-C returns 130.
     """
     from joulepath.cli import config as _config
+    from joulepath.cli import validation
     from joulepath.cli.config import Abort, ClickException, Exit
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -63,6 +64,7 @@ def run(argv: list[str] | None = None, *, typer_app: typer.Typer | None = None) 
     try:
         root = typer.main.get_command(typer_app or app)
         _config.add_config_option(root)
+        validation.install(root, _config.Group, _config.click.Context)
         argv, cfg_path = _config.split_config(argv)
         default_map = None
         if cfg_path is not None:

@@ -177,6 +177,11 @@ def _convert(cmd: click.Command, target: str, value: Any, source: Path, key: str
         raise ConfigError(f"--config {source}: key {key!r} for `{label}` takes one value, got a list")
     if any(isinstance(v, dict | list) for v in (value if seq else [value])):
         raise ConfigError(f"--config {source}: key {key!r} for `{label}`: nested tables/arrays are not allowed")
+    for v in value if seq else [value]:
+        expected = _toml_kind(param)
+        if expected is not None and not _is_kind(v, expected):
+            raise ConfigError(f"--config {source}: key {key!r} for `{label}` must be {expected}, "
+                              f"got {type(v).__name__} {v!r}")
     raw = list(value) if (param.multiple and seq) else ([value] if param.multiple else value)
     try:
         coerce = getattr(param, "get_runtime_param", None)
@@ -193,6 +198,35 @@ def _convert(cmd: click.Command, target: str, value: Any, source: Path, key: str
     if param.multiple and not seq:
         return [value]
     return value
+
+
+def _toml_kind(param: click.Parameter) -> str | None:
+    """What a TOML value for `param` must be: "a number", "an integer", "true or false", "a string", or None
+    (unknown annotation: left to Click). No coercion: ``weight = "2"`` is an error, not 2.0."""
+    import typing
+
+    ann = getattr(getattr(param, "type_descriptor", None), "annotation", None)
+    args = [a for a in typing.get_args(ann) if a is not type(None)]
+    if typing.get_origin(ann) in (list, tuple) or len(args) == 1:
+        ann = args[0] if args else ann
+    if ann is bool:
+        return "true or false"
+    if ann is int:
+        return "an integer"
+    if ann is float:
+        return "a number"
+    if isinstance(ann, type) and issubclass(ann, str | Path):
+        return "a string"
+    return None
+
+
+def _is_kind(value: Any, kind: str) -> bool:
+    if kind == "true or false":
+        return isinstance(value, bool)
+    if isinstance(value, bool):
+        return False
+    return {"an integer": isinstance(value, int), "a number": isinstance(value, int | float),
+            "a string": isinstance(value, str)}[kind]
 
 
 def _config_param() -> click.Parameter | None:
