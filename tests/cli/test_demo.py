@@ -89,11 +89,11 @@ def test_demo_problems_share_start_and_goal(tmp_path, model_files):
     for e in res.plans:
         assert e.found and e.problem == "P1"
         _check_chain(e.poses, e.primitives, prob.start, prob.goal)
-        assert e.real_net is not None and np.isfinite(e.real_energy)
+        assert e.verification is not None and np.isfinite(e.real_energy)
     # the same edge driven from the same pose gets the same real energy, whichever model planned it
     a, b = res.plans
     if len(a.primitives) and len(b.primitives) and a.primitives[0] == b.primitives[0]:
-        assert a.real_consumed[0] == pytest.approx(b.real_consumed[0], rel=1e-9)
+        assert a.verification.energy_consumed[0] == pytest.approx(b.verification.energy_consumed[0], rel=1e-9)
     page = res.files["html"].read_text()
     assert str(round(float(a.poses[1, 0]), 4)) in page
 
@@ -110,7 +110,7 @@ def test_demo_with_simulator_planner_has_zero_error(tmp_path, model_files):
                    sim_max_nodes=30, seed=0)
     sim = next(e for e in res.plans if e.model == "sim")
     if sim.found:
-        np.testing.assert_allclose(sim.predicted_net, sim.real_net, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(sim.energy_net, sim.verification.energy_net, rtol=1e-12, atol=1e-9)
         row = next(r for r in res.headline if r["model"] == "sim")
         assert abs(row["error"]) < 1e-9
 

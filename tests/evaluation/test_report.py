@@ -8,15 +8,10 @@ import re
 import numpy as np
 import pytest
 
-from joulepath.evaluation.report import (
-    MAX_SURFACE,
-    decimate,
-    headline_table,
-    hillshade,
-    plan_entry,
-    write_report,
-)
+from joulepath.evaluation.figures import MAX_SURFACE, decimate, hillshade
+from joulepath.evaluation.report import headline_table, write_report
 from joulepath.lattice import Lattice
+from joulepath.planning.result import PlanResult
 from joulepath.terrain import HeightMap, Terrain, sample_cloud
 
 
@@ -103,10 +98,10 @@ def test_report_files_and_html(tmp_path, plans):
 
 
 def test_lines_lie_above_surface(plans):
-    from joulepath.evaluation.report import LIFT, plotly_figure
+    from joulepath.evaluation.figures import LIFT, plotly_figure
 
     t = _terrain()
-    fig = plotly_figure(t.heightmap, [plan_entry(p) for p in plans])
+    fig = plotly_figure(t.heightmap, [PlanResult.from_json(p) for p in plans])
     lines = [tr for tr in fig.data if tr.type == "scatter3d"]
     for tr in lines:
         x, y, z = (np.asarray(v, dtype=float) for v in (tr.x, tr.y, tr.z))

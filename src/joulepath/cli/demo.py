@@ -68,7 +68,7 @@ def demo(
                        sim_max_nodes=sim_nodes, sim_problems=sim_problems,
                        max_nodes=max_nodes, progress=progress)
     console.print(headline_rich(res.headline, title="joulepath demo: energy per model (all problems)"))
-    faults = sum(int(e.extra.get("real_faults", 0)) for e in res.plans)
+    faults = sum(e.verification.faults for e in res.plans if e.verification is not None)
     if faults:
         console.print(f"[yellow]note:[/] {faults} planned edges faulted in the simulator check (see report.md)")
     t = res.timings

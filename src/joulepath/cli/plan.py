@@ -14,7 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from joulepath.cli import app, console
-from joulepath.errors import JoulepathError, PlanningError
+from joulepath.errors import PlanningError
 
 HEURISTICS = ("paper", "beta", "zero")
 MODES = ("hybrid", "lattice")
@@ -45,17 +45,6 @@ def _load_models(names: list[str]) -> list[Any]:
     return [load_model(n, spec=spec) for n in names]
 
 
-def _simulator_for(models: list[Any], terrain: Any) -> Any:
-    """A simulator on the terrain, shared with a SimulatorModel among ``models`` when there is one."""
-    from joulepath.models import SimulatorModel
-    from joulepath.planning.verify import make_simulator
-
-    for m in models:
-        if isinstance(m, SimulatorModel):
-            return m.simulator(terrain.heightmap)
-    return make_simulator(terrain)
-
-
 def _grid(cell: float | None, heading_bins: int | None, mode: str) -> Any:
     """The closed-set StateGrid from the CLI options (None: the mode's default)."""
     from joulepath.lattice import StateGrid
@@ -80,17 +69,17 @@ def _planner(model: Any, terrain: Any, heuristic: str, constants: Path | None, m
                    grid=grid)
 
 
-def _summary_table(entries: list[dict[str, Any]], title: str) -> Table:
+def _summary_table(results: list[Any], title: str) -> Table:
+    """One row per `PlanResult`."""
     table = Table(title=title)
     for col in ("model", "result", "edges", "predicted [J]", "real [J]", "nodes", "node [ms]", "total [s]"):
         table.add_column(col, justify="left" if col in ("model", "result") else "right")
-    for e in entries:
-        real = e.get("real_energy")
-        pred = e.get("predicted_energy")
+    for r in results:
+        pred, real = r.predicted_energy, r.real_energy
         table.add_row(
-            e["model"], e["reason"], str(len(e["primitives"])),
-            "—" if pred is None else f"{pred:.2f}", "—" if real is None else f"{real:.2f}",
-            str(e["nodes_expanded"]), f"{1e3 * e['node_time_s']:.2f}", f"{e['total_time_s']:.2f}",
+            r.model, r.reason, str(len(r.primitives)),
+            f"{pred:.2f}" if np.isfinite(pred) else "—", f"{real:.2f}" if np.isfinite(real) else "—",
+            str(r.nodes_expanded), f"{1e3 * r.node_time_s:.2f}", f"{r.total_time_s:.2f}",
         )
     return table
 
@@ -117,7 +106,7 @@ def plan(
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the paths on the hillshade (PNG).")] = None,
 ) -> None:
     """Plan an energy-optimal path with one or more energy models (A* over the 9-arc lattice)."""
-    from joulepath.planning.verify import verify_plan
+    from joulepath.planning.verify import make_simulator, verify_plan
     from joulepath.terrain import load_terrain
 
     start_pose = _floats(start, 3, "--start")
@@ -130,32 +119,29 @@ def plan(
     terr = load_terrain(terrain)
     models = _load_models(model)
     sim = None
-    entries = []
     results = []
     for m in models:
         planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen,
                            grid)
         res = planner.plan(start_pose, goal_xy)
-        entry = res.to_dict()
         if verify and res.found:
-            sim = sim or _simulator_for(models, terr)
-            verify_plan(res, terr, sim).annotate(entry)
-        entries.append(entry)
+            sim = sim or make_simulator(terr, models)
+            res.verification = verify_plan(res, terr, sim)
         results.append(res)
         if planner.heuristic_origin.startswith("paper constants"):
             console.print("[yellow]note:[/] no fitted ramp model: the paper heuristic uses the paper's constants")
-    console.print(_summary_table(entries, f"plan {terrain.name}: {start} → {goal}"))
+    console.print(_summary_table(results, f"plan {terrain.name}: {start} → {goal}"))
     if out is not None:
         doc = {"terrain": str(terrain), "start": start_pose.tolist(), "goal": goal_xy.tolist(),
-               "heuristic": heuristic, "mode": mode, "plans": entries}
+               "heuristic": heuristic, "mode": mode, "plans": [r.to_json() for r in results]}
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(doc, indent=1) + "\n")
         console.print(f"wrote {out}")
     if plot is not None:
-        from joulepath.evaluation.table2 import plot_solutions
+        from joulepath.evaluation.figures import plot_paths
 
         plot.parent.mkdir(parents=True, exist_ok=True)
-        plot_solutions(terr.heightmap, entries, plot, title=f"{terrain.name}: {start} → {goal}")
+        plot_paths(terr.heightmap, results, plot, layout="overlay", title=f"{terrain.name}: {start} → {goal}")
         console.print(f"wrote {plot}")
 
 
@@ -186,116 +172,37 @@ def benchmark_planner(
     verify: Annotated[bool, typer.Option("--verify/--no-verify", help="Simulate chosen paths (real energy).")] = True,
 ) -> None:
     """Reproduce the paper's Table II: the same seeded problems for every model, resumable."""
-    from joulepath.evaluation.table2 import plot_solutions, table2, write_table2
-    from joulepath.planning.problems import Problem, sample_problems
-    from joulepath.planning.verify import verify_plan
-    from joulepath.terrain import load_terrain
+    from joulepath.evaluation.table2 import run_table2, table2_label
 
     _choice(heuristic, HEURISTICS, "--heuristic")
     _choice(mode, MODES, "--mode")
     specs = [m.strip() for m in models.split(",") if m.strip()]
     if not specs:
         raise PlanningError("--models: give at least one model name")
-    names = [_safe(m) for m in specs]
+    names = [table2_label(m) for m in specs]
     if len(set(names)) != len(names):
         raise PlanningError(f"--models {models!r}: two models would share the label of their results")
     if problems < 1:
         raise PlanningError(f"--problems {problems}: must be at least 1")
+    if max_reopen < -1:
+        raise PlanningError(f"--max-reopen {max_reopen}: use -1 (unlimited) or a count ≥ 0")
     grid = _grid(cell, heading_bins, mode)
-    terrains = [load_terrain(t) for t in terrain]
-    loaded = _load_models(specs)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "results").mkdir(exist_ok=True)
-    spec = {"terrains": [str(t) for t in terrain], "problems": problems, "seed": seed,
-            "min_distance": min_distance, "max_distance": max_distance}
-    ppath = out / "problems.json"
-    if resume and ppath.is_file():
-        saved = json.loads(ppath.read_text())
-        if saved.get("spec") != spec:
-            raise JoulepathError(f"{ppath}: made with other terrains/problems/seed; use another --out or drop --resume")
-        plist = [Problem.from_dict(d) for d in saved["problems"]]
-    else:
-        with console.status("drawing problems"):
-            plist = sample_problems(terrains, problems, seed, min_distance=min_distance, max_distance=max_distance)
-        ppath.write_text(json.dumps({"spec": spec, "problems": [p.to_dict() for p in plist]}, indent=1) + "\n")
-    settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
-                "weight": weight, "max_reopen": max_reopen, "cell": grid.cell, "heading_bins": grid.heading_bins,
-                "verify": verify}
-    sim_ids = {p.id for p in sorted(plist, key=lambda p: (p.distance, p.id))[: sim_subset if sim_subset is not None
-                                                                                else len(plist)]}
-    jobs = [(p, name, m) for p in plist for name, m in zip(names, loaded, strict=True)
-            if not (name == "sim" and p.id not in sim_ids)]
-    sims: dict[int, Any] = {}
     t_start = time.perf_counter()
     with Progress(TextColumn("[cyan]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   TimeRemainingColumn(), console=console) as prog:
-        task = prog.add_task("planning", total=len(jobs))
-        for p, name, m in jobs:
-            rpath = out / "results" / f"{p.id}-{_safe(name)}.json"
-            if resume and rpath.is_file():
-                prog.advance(task)
-                continue
-            prog.update(task, description=f"{p.id} {name}")
-            terr = terrains[p.terrain]
-            budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
-            planner = _planner(m, terr, heuristic, heuristic_constants, budget, mode, 0.5, weight, max_reopen, grid)
-            try:
-                res = planner.plan(np.array(p.start), np.array(p.goal))
-            except PlanningError as exc:  # cannot happen for validated problems, but keep the run going
-                entry = {"model": name, "found": False, "reason": f"invalid: {exc}", "poses": [], "primitives": [],
-                         "edges": [], "predicted_energy": None, "nodes_expanded": 0, "node_time_s": 0.0,
-                         "total_time_s": 0.0}
+        task = prog.add_task("planning", total=None)
+
+        def show(done: int, total: int, what: str) -> None:
+            if total == 0:
+                prog.update(task, description=what)
             else:
-                entry = res.to_dict()
-                entry["model"] = name
-                if verify and res.found:
-                    if p.terrain not in sims:
-                        sims[p.terrain] = _simulator_for(loaded, terr)
-                    verify_plan(res, terr, sims[p.terrain]).annotate(entry)
-            entry.update(problem=p.id, terrain=str(terrain[p.terrain]), distance=p.distance, settings=settings)
-            rpath.write_text(json.dumps(entry) + "\n")
-            prog.advance(task)
-    entries = [json.loads(f.read_text()) for f in sorted((out / "results").glob("*.json"))]
-    entries = [e for e in entries if e.get("problem") in {p.id for p in plist}]
-    table = table2(entries, names)
-    md, js = write_table2(table, out)
-    console.print(_table2_rich(table))
-    fig = plot_solutions_for_problem(entries, names, terrains, terrain, plist, out / "fig6.png", plot_solutions)
-    console.print(f"wrote {md}, {js}" + (f", {fig}" if fig else "") + f" ({time.perf_counter() - t_start:.0f} s)")
+                prog.update(task, total=total, completed=done, description=what or "planning")
 
-
-def plot_solutions_for_problem(entries: list[dict], names: list[str], terrains: list, terrain_paths: list[Path],
-                               plist: list, path: Path, plot: Any) -> Path | None:
-    """Draw the longest problem every model solved (the paper's Fig. 6); None when there is none."""
-    by_problem: dict[str, dict[str, dict]] = {}
-    for e in entries:
-        by_problem.setdefault(e["problem"], {})[e["model"]] = e
-    for p in sorted(plist, key=lambda p: -p.distance):
-        got = by_problem.get(p.id, {})
-        if all(n in got and got[n].get("found") for n in names):
-            hm = terrains[p.terrain].heightmap
-            return plot(hm, [got[n] for n in names], path,
-                        title=f"{p.id} on {terrain_paths[p.terrain].name}: {p.distance:.1f} m")
-    return None
-
-
-def _table2_rich(table: dict[str, Any]) -> Table:
-    t = Table(title=f"Table II — {table['n_common']} problems solved by every model")
-    cols = ("model", "solved", "nodes", "node [ms]", "total [s]", "MSE [J²]", "MAE [J]", "R²", "predicted [kJ]",
-            "real [kJ]")
-    for c in cols:
-        t.add_column(c, justify="left" if c == "model" else "right")
-    for r in table["rows"]:
-        t.add_row(r["model"], f"{r['solved']}/{r['ran']}", str(r["nodes_expanded"]), _f(r["node_time_s"], 1e3, 2),
-                  _f(r["total_time_s"], 1, 1), _f(r["mse"], 1, 2), _f(r["mae"], 1, 2), _f(r["r2"], 1, 3),
-                  _f(r["predicted_energy"], 1e-3, 3), _f(r["real_energy"], 1e-3, 3))
-    return t
-
-
-def _f(v: float | None, scale: float, digits: int) -> str:
-    return "—" if v is None else f"{v * scale:.{digits}f}"
-
-
-def _safe(name: str) -> str:
-    stem = Path(name).stem if name.endswith((".ckpt", ".json", ".pt", ".pth")) else name
-    return "".join(c if c.isalnum() or c in "+-_" else "_" for c in stem) or "model"
+        table = run_table2(terrain, dict(zip(names, specs, strict=True)), out, problems=problems, seed=seed,
+                           resume=resume, sim_subset=sim_subset, sim_max_nodes=sim_max_nodes, heuristic=heuristic,
+                           heuristic_constants=heuristic_constants, max_nodes=max_nodes, mode=mode, weight=weight,
+                           max_reopen=None if max_reopen == -1 else max_reopen, grid=grid,
+                           min_distance=min_distance, max_distance=max_distance, verify=verify, progress=show)
+    console.print(table.rich_table())
+    wrote = ", ".join(str(table.files[k]) for k in ("markdown", "json", "fig6") if k in table.files)
+    console.print(f"wrote {wrote} ({time.perf_counter() - t_start:.0f} s)")

@@ -142,39 +142,6 @@ def info(
     console.print(table)
 
 
-def render(hm, out: Path, title: str = "") -> Path:
-    """Hillshade of ``hm`` with its slope [deg] overlaid and a colour bar, written to ``out`` (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import LightSource
-
-    z = hm.filled("nearest").z if np.isnan(hm.z).any() else hm.z
-    nodata = np.isnan(hm.z)
-    ls = LightSource(azdeg=315, altdeg=45)
-    shade = ls.hillshade(z, vert_exag=1.0, dx=hm.resolution, dy=hm.resolution)
-    slope = np.degrees(hm.slope())
-    xmin, ymin, xmax, ymax = hm.bounds
-    r = hm.resolution / 2
-    extent = (xmin - r, xmax + r, ymin - r, ymax + r)
-    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=110)
-    # origin="lower": row 0 (smallest y) at the bottom, matching the map's rows = +y convention.
-    ax.imshow(np.where(nodata, np.nan, shade), cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
-    im = ax.imshow(np.where(nodata, np.nan, slope), cmap="turbo", origin="lower", extent=extent, alpha=0.45,
-                   vmin=0, vmax=max(30.0, float(np.nanpercentile(slope, 99))))
-    fig.colorbar(im, ax=ax, label="slope [°]", shrink=0.85)
-    ax.ticklabel_format(useOffset=False, style="plain")  # UTM coordinates in full
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
-
-
 @terrain_app.command()
 def show(
     file: Annotated[Path, typer.Argument(help="Terrain file.")],
@@ -188,5 +155,7 @@ def show(
              f"{1000 * st.roughness_mean:.1f} mm")
     if out.suffix.lower() != ".png":
         raise JoulepathError(f"{out}: --out must be a .png file")
-    render(hm, out, title)
+    from joulepath.evaluation.figures import plot_terrain
+
+    plot_terrain(hm, out, title)
     console.print(f"wrote {out}", highlight=False)

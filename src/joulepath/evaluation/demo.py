@@ -2,8 +2,9 @@
 
 `run_demo` generates a ``met``-like terrain (or prepares a real survey, `real_terrain`), picks ``n_problems``
 short start–goal problems on traversable ground (`demo_problems`), plans each with every model through the
-`Planner`, drives every planned edge in the simulator from its nominal start pose (the real energy, as in the
-paper's Table II, so DynSim's own error is exactly zero), and writes the report of `joulepath.evaluation.report`.
+`Planner`, drives every planned edge in the simulator from its nominal start pose (`verify_plan`: the real
+energy, as in the paper's Table II, so DynSim's own error is exactly zero), and writes the report of
+`joulepath.evaluation.report`.
 
 The simulator as a planner (DynSim) costs a physics rollout of 9 primitives per expanded node, so the demo keeps
 its problems short (3–5 m) and gives DynSim a node budget (``sim_max_nodes``); when DynSim runs out of budget
@@ -22,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from joulepath.errors import JoulepathError, PlanningError, TerrainFileError
-from joulepath.evaluation.report import PlanEntry, headline_table, plan_entry, write_report
+from joulepath.evaluation.report import headline_table, write_report
+from joulepath.planning.result import PlanResult
 from joulepath.terrain.bundle import Terrain
 from joulepath.terrain.heightmap import HeightMap
 
@@ -71,7 +73,7 @@ class DemoResult:
 
     terrain: Terrain
     problems: list[DemoProblem]
-    plans: list[PlanEntry]
+    plans: list[PlanResult]
     headline: list[dict[str, Any]]
     files: dict[str, Path]
     timings: dict[str, float] = field(default_factory=dict)
@@ -200,24 +202,6 @@ def demo_problems(planner: Any, *, n: int = 3, distances: Sequence[float] = DEMO
     return out
 
 
-# --------------------------------------------------------------------------------------------------- verification
-
-
-def verify(simulator: Any, entry: PlanEntry) -> PlanEntry:
-    """Drive each edge of a found plan in ``simulator`` from its nominal start pose; fills ``real_consumed``,
-    ``real_recovered`` (k,) [J] and ``extra["real_status"]`` (faults by name, "ok" otherwise)."""
-    k = len(entry.primitives)
-    if not entry.found or k == 0:
-        return entry
-    res = simulator.drive(entry.poses[:k], entry.primitives)
-    entry.real_consumed = np.asarray(res.energy_consumed, dtype=np.float64).reshape(k)
-    entry.real_recovered = np.asarray(res.energy_recovered, dtype=np.float64).reshape(k)
-    status = [str(s) for s in np.asarray(res.status).reshape(k)]
-    entry.extra["real_status"] = ",".join(status)
-    entry.extra["real_faults"] = int(sum(s != "ok" for s in status))
-    return entry
-
-
 # --------------------------------------------------------------------------------------------------- orchestration
 
 
@@ -267,6 +251,7 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     DemoResult
     """
     from joulepath.planning import Planner
+    from joulepath.planning.verify import verify_plan
     from joulepath.rover import default_spec
     from joulepath.sim import Simulator
 
@@ -306,7 +291,7 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
 
     sim_model = next((m for m in loaded if _is_sim(m)), None)
     simulator = sim_model.simulator(hm) if sim_model is not None else Simulator(hm, spec=spec)
-    entries: list[PlanEntry] = []
+    entries: list[PlanResult] = []
     t_plan = t_verify = 0.0
     for i, prob in enumerate(probs):
         for m in loaded:
@@ -316,16 +301,14 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
             t0 = time.perf_counter()
             res = planners[id(m)].plan(prob.start, prob.goal)
             t_plan += time.perf_counter() - t0
-            e = plan_entry(res, problem=prob.name)
-            e.problem = prob.name
-            e.extra["reason"] = res.reason
+            res.problem = prob.name
             t0 = time.perf_counter()
-            verify(simulator, e)
+            if res.found and len(res.primitives):  # each edge from its exact nominal start pose
+                res.verification = verify_plan(res, terr, simulator, continuous=False)
             t_verify += time.perf_counter() - t0
-            real = e.real_energy
-            say(f"{prob.name} {name}: {res.reason}, {len(e.primitives)} edges, {res.nodes_expanded} nodes in "
-                f"{res.total_time_s:.2f} s; predicted {_j(e.predicted_energy)}, real {_j(real)}")
-            entries.append(e)
+            say(f"{prob.name} {name}: {res.reason}, {len(res.primitives)} edges, {res.nodes_expanded} nodes in "
+                f"{res.total_time_s:.2f} s; predicted {_j(res.predicted_energy)}, real {_j(res.real_energy)}")
+            entries.append(res)
     timings["planning_s"] = t_plan
     timings["verification_s"] = t_verify
     head = headline_table(entries)

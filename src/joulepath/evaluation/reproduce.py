@@ -11,8 +11,8 @@
 ``train-25``        the same on a 25 % random subset → ``models/conv1d-25.ckpt``
 ``fit-ramp``        ``joulepath fit-ramp`` on ``ramps`` → ``models/ramp.json`` (model + heuristic constants)
 ``table1``          ``joulepath evaluate``: Table I on MET (validation split of conv1d), ramps and the test sets
-``table2``          ``joulepath benchmark-planner`` on the test terrains (seeded problems, DynSim on a subset;
-                    per-problem results resume)
+``table2``          `joulepath.evaluation.table2.run_table2` on the test terrains (seeded problems, DynSim
+                    on a subset; per-problem results resume)
 ``report``          `joulepath.evaluation.report.write_report` + ``REPRODUCTION.md`` (Tables I and II, figures)
 ==================  =====================================================================================
 
@@ -253,7 +253,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     progress : callable(str)
     """
     from joulepath.cli.models import evaluate, fit_ramp, train
-    from joulepath.cli.plan import benchmark_planner
+    from joulepath.evaluation.table2 import run_table2, table2_label
     from joulepath.sim.collect import collect
     from joulepath.terrain.families import generate
     from joulepath.terrain.io import write
@@ -366,11 +366,19 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     test_terrains = [tfiles[f] for f in TEST_FAMILIES]
 
     def do_table2() -> None:
-        benchmark_planner(terrain=test_terrains, out=t2, problems=sc.problems,
-                          models=f"{ck100},{ramp}" + (",sim" if sc.sim_subset > 0 else ""),
-                          seed=seed, resume=t2.exists(), sim_subset=sc.sim_subset,
-                          heuristic="paper", heuristic_constants=ramp, max_nodes=sc.max_nodes, mode="hybrid",
-                          weight=1.0, min_distance=sc.min_distance, max_distance=sc.max_distance, verify=True)
+        specs = [str(ck100), str(ramp)] + (["sim"] if sc.sim_subset > 0 else [])
+        shown = [-1]  # last decile reported
+
+        def prog(done: int, total: int, _what: str) -> None:
+            decile = (10 * done) // total if total else -1
+            if decile > shown[0]:  # every 10 %
+                shown[0] = decile
+                say(f"  table2: {done}/{total}")
+
+        run_table2(test_terrains, {table2_label(m): m for m in specs}, t2, problems=sc.problems, seed=seed,
+                   resume=t2.exists(), sim_subset=sc.sim_subset, heuristic="paper", heuristic_constants=ramp,
+                   max_nodes=sc.max_nodes, mode="hybrid", weight=1.0, min_distance=sc.min_distance,
+                   max_distance=sc.max_distance, verify=True, progress=prog)
 
     run.stage("table2", {"models": [run.digest(s) for s in ("train-100", "fit-ramp")],
                          "terrains": run.digest("terrains"), "problems": sc.problems, "sim_subset": sc.sim_subset,
@@ -394,16 +402,18 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
 def write_reproduction_report(out: Path, sc: Scale, test_terrains: list[Path]) -> dict[str, Path]:
     """The report of the first planning problem's terrain (all models' paths there) and ``REPRODUCTION.md``."""
     from joulepath.evaluation.report import headline_table, markdown_table, write_report
+    from joulepath.planning.problems import load_problems
+    from joulepath.planning.result import PlanResult
     from joulepath.terrain import load_terrain
 
     t2 = out / "table2"
-    problems = json.loads((t2 / "problems.json").read_text())["problems"]
-    entries = [json.loads(f.read_text()) for f in sorted((t2 / "results").glob("*.json"))]
-    ids = {p["id"] for p in problems}
-    entries = [e for e in entries if e.get("problem") in ids]
-    first = problems[0]["terrain"] if problems else 0
-    on_first = {p["id"] for p in problems if p["terrain"] == first}
-    shown = [e for e in entries if e["problem"] in on_first]
+    problems = load_problems(t2 / "problems.json")
+    entries = [PlanResult.from_json(json.loads(f.read_text())) for f in sorted((t2 / "results").glob("*.json"))]
+    ids = {p.id for p in problems}
+    entries = [e for e in entries if e.problem in ids]
+    first = problems[0].terrain if problems else 0
+    on_first = {p.id for p in problems if p.terrain == first}
+    shown = [e for e in entries if e.problem in on_first]
     terrain = load_terrain(test_terrains[first])
     head = headline_table(entries)
     files = write_report(out / "report", terrain, shown, head, title=f"joulepath reproduction ({sc.name})",

@@ -1,9 +1,11 @@
-"""The paper's Table II (planner integration results) from benchmark-planner results, and its Fig. 6.
+"""The paper's Table II (planner integration results): the experiment (`run_table2`), its aggregation (`table2`)
+and its renderings (`Table2`), and its Fig. 6.
 
-Input: plan.json-style entries (one per problem and model) with ``problem``, ``model``, ``found``,
-``nodes_expanded``, ``node_time_s``, ``total_time_s``, ``edges`` (predicted ``energy_consumed`` /
-``energy_recovered`` and, when verified, ``real_energy_consumed`` / ``real_energy_recovered`` / ``real_status``)
-and ``predicted_energy`` / ``real_energy`` [J].
+`run_table2(terrains, models, out)` draws seeded start–goal problems on the terrains (the same for every model;
+``problems.json``), plans each with every model (DynSim only on the shortest ``sim_subset``), drives every chosen
+path in the simulator (`joulepath.planning.verify.verify_plan`), writes one plan.json entry per problem and model
+(``results/<problem>-<model>.json``: `PlanResult.to_json` plus ``problem``, ``terrain``, ``distance``,
+``settings``; kept on ``resume``), and aggregates them into ``table2.md``, ``table2.json`` and ``fig6.png``.
 
 The comparison is made on the *common* problems — those every model ran and solved — so totals add up the same
 problems for each model. Per-edge MSE, MAE and R² compare predicted and real net energy (E_c − E_r) of every edge
@@ -13,85 +15,240 @@ along the chosen paths whose simulation did not fault.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from joulepath.errors import PlanningError
+from joulepath.evaluation.figures import plot_paths
 from joulepath.evaluation.metrics import mae, mse, r2
+from joulepath.lattice import StateGrid
+from joulepath.planning.problems import Problem, load_problems, sample_problems, save_problems
+from joulepath.planning.result import PlanResult
+
+Progress = Callable[[int, int, str], None]
+"""``progress(done, total, what)``: ``done`` of ``total`` problem-model runs finished, ``what`` the run starting
+next ("" after the last); ``total`` is 0 while the problems are being drawn."""
+
+TABLE2_GRID = StateGrid(cell=0.5, heading_bins=16)
+"""Closed-set grid of the benchmark: coarser than `plan`'s default so that rough-ground queries finish."""
+
+TOLERANCE = 0.5
+"""Goal radius [m] of every benchmark query."""
+
+RESULT_SUFFIXES = (".ckpt", ".json", ".pt", ".pth")
 
 
-def _edges(entry: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(predicted net (k,), real net (k,) or NaN, real ok (k,) bool) of one entry."""
-    e = entry.get("edges", [])
-    pred = np.array([d["energy_consumed"] - d["energy_recovered"] for d in e], dtype=np.float64)
-    if e and all("real_energy_consumed" in d for d in e):
-        real = np.array([d["real_energy_consumed"] - d["real_energy_recovered"] for d in e], dtype=np.float64)
-        ok = np.array([d.get("real_status", "ok") == "ok" for d in e], dtype=bool)
-    else:
-        real = np.full(len(e), np.nan)
-        ok = np.zeros(len(e), dtype=bool)
-    return pred, real, ok
+def table2_label(spec: str | Path) -> str:
+    """The label of a model in Table II and its result files: a model file's stem, else the name, with any
+    character other than letters, digits and ``+-_`` replaced by ``_``."""
+    name = str(spec)
+    stem = Path(name).stem if name.endswith(RESULT_SUFFIXES) else name
+    return "".join(c if c.isalnum() or c in "+-_" else "_" for c in stem) or "model"
 
 
-def _pooled_edges(entries: Sequence[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Predicted net, real net and real-ok of every edge of ``entries``, concatenated."""
-    parts = [_edges(e) for e in entries]
+# --------------------------------------------------------------------------------------------------- aggregation
+
+
+def _edges(plan: PlanResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(predicted net (k,), real net (k,) or NaN, real ok (k,) bool) of one plan."""
+    pred = np.asarray(plan.energy_net, dtype=np.float64)
+    v = plan.verification
+    if v is not None and pred.size:
+        return pred, np.asarray(v.energy_net, dtype=np.float64), v.ok
+    return pred, np.full(pred.size, np.nan), np.zeros(pred.size, dtype=bool)
+
+
+def _pooled_edges(plans: Sequence[PlanResult]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Predicted net, real net and real-ok of every edge of ``plans``, concatenated."""
+    parts = [_edges(e) for e in plans]
     if not parts:
         return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
     return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
             np.concatenate([p[2] for p in parts]).astype(bool))
 
 
-def table2(entries: Sequence[dict[str, Any]], models: Sequence[str] | None = None) -> dict[str, Any]:
-    """Table II as a dict: ``{"models", "n_problems", "n_common", "common", "rows": [per model …]}``.
+def _scaled(v: float | None, k: float) -> float | None:
+    return None if v is None else v * k
 
-    Each row: ``model``, ``ran``, ``solved`` (over all problems the model ran), and over the common problems
-    ``nodes_expanded`` (total), ``node_time_s`` (expansion time / nodes), ``total_time_s`` (sum of query times),
-    ``mse`` [J²], ``mae`` [J], ``r2`` of per-edge net energy, ``edges``, ``faulted_edges``,
-    ``predicted_energy`` and ``real_energy`` [J] (sums), ``continuous_energy`` [J] (sum of the continuous drives,
-    None unless all were driven), ``real_vs_sim`` (real energy relative to the ``sim`` row, when present) and
-    ``real_minus_sim`` [J] (the same as a difference, meaningful when the totals are near zero downhill).
+
+def _cell(v: Any, fmt: str) -> str:
+    return "—" if v is None else format(v, fmt)
+
+
+def _row_cells(r: Mapping[str, Any]) -> list[str]:
+    """The 12 cells of one model's row (energies in kJ, node time in ms); the Rich table shows the first 10."""
+    return [
+        r["model"],
+        f"{r['solved']}/{r['ran']}",
+        str(r["nodes_expanded"]),
+        _cell(_scaled(r["node_time_s"], 1e3), ".2f"),
+        _cell(r["total_time_s"], ".1f"),
+        _cell(r["mse"], ".2f"),
+        _cell(r["mae"], ".2f"),
+        _cell(r["r2"], ".3f"),
+        _cell(_scaled(r["predicted_energy"], 1e-3), ".3f"),
+        _cell(_scaled(r["real_energy"], 1e-3), ".3f"),
+        "—" if r["real_vs_sim"] is None else f"{r['real_minus_sim']:+.1f} ({100 * r['real_vs_sim']:+.1f} %)",
+        _cell(_scaled(r["continuous_energy"], 1e-3), ".3f"),
+    ]
+
+
+MARKDOWN_HEAD = ("| model | solved | nodes expanded | avg node time [ms] | total time [s] | MSE [J²] | MAE [J] | R² "
+                 "| predicted [kJ] | real [kJ] | real − sim [J] (%) | continuous [kJ] |")
+RICH_COLUMNS = ("model", "solved", "nodes", "node [ms]", "total [s]", "MSE [J²]", "MAE [J]", "R²", "predicted [kJ]",
+                "real [kJ]")
+
+
+@dataclass
+class Table2:
+    """Table II over a set of plans (one per problem and model).
+
+    Attributes
+    ----------
+    models : list of str
+        Row order.
+    compared : list of str
+        Models that ran at least one problem (they define the common problems).
+    n_problems, n_common : int
+        Problems any model ran; problems every compared model ran and solved.
+    common : list of str
+        Ids of the common problems.
+    rows : list of dict
+        Per model: ``model``, ``ran``, ``solved``, ``budget_exhausted`` (over all problems the model ran), and
+        over the common problems ``nodes_expanded`` (total), ``node_time_s`` (expansion time / nodes),
+        ``total_time_s`` (sum of query times), ``edges``, ``faulted_edges``, ``mse`` [J²], ``mae`` [J], ``r2`` of
+        per-edge net energy, ``predicted_energy`` and ``real_energy`` [J] (sums), ``continuous_energy`` [J] (sum
+        of the continuous drives, None unless all were driven), ``real_vs_sim`` (real energy relative to the
+        ``sim`` row, when present) and ``real_minus_sim`` [J] (the same as a difference, meaningful when the
+        totals are near zero downhill). None where a value is unknown.
+    wider : Table2 or None
+        When the models ran different numbers of problems (DynSim on a subset), the same table for the models
+        that ran the most problems, over their (larger) common set.
+    files : dict
+        Paths `run_table2` wrote (``markdown``, ``json``, ``fig6`` when drawn); not part of the JSON.
+    """
+
+    models: list[str]
+    compared: list[str]
+    n_problems: int
+    n_common: int
+    common: list[str]
+    rows: list[dict[str, Any]]
+    wider: Table2 | None = None
+    files: dict[str, Path] = field(default_factory=dict, compare=False)
+
+    def row(self, model: str) -> dict[str, Any]:
+        """The row of ``model``."""
+        return next(r for r in self.rows if r["model"] == model)
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"models", "compared", "n_problems", "n_common", "common", "rows"[, "wider"]}`` (``table2.json``)."""
+        d: dict[str, Any] = {"models": self.models, "compared": self.compared, "n_problems": self.n_problems,
+                             "n_common": self.n_common, "common": self.common, "rows": self.rows}
+        if self.wider is not None:
+            d["wider"] = self.wider.to_json()
+        return d
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Table2:
+        """The table of a ``table2.json`` document (`to_json`)."""
+        return cls(list(d["models"]), list(d.get("compared", d["models"])), int(d["n_problems"]),
+                   int(d["n_common"]), list(d["common"]), [dict(r) for r in d["rows"]],
+                   cls.from_json(d["wider"]) if d.get("wider") else None)
+
+    def to_markdown(self) -> str:
+        """Table II as Markdown; a second table for `wider`."""
+        text = self._markdown()
+        if self.wider is not None:
+            text += "\n" + self.wider._markdown()
+        return text
+
+    def _markdown(self) -> str:
+        lines = [
+            f"Table II — {self.n_common} of {self.n_problems} problems solved by every model "
+            f"({', '.join(self.compared)}); per-edge metrics on predicted vs simulated net "
+            "energy along the chosen paths; real = each edge simulated from its nominal start pose, continuous = "
+            "the whole path driven in one go.",
+            "",
+            MARKDOWN_HEAD,
+            "|" + "---|" * 12,
+        ]
+        lines += ["| " + " | ".join(_row_cells(r)) + " |" for r in self.rows]
+        return "\n".join(lines) + "\n"
+
+    def rich_table(self) -> Any:
+        """The main table as a Rich table (the first 10 columns of the Markdown)."""
+        from rich.table import Table
+
+        t = Table(title=f"Table II — {self.n_common} problems solved by every model")
+        for c in RICH_COLUMNS:
+            t.add_column(c, justify="left" if c == "model" else "right")
+        for r in self.rows:
+            t.add_row(*_row_cells(r)[: len(RICH_COLUMNS)])
+        return t
+
+    def write(self, out_dir: str | Path) -> tuple[Path, Path]:
+        """Write ``table2.md`` and ``table2.json`` into ``out_dir``; returns their paths."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        md, js = out / "table2.md", out / "table2.json"
+        md.write_text(self.to_markdown())
+        js.write_text(json.dumps(self.to_json(), indent=1) + "\n")
+        self.files.update(markdown=md, json=js)
+        return md, js
+
+
+def _plans(plans: Sequence[PlanResult | Mapping[str, Any]]) -> list[PlanResult]:
+    return [p if isinstance(p, PlanResult) else PlanResult.from_json(p) for p in plans]
+
+
+def table2(plans: Sequence[PlanResult | Mapping[str, Any]], models: Sequence[str] | None = None) -> Table2:
+    """Table II of ``plans`` (`PlanResult` objects, or plan.json entries, each with its ``problem`` label) for
+    ``models`` (default: in the order they first appear). See `Table2` for the rows.
 
     Models that ran no problem get a row but do not restrict the common set. When the models ran different
-    numbers of problems (DynSim on a subset), ``"wider"`` holds the same table for the models that ran the most
-    problems, over their (larger) common set.
+    numbers of problems (DynSim on a subset), `Table2.wider` holds the same table for the models that ran the
+    most problems, over their (larger) common set.
     """
-    models = list(models) if models is not None else list(dict.fromkeys(e["model"] for e in entries))
-    by: dict[str, dict[str, dict[str, Any]]] = {}
-    for e in entries:
-        by.setdefault(e["problem"], {})[e["model"]] = e
+    plist = _plans(plans)
+    models = list(models) if models is not None else list(dict.fromkeys(e.model for e in plist))
+    by: dict[str, dict[str, PlanResult]] = {}
+    for e in plist:
+        by.setdefault(e.problem, {})[e.model] = e
     out = _table(by, models)
-    ran = {r["model"]: r["ran"] for r in out["rows"]}
+    ran = {r["model"]: r["ran"] for r in out.rows}
     most = max(ran.values(), default=0)
     wide = [m for m in models if ran[m] == most]
     if 0 < len(wide) < len([m for m in models if ran[m] > 0]):
-        out["wider"] = _table(by, wide)
+        out.wider = _table(by, wide)
     return out
 
 
-def _table(by: dict[str, dict[str, dict[str, Any]]], models: list[str]) -> dict[str, Any]:
+def _table(by: dict[str, dict[str, PlanResult]], models: list[str]) -> Table2:
     problems = sorted(by)
     counted = [m for m in models if any(m in by[p] for p in problems)]
-    common = [p for p in problems if all(m in by[p] and by[p][m].get("found") for m in counted)]
+    common = [p for p in problems if all(m in by[p] and by[p][m].found for m in counted)]
     rows = []
     for m in models:
         mine = [by[p][m] for p in problems if m in by[p]]
         sel = [by[p][m] for p in common if m in by[p]]
-        nodes = sum(int(e.get("nodes_expanded", 0)) for e in sel)
-        expand = sum(float(e.get("node_time_s", 0.0)) * int(e.get("nodes_expanded", 0)) for e in sel)
+        nodes = sum(e.nodes_expanded for e in sel)
+        expand = sum(e.node_time_s * e.nodes_expanded for e in sel)
         pred, real, ok = _pooled_edges(sel)
         verified = bool(sel) and all(np.all(np.isfinite(_edges(e)[1])) for e in sel)
-        cont = [e.get("continuous") for e in sel]
+        cont = [e.verification.continuous if e.verification is not None else None for e in sel]
         row = {
             "model": m,
             "ran": len(mine),
-            "solved": sum(bool(e.get("found")) for e in mine),
-            "budget_exhausted": sum(e.get("reason") == "budget_exhausted" for e in mine),
+            "solved": sum(e.found for e in mine),
+            "budget_exhausted": sum(e.reason == "budget_exhausted" for e in mine),
             "nodes_expanded": nodes,
             "node_time_s": expand / nodes if nodes else None,
-            "total_time_s": sum(float(e.get("total_time_s", 0.0)) for e in sel),
+            "total_time_s": sum(e.total_time_s for e in sel),
             "edges": int(pred.size),
             "faulted_edges": int(np.sum(~ok)) if verified else None,
             "mse": mse(real[ok], pred[ok]) if verified and ok.any() else None,
@@ -108,135 +265,152 @@ def _table(by: dict[str, dict[str, dict[str, Any]]], models: list[str]) -> dict[
         known = sim is not None and r["real_energy"] is not None
         r["real_vs_sim"] = r["real_energy"] / sim["real_energy"] - 1.0 if known else None
         r["real_minus_sim"] = r["real_energy"] - sim["real_energy"] if known else None
-    return {"models": models, "compared": counted, "n_problems": len(problems), "n_common": len(common),
-            "common": common, "rows": rows}
+    return Table2(models, counted, len(problems), len(common), common, rows)
 
 
-def _scaled(v: float | None, k: float) -> float | None:
-    return None if v is None else v * k
+# --------------------------------------------------------------------------------------------------- the experiment
 
 
-def _cell(v: Any, fmt: str) -> str:
-    return "—" if v is None else format(v, fmt)
+def _load_models(models: Mapping[str, Any]) -> dict[str, Any]:
+    """{label: EnergyModel}: names and files loaded with `joulepath.models.load_model` (one rover spec for all)."""
+    from joulepath.models import load_model
+    from joulepath.rover import default_spec
+
+    spec = default_spec()  # given once, so models do not re-read marcel.toml on every predict
+    return {k: load_model(m, spec=spec) if isinstance(m, str | Path) else m for k, m in models.items()}
 
 
-def table2_markdown(table: dict[str, Any]) -> str:
-    """Table II as Markdown (energies in kJ, node time in ms); a second table for ``table["wider"]``."""
-    text = _markdown(table)
-    if "wider" in table:
-        text += "\n" + _markdown(table["wider"])
-    return text
+def _failed(name: str, p: Problem, reason: str) -> PlanResult:
+    """The record of a query the planner refused (a problem that no longer validates)."""
+    z = np.zeros(0)
+    return PlanResult(model=name, found=False, reason=reason, start=np.array(p.start), goal=np.array(p.goal),
+                      tolerance=TOLERANCE, poses=np.zeros((0, 3)), primitives=np.zeros(0, dtype=np.int64),
+                      energy_consumed=z, energy_recovered=z.copy(), search_cost=float("nan"), nodes_expanded=0,
+                      nodes_generated=0, reopened=0, reopen_skipped=0, total_time_s=0.0, expand_time_s=0.0)
 
 
-def _markdown(table: dict[str, Any]) -> str:
-    head = ("| model | solved | nodes expanded | avg node time [ms] | total time [s] | MSE [J²] | MAE [J] | R² "
-            "| predicted [kJ] | real [kJ] | real − sim [J] (%) | continuous [kJ] |")
-    lines = [
-        f"Table II — {table['n_common']} of {table['n_problems']} problems solved by every model "
-        f"({', '.join(table.get('compared', table['models']))}); per-edge metrics on predicted vs simulated net "
-        "energy along the chosen paths; real = each edge simulated from its nominal start pose, continuous = the "
-        "whole path driven in one go.",
-        "",
-        head,
-        "|" + "---|" * 12,
-    ]
-    for r in table["rows"]:
-        cells = [
-            r["model"],
-            f"{r['solved']}/{r['ran']}",
-            str(r["nodes_expanded"]),
-            _cell(_scaled(r["node_time_s"], 1e3), ".2f"),
-            _cell(r["total_time_s"], ".1f"),
-            _cell(r["mse"], ".2f"),
-            _cell(r["mae"], ".2f"),
-            _cell(r["r2"], ".3f"),
-            _cell(_scaled(r["predicted_energy"], 1e-3), ".3f"),
-            _cell(_scaled(r["real_energy"], 1e-3), ".3f"),
-            "—" if r["real_vs_sim"] is None else f"{r['real_minus_sim']:+.1f} ({100 * r['real_vs_sim']:+.1f} %)",
-            _cell(_scaled(r["continuous_energy"], 1e-3), ".3f"),
-        ]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+def run_table2(
+    terrains: Sequence[str | Path],
+    models: Mapping[str, Any],
+    out: str | Path,
+    *,
+    problems: int = 259,
+    seed: int = 0,
+    resume: bool = False,
+    sim_subset: int | None = None,
+    sim_max_nodes: int | None = None,
+    heuristic: str = "paper",
+    heuristic_constants: str | Path | None = None,
+    max_nodes: int = 20_000,
+    mode: str = "hybrid",
+    weight: float = 1.0,
+    max_reopen: int | None = 2,
+    grid: StateGrid | None = None,
+    min_distance: float = 3.0,
+    max_distance: float = 15.0,
+    verify: bool = True,
+    progress: Progress | None = None,
+) -> Table2:
+    """Run (or resume) the Table II benchmark into ``out`` and return the table (also written there).
 
+    Parameters
+    ----------
+    terrains : paths
+        Terrain files; problems are spread round-robin over them.
+    models : mapping
+        Label (`table2_label`; ``"sim"`` marks DynSim) → `EnergyModel`, or a name or file for `load_model`.
+    out : path
+        Output directory: ``problems.json``, ``results/*.json``, ``table2.md``, ``table2.json``, ``fig6.png``.
+    problems, seed, min_distance, max_distance
+        `sample_problems`: how many, their seed, and the start–goal distance range [m].
+    resume : bool
+        Keep ``problems.json`` (`JoulepathError` if it was drawn otherwise) and every finished result.
+    sim_subset : int or None
+        Run ``sim`` only on the ``sim_subset`` shortest problems (None: all).
+    sim_max_nodes, max_nodes : int
+        Expansion budgets of ``sim`` (None: ``max_nodes``) and of the other models, per problem.
+    heuristic, heuristic_constants, mode, weight, max_reopen, grid
+        `Planner` settings (``max_reopen`` None: unlimited; ``grid`` None: `TABLE2_GRID`).
+    verify : bool
+        Simulate every chosen path (per edge and continuous, `verify_plan`).
+    progress : callable(done, total, what), optional
+        See `Progress`.
+    """
+    from joulepath.planning import Planner
+    from joulepath.planning.verify import make_simulator, verify_plan
+    from joulepath.terrain import load_terrain
 
-def write_table2(table: dict[str, Any], out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``table2.md`` and ``table2.json`` into ``out_dir``; returns their paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    md, js = out / "table2.md", out / "table2.json"
-    md.write_text(table2_markdown(table))
-    js.write_text(json.dumps(table, indent=1) + "\n")
-    return md, js
-
-
-COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-
-
-def plot_solutions(hm: Any, entries: Sequence[dict[str, Any]], path: str | Path, *, title: str = "",
-                   samples: int = 12) -> Path:
-    """Fig. 6: hillshade of ``hm`` with every entry's path; each edge coloured by its net energy [J] (real when
-    verified, else predicted) on one shared scale, the line's outline in the model's colour. Writes a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-
-    from joulepath.evaluation.report import hillshade
-    from joulepath.lattice import Lattice
-
-    lattice = Lattice()
-    xmin, ymin, xmax, ymax = hm.bounds
-    half = 0.5 * hm.resolution
-    extent = (xmin - half, xmax + half, ymin - half, ymax + half)
-    fig, ax = plt.subplots(figsize=(7.5, 6.5), constrained_layout=True)
-    ax.imshow(hillshade(hm), origin="lower", extent=extent, cmap="gray", vmin=0, vmax=1)
-    vals = []
-    for e in entries:
-        pred, real, _ = _edges(e)
-        vals.append(real if np.all(np.isfinite(real)) and real.size else pred)
-    allv = np.concatenate(vals) if vals else np.zeros(1)
-    allv = allv if allv.size else np.zeros(1)
-    norm = matplotlib.colors.Normalize(vmin=min(float(allv.min()), 0.0), vmax=max(float(allv.max()), 1e-9))
-    mappable = None
-    span = []
-    for i, (e, v) in enumerate(zip(entries, vals, strict=True)):
-        poses = np.asarray(e.get("poses", []), dtype=np.float64).reshape(-1, 3)
-        prims = np.asarray(e.get("primitives", []), dtype=np.int64)
-        if e.get("start"):
-            ax.plot(e["start"][0], e["start"][1], "o", mfc="none", mec="k", ms=8)
-        if e.get("goal"):
-            ax.plot(e["goal"][0], e["goal"][1], "x", c="k", ms=8, mew=2)
-        if not e.get("found") or prims.size == 0:
+    say = progress or (lambda _d, _t, _w: None)
+    grid = grid or TABLE2_GRID
+    if problems < 1:
+        raise PlanningError(f"--problems {problems}: must be at least 1")
+    terrain_paths = [Path(t) for t in terrains]
+    terrs = [load_terrain(t) for t in terrain_paths]
+    loaded = _load_models(models)
+    names = list(loaded)
+    out = Path(out)
+    (out / "results").mkdir(parents=True, exist_ok=True)
+    spec = {"terrains": [str(t) for t in terrain_paths], "problems": problems, "seed": seed,
+            "min_distance": min_distance, "max_distance": max_distance}
+    ppath = out / "problems.json"
+    if resume and ppath.is_file():
+        plist = load_problems(ppath, spec)
+    else:
+        say(0, 0, "drawing problems")
+        plist = sample_problems(terrs, problems, seed, min_distance=min_distance, max_distance=max_distance)
+        save_problems(ppath, plist, spec)
+    settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
+                "weight": weight, "max_reopen": -1 if max_reopen is None else max_reopen, "cell": grid.cell,
+                "heading_bins": grid.heading_bins, "verify": verify}
+    shortest = sorted(plist, key=lambda p: (p.distance, p.id))
+    sim_ids = {p.id for p in shortest[: sim_subset if sim_subset is not None else len(plist)]}
+    jobs = [(p, name) for p in plist for name in names if not (name == "sim" and p.id not in sim_ids)]
+    sims: dict[int, Any] = {}
+    for i, (p, name) in enumerate(jobs):
+        rpath = out / "results" / f"{p.id}-{table2_label(name)}.json"
+        if resume and rpath.is_file():
             continue
-        s = np.linspace(0.0, lattice.length, samples)
-        arcs = lattice.sample(poses[:-1], prims, s)[..., :2]  # (k, samples, 2)
-        segs = np.concatenate([arcs[:, :-1, None, :], arcs[:, 1:, None, :]], axis=2).reshape(-1, 2, 2)
-        span.append(arcs.reshape(-1, 2))
-        colour = COLOURS[i % len(COLOURS)]
-        ax.add_collection(LineCollection(segs, colors=colour, linewidths=6.0, alpha=0.8))
-        lc = LineCollection(segs, cmap="plasma", norm=norm, linewidths=2.5)
-        lc.set_array(np.repeat(v, samples - 1))
-        ax.add_collection(lc)
-        mappable = lc
-        real = e.get("real_energy")
-        label = f"{e['model']}: predicted {e.get('predicted_energy', float('nan')):.1f} J"
-        label += f", real {real:.1f} J" if real is not None else ""
-        ax.plot([], [], c=colour, lw=5, label=label)
-    if span:  # zoom on the paths with a 2 m margin
-        pts = np.concatenate(span)
-        lo, hi = pts.min(axis=0) - 2.0, pts.max(axis=0) + 2.0
-        ax.set_xlim(max(lo[0], extent[0]), min(hi[0], extent[1]))
-        ax.set_ylim(max(lo[1], extent[2]), min(hi[1], extent[3]))
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize=8)
-    if mappable is not None:
-        fig.colorbar(mappable, ax=ax, shrink=0.8, label="net energy per edge [J] (real where verified)")
-    if title:
-        ax.set_title(title, fontsize=10)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+        say(i, len(jobs), f"{p.id} {name}")
+        terr = terrs[p.terrain]
+        budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
+        planner = Planner(loaded[name], terr, heuristic=heuristic, heuristic_constants=heuristic_constants,
+                          max_nodes=budget, mode=mode, tolerance=TOLERANCE, weight=weight, max_reopen=max_reopen,
+                          grid=grid)
+        try:
+            res = planner.plan(np.array(p.start), np.array(p.goal))
+        except PlanningError as exc:  # cannot happen for validated problems, but keep the run going
+            res = _failed(name, p, f"invalid: {exc}")
+        else:
+            res.model = name
+            if verify and res.found:
+                if p.terrain not in sims:
+                    sims[p.terrain] = make_simulator(terr, list(loaded.values()))
+                res.verification = verify_plan(res, terr, sims[p.terrain])
+        res.problem = p.id
+        res.meta = {"terrain": str(terrain_paths[p.terrain]), "distance": p.distance, "settings": settings}
+        rpath.write_text(json.dumps(res.to_json()) + "\n")
+    say(len(jobs), len(jobs), "")
+    ids = {p.id for p in plist}
+    results = [PlanResult.from_json(json.loads(f.read_text())) for f in sorted((out / "results").glob("*.json"))]
+    results = [r for r in results if r.problem in ids]
+    table = table2(results, names)
+    table.write(out)
+    fig = plot_fig6(results, names, terrs, [t.name for t in terrain_paths], plist, out / "fig6.png")
+    if fig is not None:
+        table.files["fig6"] = fig
+    return table
+
+
+def plot_fig6(plans: Sequence[PlanResult], models: Sequence[str], terrains: Sequence[Any],
+              terrain_names: Sequence[str], problems: Sequence[Problem], path: str | Path) -> Path | None:
+    """Fig. 6: the longest problem every model solved, all models' paths overlaid (`plot_paths`); None when
+    there is no such problem."""
+    by_problem: dict[str, dict[str, PlanResult]] = {}
+    for e in plans:
+        by_problem.setdefault(e.problem, {})[e.model] = e
+    for p in sorted(problems, key=lambda p: -p.distance):
+        got = by_problem.get(p.id, {})
+        if all(n in got and got[n].found for n in models):
+            return plot_paths(terrains[p.terrain].heightmap, [got[n] for n in models], path, layout="overlay",
+                              title=f"{p.id} on {terrain_names[p.terrain]}: {p.distance:.1f} m")
+    return None

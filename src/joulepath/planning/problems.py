@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from joulepath.errors import PlanningError
+from joulepath.errors import JoulepathError, PlanningError
 from joulepath.features.edges import EdgeBatch
 from joulepath.models.base import EnergyPrediction
 from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck
@@ -97,3 +99,20 @@ def sample_problems(
                 f"found in {max_tries} tries"
             )
     return out
+
+
+def save_problems(path: str | Path, problems: Sequence[Problem], spec: Mapping[str, Any]) -> Path:
+    """Write the problem file ``{"spec": spec, "problems": [...]}`` (``spec``: what drew them, JSON-ready)."""
+    path = Path(path)
+    path.write_text(json.dumps({"spec": dict(spec), "problems": [p.to_dict() for p in problems]}, indent=1) + "\n")
+    return path
+
+
+def load_problems(path: str | Path, spec: Mapping[str, Any] | None = None) -> list[Problem]:
+    """The problems of a file written by `save_problems`; `JoulepathError` when ``spec`` is given and differs
+    from the one they were drawn with (resuming them would mix two benchmarks)."""
+    path = Path(path)
+    saved = json.loads(path.read_text())
+    if spec is not None and saved.get("spec") != json.loads(json.dumps(dict(spec))):
+        raise JoulepathError(f"{path}: made with other terrains/problems/seed; use another --out or drop --resume")
+    return [Problem.from_dict(d) for d in saved["problems"]]

@@ -1,13 +1,61 @@
-"""`PlanResult`: what one planning query returns (found or not), with search statistics."""
+"""`PlanResult`: what one planning query returns (found or not), with search statistics, and its simulator
+verification (`PlanVerification`) — the one plan record, written to and read from plan.json (`PlanResult.to_json`,
+`PlanResult.from_json`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 REASONS = ("found", "no_path", "budget_exhausted")
+
+
+@dataclass
+class PlanVerification:
+    """Simulator energies of a plan's edges (`joulepath.planning.verify.verify_plan`).
+
+    Attributes
+    ----------
+    energy_consumed, energy_recovered : (k,) float
+        Real E_c, E_r [J] of each edge driven alone from its nominal start pose.
+    status : (k,) object
+        ``"ok"`` or the simulator's fault name per edge.
+    end_poses : (k, 3) float
+        Achieved end pose of each edge (NaN when read back from plan.json, which does not store them).
+    continuous : dict or None
+        Continuous drive of the whole path (``energy_consumed``, ``energy_recovered``, ``real_energy`` [J],
+        ``status``, ``edge_energy`` (k,) [J], ``end_pose``, ``goal_error_m``), or None when not driven.
+    """
+
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    status: np.ndarray
+    end_poses: np.ndarray
+    continuous: dict[str, Any] | None = field(default=None)
+
+    @property
+    def energy_net(self) -> np.ndarray:
+        """(k,) real net energy per edge [J]."""
+        return self.energy_consumed - self.energy_recovered
+
+    @property
+    def real_energy(self) -> float:
+        """Total real net energy [J]: sum over the edges."""
+        return float(np.sum(self.energy_net))
+
+    @property
+    def faults(self) -> int:
+        """Number of edges whose simulation faulted."""
+        return int(np.sum(self.status != "ok"))
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(k,) bool: the edge's simulation did not fault."""
+        return np.asarray(self.status == "ok", dtype=bool)
 
 
 @dataclass
@@ -62,6 +110,13 @@ class PlanResult:
     expand_time_s: float
     heuristic: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
+    verification: PlanVerification | None = None
+    """Simulator check of the edges (`verify_plan`); None when not verified."""
+    problem: str = ""
+    """Label of the start–goal problem (plans with the same label solve the same problem); "" for none."""
+    meta: dict[str, Any] = field(default_factory=dict)
+    """JSON-ready facts about the run that produced the plan, written after the plan's own keys (Table II:
+    ``terrain``, ``distance``, ``settings``)."""
 
     @property
     def energy_net(self) -> np.ndarray:
@@ -72,6 +127,13 @@ class PlanResult:
     def predicted_energy(self) -> float:
         """Total predicted net energy of the path [J] (NaN when not found)."""
         return float(np.sum(self.energy_net)) if self.found else float("nan")
+
+    @property
+    def real_energy(self) -> float:
+        """Total real (simulator) net energy of the path [J]; NaN when not found or not verified."""
+        if not self.found or self.verification is None:
+            return math.nan
+        return self.verification.real_energy
 
     @property
     def node_time_s(self) -> float:
@@ -112,6 +174,105 @@ class PlanResult:
         }
         d.update(self.stats)
         return d
+
+    def to_json(self) -> dict[str, Any]:
+        """The plan.json entry: `to_dict`'s keys, then the verification (per edge ``real_energy_consumed``,
+        ``real_energy_recovered``, ``real_status``; ``real_energy`` [J], ``real_faults``, ``continuous``), then
+        ``problem`` (when set) and `meta`."""
+        d = self.to_dict()
+        v = self.verification
+        if v is not None:
+            for e, c, r, s in zip(d["edges"], v.energy_consumed, v.energy_recovered, v.status, strict=True):
+                e["real_energy_consumed"] = float(c)
+                e["real_energy_recovered"] = float(r)
+                e["real_status"] = str(s)
+            d["real_energy"] = v.real_energy
+            d["real_faults"] = v.faults
+            d["continuous"] = v.continuous
+        if self.problem:
+            d["problem"] = self.problem
+        d.update(self.meta)
+        return d
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> PlanResult:
+        """A `PlanResult` from a plan.json entry (`to_json`); ``to_json(from_json(d)) == d`` for such entries.
+
+        Lenient with hand-written entries: missing statistics are 0, a missing ``reason`` is "found" or
+        "no_path", missing start/goal are NaN. Keys `to_dict` adds from ``stats`` and unknown keys go back into
+        ``stats``; keys named like a field of this class with a default are read into that field; ``terrain``,
+        ``distance`` and ``settings`` go into `meta`.
+        """
+        d = dict(d)
+        edges = list(d.pop("edges", None) or [])
+        prims = np.asarray(d.pop("primitives", None) or [], dtype=np.int64).reshape(-1)
+        found = bool(d.pop("found", len(prims) > 0))
+        nodes = int(d.pop("nodes_expanded", 0) or 0)
+        node_time = float(d.pop("node_time_s", 0.0) or 0.0)
+        kw: dict[str, Any] = {
+            "model": str(d.pop("model", "model")),
+            "found": found,
+            "reason": str(d.pop("reason", "found" if found else "no_path")),
+            "start": _floats(d.pop("start", None), 3),
+            "goal": _floats(d.pop("goal", None), 2),
+            "tolerance": _float(d.pop("tolerance", None)),
+            "poses": np.asarray(d.pop("poses", None) or [], dtype=np.float64).reshape(-1, 3),
+            "primitives": prims,
+            "energy_consumed": np.array([e["energy_consumed"] for e in edges], dtype=np.float64),
+            "energy_recovered": np.array([e["energy_recovered"] for e in edges], dtype=np.float64),
+            "search_cost": _float(d.pop("search_cost", None)),
+            "nodes_expanded": nodes,
+            "nodes_generated": int(d.pop("nodes_generated", 0) or 0),
+            "reopened": int(d.pop("reopened", 0) or 0),
+            "reopen_skipped": int(d.pop("reopen_skipped", 0) or 0),
+            "total_time_s": float(d.pop("total_time_s", 0.0) or 0.0),
+            "expand_time_s": _product(node_time, nodes),
+            "heuristic": str(d.pop("heuristic", "") or ""),
+            "problem": str(d.pop("problem", "") or ""),
+        }
+        d.pop("predicted_energy", None)  # derived from the edges
+        real_keys = ("real_energy", "real_faults", "continuous")
+        verified = bool(edges) and all("real_energy_consumed" in e for e in edges) or (
+            not edges and "real_energy" in d)
+        if verified:
+            kw["verification"] = PlanVerification(
+                energy_consumed=np.array([e["real_energy_consumed"] for e in edges], dtype=np.float64),
+                energy_recovered=np.array([e["real_energy_recovered"] for e in edges], dtype=np.float64),
+                status=np.array([str(e.get("real_status", "ok")) for e in edges], dtype=object),
+                end_poses=np.full((len(edges), 3), np.nan),
+                continuous=d.get("continuous"),
+            )
+        for k in real_keys:
+            d.pop(k, None)
+        own = {f.name for f in fields(cls)} - set(kw) - {"stats", "meta", "verification"}
+        for k in own & set(d):
+            kw[k] = d.pop(k)
+        kw["meta"] = {k: d.pop(k) for k in META_KEYS if k in d}
+        kw["stats"] = d
+        return cls(**kw)
+
+
+META_KEYS = ("terrain", "distance", "settings")
+"""plan.json keys that `PlanResult.from_json` reads into `PlanResult.meta` (what Table II writes per problem)."""
+
+
+def _floats(v: Any, n: int) -> np.ndarray:
+    return np.full(n, np.nan) if v is None else np.asarray(v, dtype=np.float64).reshape(n)
+
+
+def _float(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _product(per: float, n: int) -> float:
+    """``per * n``, nudged by an ulp where needed so that ``result / n == per`` (plan.json stores the node time,
+    `PlanResult` the expansion time)."""
+    total = per * n
+    if n:
+        for cand in (total, math.nextafter(total, math.inf), math.nextafter(total, -math.inf)):
+            if cand / n == per:
+                return cand
+    return total
 
 
 def _num(v: float) -> float | None:

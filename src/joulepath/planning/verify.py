@@ -10,64 +10,29 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from joulepath.planning.result import PlanResult
+from joulepath.planning.result import PlanResult, PlanVerification
 from joulepath.terrain.bundle import Terrain
 
+__all__ = ["PlanVerification", "make_simulator", "verify_plan"]
 
-@dataclass
-class PlanVerification:
-    """Simulator energies of a plan's edges.
 
-    Attributes
-    ----------
-    energy_consumed, energy_recovered : (k,) float
-        Real E_c, E_r [J] of each edge driven alone from its nominal start pose.
-    status : (k,) object
-        ``"ok"`` or the simulator's fault name per edge.
-    end_poses : (k, 3) float
-        Achieved end pose of each edge.
-    continuous : dict or None
-        Continuous drive of the whole path (``energy_consumed``, ``energy_recovered``, ``real_energy`` [J],
-        ``status``, ``end_pose``, ``goal_error_m``), or None when the simulator has no ``drive_path``.
+def make_simulator(terrain: Terrain, models: Sequence[Any] = (), **kwargs: Any) -> Any:
+    """A `joulepath.sim.Simulator` on the terrain's height map (imported lazily: MuJoCo is heavy).
+
+    When ``models`` holds a `SimulatorModel`, its simulator on this terrain is returned instead, so planning
+    and verification share one MuJoCo model (and the verification drives exactly what DynSim costed).
     """
-
-    energy_consumed: np.ndarray
-    energy_recovered: np.ndarray
-    status: np.ndarray
-    end_poses: np.ndarray
-    continuous: dict[str, Any] | None = field(default=None)
-
-    @property
-    def energy_net(self) -> np.ndarray:
-        """(k,) real net energy per edge [J]."""
-        return self.energy_consumed - self.energy_recovered
-
-    @property
-    def real_energy(self) -> float:
-        """Total real net energy [J]: sum over the edges."""
-        return float(np.sum(self.energy_net))
-
-    def annotate(self, entry: dict[str, Any]) -> dict[str, Any]:
-        """Add the real values to a plan.json entry (per edge ``real_energy_consumed``/``_recovered``/``_status``)."""
-        for e, c, r, s in zip(entry["edges"], self.energy_consumed, self.energy_recovered, self.status, strict=True):
-            e["real_energy_consumed"] = float(c)
-            e["real_energy_recovered"] = float(r)
-            e["real_status"] = str(s)
-        entry["real_energy"] = self.real_energy
-        entry["real_faults"] = int(np.sum(self.status != "ok"))
-        entry["continuous"] = self.continuous
-        return entry
-
-
-def make_simulator(terrain: Terrain, **kwargs: Any) -> Any:
-    """A `joulepath.sim.Simulator` on the terrain's height map (imported lazily: MuJoCo is heavy)."""
+    from joulepath.models import SimulatorModel
     from joulepath.sim import Simulator
 
+    for m in models:
+        if isinstance(m, SimulatorModel):
+            return m.simulator(terrain.heightmap)
     return Simulator(terrain.heightmap, **kwargs)
 
 

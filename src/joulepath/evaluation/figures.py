@@ -1,0 +1,362 @@
+"""Every figure joulepath draws of terrains and plans: one hillshade, one model colour table, one path plot.
+
+- `hillshade`: Lambertian shading of a height map (optionally contrast-stretched, as matplotlib's
+  ``LightSource.hillshade`` does).
+- `MODEL_COLOURS` / `model_colours`: the colour of each model, in the order the models first appear.
+- `plot_paths`: plans drawn on the hillshade, each edge coloured by its net energy [J] (real where verified,
+  else predicted): ``layout="panels"`` (one panel per model, the report's ``paths.png``) or ``"overlay"`` (all
+  models in one zoomed panel with their outline colour, the paper's Fig. 6 and ``plan --plot``).
+- `plot_energy_bars`: total predicted and real energy per model (the report's ``energy.png``).
+- `plotly_figure`: the report's 3D view (terrain surface and paths).
+- `plot_terrain`: a terrain's hillshade with its slope overlaid (``joulepath terrain show``).
+
+Plans are `joulepath.planning.result.PlanResult` objects. Only this package and ``cli`` plot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from joulepath.lattice import Lattice
+from joulepath.planning.result import PlanResult
+from joulepath.terrain.heightmap import HeightMap
+
+MAX_SURFACE = 200
+"""Most rows and columns of the terrain surface drawn in the HTML view (the map is decimated by striding)."""
+
+LIFT = 0.05
+"""Height [m] the 3D path lines are drawn above the terrain surface so they are not hidden by it."""
+
+SAMPLES_PER_EDGE = 12
+"""Points per primitive arc in the drawn paths (the arcs are sampled, not just their end poses joined)."""
+
+MODEL_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+"""Colour of the i-th model (cycled)."""
+
+TERRAIN_SHOW_AZIMUTH = 225.0
+"""Light azimuth [deg clockwise from +y] of `plot_terrain`: what ``LightSource(azdeg=315)`` gave on maps drawn
+with ``origin="lower"`` (matplotlib assumes row 0 at the top, so its north-west light lands in the south-west)."""
+
+LAYOUTS = ("panels", "overlay")
+
+
+# --------------------------------------------------------------------------------------------------- geometry
+
+
+def model_colours(models: Sequence[str]) -> dict[str, str]:
+    """{model: colour} for the distinct ``models`` in the order they first appear."""
+    names = list(dict.fromkeys(models))
+    return {m: MODEL_COLOURS[i % len(MODEL_COLOURS)] for i, m in enumerate(names)}
+
+
+def hillshade(hm: HeightMap, azimuth_deg: float = 315.0, altitude_deg: float = 45.0, *,
+              stretch: bool = False) -> np.ndarray:
+    """(ny, nx) float in [0, 1]: Lambertian shading of the map lit from ``azimuth`` (clockwise from north = +y)
+    and ``altitude`` above the horizon; no-data cells are NaN (shaded after a nearest fill).
+
+    ``stretch=False`` clips the cosine to [0, 1] (a flat map lit at 45° is sin 45°); ``stretch=True`` rescales
+    its range over the map to [0, 1] instead (matplotlib's ``LightSource.hillshade``: more contrast on gentle
+    terrain, a flat map keeps its value).
+    """
+    z = hm.filled("nearest").z if np.isnan(hm.z).any() and np.isfinite(hm.z).any() else hm.z
+    gy, gx = np.gradient(z, hm.resolution)
+    az = math.radians(azimuth_deg)
+    alt = math.radians(altitude_deg)
+    light = np.array([math.sin(az) * math.cos(alt), math.cos(az) * math.cos(alt), math.sin(alt)])
+    norm = np.sqrt(gx**2 + gy**2 + 1.0)
+    shade = (-gx * light[0] - gy * light[1] + light[2]) / norm
+    if stretch:
+        lo, hi = float(np.min(shade)), float(np.max(shade))
+        if hi - lo > 1e-6:
+            shade = (shade - lo) / (hi - lo)
+    shade = np.clip(shade, 0.0, 1.0)
+    return np.where(np.isnan(hm.z), np.nan, shade)
+
+
+def _extent(hm: HeightMap) -> tuple[float, float, float, float]:
+    """imshow extent (left, right, bottom, top) [m] of the map's cells (cell centres on the grid nodes)."""
+    xmin, ymin, xmax, ymax = hm.bounds
+    half = 0.5 * hm.resolution
+    return (xmin - half, xmax + half, ymin - half, ymax + half)
+
+
+def path_curve(plan: PlanResult, lattice: Lattice | None = None, samples: int = SAMPLES_PER_EDGE) -> np.ndarray:
+    """(m, 2) x, y [m] of the drawn path: each edge's arc sampled at ``samples`` points from its start pose.
+
+    Edge i of ``m = k * samples + 1`` points spans rows ``i*samples … (i+1)*samples``. The planner's lattice
+    mode snaps edge ends to cell centres, so the last sample of an arc may differ by up to half a cell from the
+    next pose; the drawn curve uses the arcs (what the rover drives) and ends on the final pose.
+    """
+    lat = lattice or Lattice()
+    k = len(plan.primitives)
+    if k == 0 or len(plan.poses) < k + 1:
+        return plan.poses[:, :2].copy()
+    s = np.linspace(0.0, lat.length, samples, endpoint=False)
+    arcs = lat.sample(plan.poses[:k], plan.primitives, s)[:, :, :2].reshape(-1, 2)
+    return np.vstack([arcs, plan.poses[k, :2]])
+
+
+def edge_colour_values(plan: PlanResult) -> tuple[np.ndarray, str]:
+    """(k,) net energy per edge [J] used to colour a path (real where verified, else predicted), and which."""
+    v = plan.verification
+    if v is not None and v.energy_net.shape == plan.energy_net.shape:
+        return v.energy_net, "real"
+    return plan.energy_net, "predicted"
+
+
+def decimate(hm: HeightMap, max_cells: int = MAX_SURFACE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x (nx',), y (ny',), z (ny', nx')) of the map strided so that nx', ny' ≤ ``max_cells`` (last row and column
+    kept, so the drawn surface spans the whole map)."""
+    ny, nx = hm.shape
+
+    def idx(n: int) -> np.ndarray:
+        if n <= max_cells:
+            return np.arange(n)
+        return np.unique(np.round(np.linspace(0, n - 1, max_cells)).astype(np.int64))
+
+    iy, ix = idx(ny), idx(nx)
+    return hm.x[ix], hm.y[iy], hm.z[np.ix_(iy, ix)]
+
+
+def _finite(v: np.ndarray | None) -> bool:
+    return v is not None and bool(np.all(np.isfinite(v)))
+
+
+# --------------------------------------------------------------------------------------------------- PNG figures
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_paths(hm: HeightMap, plans: Sequence[PlanResult], path: str | Path, *, layout: str = "panels",
+               title: str = "", lattice: Lattice | None = None) -> Path:
+    """Draw ``plans`` on the hillshade of ``hm``, each edge coloured by its net energy [J] on one shared scale
+    (real where verified, else predicted), start ○ and goal ×; writes a PNG to ``path``.
+
+    ``layout="panels"``: one panel per model over the whole map, with height contours (the report).
+    ``layout="overlay"``: every plan in one panel zoomed on the paths (2 m margin), each line outlined in its
+    model's colour and labelled with its predicted and real totals (Fig. 6, ``plan --plot``).
+    """
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout {layout!r}: choose one of {', '.join(LAYOUTS)}")
+    plt = _pyplot()
+    path = Path(path)
+    fig = _overlay(plt, hm, plans, title, lattice) if layout == "overlay" else _panels(plt, hm, plans, title, lattice)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _panels(plt: Any, hm: HeightMap, plans: Sequence[PlanResult], title: str, lattice: Lattice | None) -> Any:
+    import matplotlib
+    from matplotlib.collections import LineCollection
+
+    models = list(dict.fromkeys(e.model for e in plans)) or ["(no plans)"]
+    vals = [edge_colour_values(e)[0] for e in plans if e.found and len(e.primitives)]
+    allv = np.concatenate(vals) if vals else np.zeros(1)
+    vmax = float(np.nanmax(np.abs(allv))) or 1.0
+    lo = float(np.nanmin(allv))
+    norm = matplotlib.colors.Normalize(vmin=min(lo, 0.0) if lo < 0 else 0.0, vmax=vmax)
+    ncol = len(models)
+    xmin, ymin, xmax, ymax = hm.bounds
+    aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
+    fig, axes = plt.subplots(1, ncol, figsize=(4.6 * ncol + 0.8, 4.6 * aspect + 0.9), squeeze=False,
+                             constrained_layout=True)
+    shade = hillshade(hm)
+    extent = _extent(hm)
+    mappable = None
+    for ax, model in zip(axes[0], models, strict=True):
+        ax.imshow(shade, origin="lower", extent=extent, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        finite = np.isfinite(hm.z)
+        if finite.sum() > 4 and np.ptp(hm.z[finite]) > 0:
+            ax.contour(hm.x, hm.y, hm.z, levels=10, colors="k", linewidths=0.3, alpha=0.35)
+        what = "predicted"
+        for e in plans:
+            if e.model != model:
+                continue
+            _markers(ax, e, ms=7)
+            if not e.found or not len(e.primitives):
+                continue
+            curve = path_curve(e, lattice)
+            v, what = edge_colour_values(e)
+            per = (len(curve) - 1) // len(e.primitives)
+            segs = np.stack([curve[:-1], curve[1:]], axis=1)
+            lc = LineCollection(segs, cmap="plasma", norm=norm, linewidths=3.0)
+            lc.set_array(np.repeat(v, per)[: len(segs)] if per else np.full(len(segs), v.mean()))
+            ax.add_collection(lc)
+            mappable = lc
+        ax.set_title(f"{model} (edge colour: {what} net energy)", fontsize=9)
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    if mappable is not None:
+        fig.colorbar(mappable, ax=list(axes[0]), shrink=0.85, label="net energy per edge [J]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def _overlay(plt: Any, hm: HeightMap, plans: Sequence[PlanResult], title: str, lattice: Lattice | None,
+             samples: int = SAMPLES_PER_EDGE) -> Any:
+    import matplotlib
+    from matplotlib.collections import LineCollection
+
+    lat = lattice or Lattice()
+    extent = _extent(hm)
+    fig, ax = plt.subplots(figsize=(7.5, 6.5), constrained_layout=True)
+    ax.imshow(hillshade(hm), origin="lower", extent=extent, cmap="gray", vmin=0, vmax=1)
+    vals = [edge_colour_values(e)[0] for e in plans]
+    allv = np.concatenate(vals) if vals else np.zeros(1)
+    allv = allv if allv.size else np.zeros(1)
+    norm = matplotlib.colors.Normalize(vmin=min(float(allv.min()), 0.0), vmax=max(float(allv.max()), 1e-9))
+    mappable = None
+    span = []
+    for i, (e, v) in enumerate(zip(plans, vals, strict=True)):
+        _markers(ax, e, ms=8)
+        if not e.found or len(e.primitives) == 0:
+            continue
+        s = np.linspace(0.0, lat.length, samples)
+        arcs = lat.sample(e.poses[:-1], e.primitives, s)[..., :2]  # (k, samples, 2)
+        segs = np.concatenate([arcs[:, :-1, None, :], arcs[:, 1:, None, :]], axis=2).reshape(-1, 2, 2)
+        span.append(arcs.reshape(-1, 2))
+        colour = MODEL_COLOURS[i % len(MODEL_COLOURS)]  # one colour per plan, in order
+        ax.add_collection(LineCollection(segs, colors=colour, linewidths=6.0, alpha=0.8))
+        lc = LineCollection(segs, cmap="plasma", norm=norm, linewidths=2.5)
+        lc.set_array(np.repeat(v, samples - 1))
+        ax.add_collection(lc)
+        mappable = lc
+        label = f"{e.model}: predicted {e.predicted_energy:.1f} J"
+        label += f", real {e.real_energy:.1f} J" if e.verification is not None else ""
+        ax.plot([], [], c=colour, lw=5, label=label)
+    if span:  # zoom on the paths with a 2 m margin
+        pts = np.concatenate(span)
+        lo, hi = pts.min(axis=0) - 2.0, pts.max(axis=0) + 2.0
+        ax.set_xlim(max(lo[0], extent[0]), min(hi[0], extent[1]))
+        ax.set_ylim(max(lo[1], extent[2]), min(hi[1], extent[3]))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize=8)
+    if mappable is not None:
+        fig.colorbar(mappable, ax=ax, shrink=0.8, label="net energy per edge [J] (real where verified)")
+    if title:
+        ax.set_title(title, fontsize=10)
+    return fig
+
+
+def _markers(ax: Any, plan: PlanResult, ms: float) -> None:
+    """Start ○ and goal × of a plan (where known)."""
+    if _finite(plan.start) and len(plan.start):
+        ax.plot(plan.start[0], plan.start[1], "o", mfc="none", mec="k", ms=ms)
+    if _finite(plan.goal) and len(plan.goal):
+        ax.plot(plan.goal[0], plan.goal[1], "x", c="k", ms=ms, mew=2)
+
+
+def plot_energy_bars(headline: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
+    """Bar chart of total predicted and real (simulator) net energy [J] per model. Writes a PNG to ``path``."""
+    plt = _pyplot()
+    models = [str(r["model"]) for r in headline]
+    pred = np.array([r.get("predicted_energy", math.nan) for r in headline], dtype=float)
+    real = np.array([r.get("real_energy", math.nan) for r in headline], dtype=float)
+    x = np.arange(len(models))
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(models) + 2), 3.6), constrained_layout=True)
+    w = 0.38
+    ax.bar(x - w / 2, np.nan_to_num(pred), w, label="predicted", color="#4c72b0")
+    ax.bar(x + w / 2, np.nan_to_num(real), w, label="real (simulator)", color="#dd8452")
+    for xi, p, r in zip(x, pred, real, strict=True):
+        for dx, v in ((-w / 2, p), (w / 2, r)):
+            ax.text(xi + dx, np.nan_to_num(v), "–" if not np.isfinite(v) else f"{v:.0f}", ha="center",
+                    va="bottom", fontsize=8)
+    ax.set_xticks(x, models)
+    ax.set_ylabel("net energy over all problems [J]")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.legend(fontsize=8)
+    ax.set_title("Energy per model")
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_terrain(hm: HeightMap, path: str | Path, title: str = "") -> Path:
+    """Hillshade of ``hm`` (contrast-stretched) with its slope [deg] overlaid and a colour bar; writes a PNG."""
+    plt = _pyplot()
+    nodata = np.isnan(hm.z)
+    shade = hillshade(hm, TERRAIN_SHOW_AZIMUTH, 45.0, stretch=True)
+    slope = np.degrees(hm.slope())
+    extent = _extent(hm)
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=110)
+    # origin="lower": row 0 (smallest y) at the bottom, matching the map's rows = +y convention.
+    ax.imshow(shade, cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
+    im = ax.imshow(np.where(nodata, np.nan, slope), cmap="turbo", origin="lower", extent=extent, alpha=0.45,
+                   vmin=0, vmax=max(30.0, float(np.nanpercentile(slope, 99))))
+    fig.colorbar(im, ax=ax, label="slope [°]", shrink=0.85)
+    ax.ticklabel_format(useOffset=False, style="plain")  # UTM coordinates in full
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------------- 3D (HTML)
+
+
+def plotly_figure(hm: HeightMap, plans: Sequence[PlanResult], *, lattice: Lattice | None = None,
+                  max_cells: int = MAX_SURFACE, lift: float = LIFT) -> Any:
+    """The plotly 3D figure: the terrain surface (decimated) and each plan's path as a 3D line ``lift`` [m]
+    above the surface, one legend group per model. Coordinates are plain lists (rounded to 0.1 mm) so the
+    page's JSON holds every path's numbers as text."""
+    import plotly.graph_objects as go
+
+    x, y, z = decimate(hm, max_cells)
+    zl = np.where(np.isfinite(z), np.round(z, 4), None).tolist()
+    fig = go.Figure()
+    fig.add_trace(go.Surface(x=np.round(x, 4).tolist(), y=np.round(y, 4).tolist(), z=zl, colorscale="Earth",
+                             showscale=False, name="terrain", hoverinfo="x+y+z", opacity=1.0))
+    colours = model_colours([e.model for e in plans])
+    shown: set[str] = set()
+    for e in plans:
+        if not e.found or not len(e.primitives):
+            continue
+        curve = path_curve(e, lattice)
+        zc = hm.height(curve[:, 0], curve[:, 1]) + lift
+        v, what = edge_colour_values(e)
+        per = max((len(curve) - 1) // len(e.primitives), 1)
+        text = [f"edge {min(i // per, len(v) - 1)}: {what} {v[min(i // per, len(v) - 1)]:.1f} J"
+                for i in range(len(curve))]
+        fig.add_trace(go.Scatter3d(
+            x=np.round(curve[:, 0], 4).tolist(), y=np.round(curve[:, 1], 4).tolist(),
+            z=np.where(np.isfinite(zc), np.round(zc, 4), None).tolist(), mode="lines",
+            line={"color": colours[e.model], "width": 6}, name=e.model, legendgroup=e.model,
+            showlegend=e.model not in shown, text=text, hoverinfo="text+name"))
+        shown.add(e.model)
+    xmin, ymin, xmax, ymax = hm.bounds
+    finite = z[np.isfinite(z)]
+    zr = float(np.ptp(finite)) if finite.size else 1.0
+    span = max(xmax - xmin, ymax - ymin, 1e-9)
+    fig.update_layout(
+        scene={"xaxis_title": "x [m]", "yaxis_title": "y [m]", "zaxis_title": "z [m]", "aspectmode": "manual",
+               "aspectratio": {"x": (xmax - xmin) / span, "y": (ymax - ymin) / span,
+                               "z": max(zr / span, 0.08) * 1.0},
+               "camera": {"eye": {"x": -0.95, "y": -1.25, "z": 0.75}}},
+        margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=620, legend={"x": 0.01, "y": 0.99},
+    )
+    return fig

@@ -1,0 +1,112 @@
+"""Table II aggregation on hand-made entries (numbers checked by hand)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from joulepath.evaluation.table2 import Table2, table2
+from joulepath.planning.result import PlanResult
+
+
+def entry(problem, model, pred, real, nodes=10, node_time=0.002, total=0.05, found=True):
+    edges = [{"energy_consumed": p, "energy_recovered": 0.0, "real_energy_consumed": r, "real_energy_recovered": 0.0,
+              "real_status": "ok"} for p, r in zip(pred, real, strict=True)]
+    return PlanResult.from_json({"problem": problem, "model": model, "found": found, "edges": edges,
+                                 "nodes_expanded": nodes, "node_time_s": node_time, "total_time_s": total,
+                                 "reason": "found" if found else "no_path"})
+
+
+def test_table2_pools_edges_of_common_problems():
+    entries = [
+        entry("p000", "conv1d", [10.0, 20.0], [12.0, 18.0], nodes=10, node_time=0.001),
+        entry("p000", "sim", [11.0, 19.0], [11.0, 19.0], nodes=4, node_time=2.0, total=8.0),
+        entry("p001", "conv1d", [5.0], [7.0], nodes=30, node_time=0.003),
+        entry("p001", "sim", [], [], found=False),  # not common: excluded from the totals
+    ]
+    t = table2(entries, ["conv1d", "sim"])
+    assert t.n_problems == 2 and t.common == ["p000"]
+    conv, sim = t.rows
+    assert (conv["ran"], conv["solved"], sim["solved"]) == (2, 2, 1)
+    assert conv["nodes_expanded"] == 10 and conv["node_time_s"] == pytest.approx(0.001)
+    assert conv["mse"] == pytest.approx(4.0) and conv["mae"] == pytest.approx(2.0)
+    # R² = 1 − SS_res/SS_tot = 1 − 8 / ((12−15)² + (18−15)²) = 1 − 8/18.
+    assert conv["r2"] == pytest.approx(1 - 8 / 18)
+    assert conv["predicted_energy"] == 30.0 and conv["real_energy"] == 30.0
+    assert sim["mse"] == 0.0 and sim["r2"] == 1.0 and sim["total_time_s"] == 8.0
+    assert conv["real_vs_sim"] == pytest.approx(0.0)
+    md = t.to_markdown()
+    assert "| conv1d | 2/2 | 10 | 1.00 |" in md and md.count("\n| ") == 3
+    # the JSON document reads back into the same table
+    assert Table2.from_json(t.to_json()) == t
+
+
+def test_sim_on_a_subset_gets_a_wider_table_without_it():
+    entries = [
+        entry("p000", "conv1d", [10.0], [11.0]), entry("p000", "ramp", [8.0], [12.0]),
+        entry("p000", "sim", [10.5], [10.5]),
+        entry("p001", "conv1d", [20.0], [21.0]), entry("p001", "ramp", [15.0], [25.0]),
+    ]
+    t = table2(entries, ["conv1d", "ramp", "sim"])
+    assert t.common == ["p000"] and t.rows[1]["real_vs_sim"] == pytest.approx(12.0 / 10.5 - 1)
+    w = t.wider
+    assert w.compared == ["conv1d", "ramp"] and w.common == ["p000", "p001"]
+    assert w.rows[0]["real_energy"] == 32.0 and w.rows[1]["real_energy"] == 37.0
+    assert t.to_markdown().count("Table II") == 2
+    assert t.to_json()["wider"]["common"] == ["p000", "p001"]
+
+
+def test_a_model_that_ran_nothing_does_not_empty_the_table():
+    entries = [entry("p000", "conv1d", [10.0], [11.0]), entry("p000", "ramp", [8.0], [12.0])]
+    t = table2(entries, ["conv1d", "ramp", "sim"])
+    assert t.n_common == 1 and t.rows[2]["ran"] == 0 and t.wider is None and "wider" not in t.to_json()
+
+
+# --------------------------------------------------------------------------------------------------- run_table2
+
+
+@pytest.fixture(scope="module")
+def ramp_bench(tmp_path_factory):
+    """A 10 m map rising 5° towards +x and a hand-made RampModel (a 25 kg rover, the paper's constants)."""
+    from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel
+    from joulepath.terrain import HeightMap, io
+
+    d = tmp_path_factory.mktemp("table2")
+    x = np.arange(81) * 0.125
+    hm = HeightMap(np.tan(np.radians(5.0)) * np.meshgrid(x, x)[0], 0.125, (0.0, 0.0))
+    terrain = io.write(hm, d / "ramp5.npz")
+    model = RampModel()
+    model.coef_ = RampCoefficients(a_g=245.25, a_rr=4.905, a_k=0.5, s=2.0)
+    model.heuristic_ = Heuristic(G_up=6.13, G_down=1.18, beta=1.90)
+    return terrain, model, model.save(d / "ramp.json")
+
+
+def test_run_table2_is_quiet_reports_progress_and_resumes(ramp_bench, tmp_path, capsys):
+    from joulepath.evaluation.table2 import run_table2
+
+    terrain, model, constants = ramp_bench
+    calls = []
+    kw = {"problems": 2, "seed": 3, "min_distance": 3.0, "max_distance": 4.0, "heuristic_constants": constants,
+          "verify": False, "progress": lambda *a: calls.append(a)}
+    t = run_table2([terrain], {"a": model, "b": model}, tmp_path, **kw)
+    assert capsys.readouterr() == ("", "")  # a library call prints nothing
+    assert calls[0] == (0, 0, "drawing problems") and calls[-1] == (4, 4, "")
+    assert [c[2] for c in calls[1:-1]] == ["p000 a", "p000 b", "p001 a", "p001 b"]
+    assert t.n_common == 2 and [r["model"] for r in t.rows] == ["a", "b"]
+    assert set(t.files) == {"markdown", "json", "fig6"} and all(f.is_file() for f in t.files.values())
+    # every result file is a plan.json entry that reads back into the same record
+    plans = [PlanResult.from_json(json.loads(f.read_text())) for f in sorted((tmp_path / "results").glob("*.json"))]
+    assert [(p.problem, p.model) for p in plans] == [("p000", "a"), ("p000", "b"), ("p001", "a"), ("p001", "b")]
+    for p in plans:
+        assert p.found and p.meta["settings"]["cell"] == 0.5 and 3.0 <= p.meta["distance"] <= 4.0
+    # the same model on the same problems: the same paths and the same energies
+    assert t.rows[0]["predicted_energy"] == t.rows[1]["predicted_energy"]
+    assert t.rows[0]["predicted_energy"] == pytest.approx(sum(p.predicted_energy for p in plans if p.model == "a"))
+    assert t.rows[0]["nodes_expanded"] == sum(p.nodes_expanded for p in plans if p.model == "a")
+    # resuming runs nothing and rebuilds the same table
+    calls.clear()
+    again = run_table2([terrain], {"a": model, "b": model}, tmp_path, resume=True, **kw)
+    assert calls == [(4, 4, "")] and again == t
+    assert json.loads((tmp_path / "table2.json").read_text()) == t.to_json()
