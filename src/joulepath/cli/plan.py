@@ -58,15 +58,19 @@ def _grid(cell: float | None, heading_bins: int | None, mode: str) -> Any:
     return StateGrid(cell=float(cell), heading_bins=int(bins))
 
 
+def _reopen(max_reopen: int) -> int | None:
+    """The planner's ``max_reopen`` from ``--max-reopen`` (-1: unlimited, None)."""
+    if max_reopen < -1:
+        raise PlanningError(f"--max-reopen {max_reopen}: use -1 (unlimited) or a count ≥ 0")
+    return None if max_reopen == -1 else max_reopen
+
+
 def _planner(model: Any, terrain: Any, heuristic: str, constants: Path | None, max_nodes: int, mode: str,
              tolerance: float, weight: float, max_reopen: int, grid: Any = None) -> Any:
     from joulepath.planning import Planner
 
-    if max_reopen < -1:
-        raise PlanningError(f"--max-reopen {max_reopen}: use -1 (unlimited) or a count ≥ 0")
     return Planner(model, terrain, heuristic=heuristic, heuristic_constants=constants, max_nodes=max_nodes,
-                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=None if max_reopen == -1 else max_reopen,
-                   grid=grid)
+                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=_reopen(max_reopen), grid=grid)
 
 
 def _summary_table(results: list[Any], title: str) -> Table:
@@ -184,8 +188,7 @@ def benchmark_planner(
         raise PlanningError(f"--models {models!r}: two models would share the label of their results")
     if problems < 1:
         raise PlanningError(f"--problems {problems}: must be at least 1")
-    if max_reopen < -1:
-        raise PlanningError(f"--max-reopen {max_reopen}: use -1 (unlimited) or a count ≥ 0")
+    reopen = _reopen(max_reopen)
     grid = _grid(cell, heading_bins, mode)
     t_start = time.perf_counter()
     with Progress(TextColumn("[cyan]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -201,7 +204,7 @@ def benchmark_planner(
         table = run_table2(terrain, dict(zip(names, specs, strict=True)), out, problems=problems, seed=seed,
                            resume=resume, sim_subset=sim_subset, sim_max_nodes=sim_max_nodes, heuristic=heuristic,
                            heuristic_constants=heuristic_constants, max_nodes=max_nodes, mode=mode, weight=weight,
-                           max_reopen=None if max_reopen == -1 else max_reopen, grid=grid,
+                           max_reopen=reopen, grid=grid,
                            min_distance=min_distance, max_distance=max_distance, verify=verify, progress=show)
     console.print(table.rich_table())
     wrote = ", ".join(str(table.files[k]) for k in ("markdown", "json", "fig6") if k in table.files)

@@ -148,7 +148,7 @@ class PlanResult:
         return float(np.sum(np.hypot(*np.diff(self.poses[:, :2], axis=0).T)))
 
     def to_dict(self) -> dict[str, Any]:
-        """The plan.json entry of issue 5 (plus a few extra statistics)."""
+        """The plan's own keys of its plan.json entry (issue 5, plus search statistics); see `to_json`."""
         d: dict[str, Any] = {
             "model": self.model,
             "found": bool(self.found),
