@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from joulepath.features.edges import EdgeBatch
+from joulepath.features.grid import EdgeFeatures
 from joulepath.lattice import Lattice
-from joulepath.models.data import FeatureArrays, edges_with_features
 from joulepath.terrain import HeightMap, PointCloud, Terrain
 
 ROW_S = -0.3125 + (np.arange(32) + 0.5) * 0.0625
@@ -67,7 +68,8 @@ def synthetic_edges(d: dict[str, np.ndarray], terrain: Terrain, idx: np.ndarray)
     lat = Lattice()
     prims = np.searchsorted(lat.curvatures, d["curvature"][idx] - 1e-9)
     poses = np.tile([4.0, 4.0, 0.0], (idx.size, 1))
-    feats = FeatureArrays(grids=d["grids"][idx], pitch=d["pitch"][idx], roll=d["roll"][idx],
-                          residual=np.zeros(idx.size), n_points=np.full(idx.size, 100),
-                          traversable=np.ones(idx.size, bool))
-    return edges_with_features(poses, prims, terrain, feats, lat)
+    m = idx.size
+    feats = EdgeFeatures(grids=d["grids"][idx], pitch=d["pitch"][idx], roll=d["roll"][idx], residual=np.zeros(m),
+                         n_points=np.full(m, 100), traversable=np.ones(m, bool), flags=np.zeros(m, np.int64),
+                         reference_z=np.zeros(m), coverage=np.ones(m), max_belly=np.zeros(m), max_step=np.zeros(m))
+    return EdgeBatch(poses, prims, terrain, lat, features=feats)

@@ -1,4 +1,4 @@
-"""check_energy_model over every model, and load_model's names."""
+"""check_energy_model over every model, and load_model's names (broken models: test_check_broken.py)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ from models_synth import plane_terrain, synthetic_edges
 from joulepath.errors import ModelFileError
 from joulepath.features.edges import EdgeBatch
 from joulepath.models import RampModel, SimulatorModel, check_energy_model, load_model
-from joulepath.models.base import EnergyPrediction
-from joulepath.models.data import subset_edges
 
 
 @pytest.fixture(scope="module")
@@ -52,35 +50,6 @@ def test_simulator_model_passes_on_a_tiny_map():
     assert (model.last_status_ == "ok").all()
     assert p.net[0] > p.net[1]  # uphill costs more than downhill
     assert len(model._sims) == 1  # one simulator per terrain, reused
-
-
-def test_check_catches_a_broken_model(data, terrain):
-    class Negative:
-        name = "negative"
-
-        def predict(self, edges):
-            n = len(edges)
-            return EnergyPrediction(-np.ones(n), np.zeros(n))
-
-    class BatchDependent:
-        name = "batchdep"
-
-        def predict(self, edges):
-            n = len(edges)
-            return EnergyPrediction(np.full(n, float(n)), np.zeros(n))
-
-    edges = synthetic_edges(data, terrain, np.arange(10))
-    with pytest.raises(AssertionError, match="negative"):
-        check_energy_model(Negative(), edges)
-    with pytest.raises(AssertionError, match="two parts"):
-        check_energy_model(BatchDependent(), edges)
-
-
-def test_subset_edges_slices_cached_features(data, terrain):
-    edges = synthetic_edges(data, terrain, np.arange(10))
-    sub = subset_edges(edges, np.array([2, 5]))
-    np.testing.assert_array_equal(sub.features.grids, data["grids"][[2, 5]])
-    assert len(sub) == 2
 
 
 def test_load_model_names():

@@ -11,13 +11,13 @@ import torch
 
 from joulepath.errors import ModelFileError
 from joulepath.models import Conv1DEnergyModel, load_model
-from joulepath.models.conv1d import _build_net
+from joulepath.models.nets import build_net
 from joulepath.rover import default_spec
 
 
 def test_layer_shapes_follow_the_paper():
     """Time axis 32 → 16 → 12 → 6 → 2 → 1 through the three stacks; FC 128 then 2 outputs."""
-    net = _build_net((32, 64, 128), 128, 0)
+    net = build_net((32, 64, 128), 128, 0, 8)
     shapes: list[tuple[str, tuple[int, ...]]] = []
     for name, mod in net.named_modules():
         if isinstance(mod, torch.nn.Conv1d | torch.nn.MaxPool1d | torch.nn.Linear):
@@ -37,7 +37,7 @@ def test_layer_shapes_follow_the_paper():
 
 
 def test_conv1d_plus_concatenates_two_extra_inputs():
-    net = _build_net((32, 64, 128), 128, 2)
+    net = build_net((32, 64, 128), 128, 2, 8)
     assert net.fc1.in_features == 128 + 2
     assert net(torch.zeros(3, 8, 32), torch.zeros(3, 2)).shape == (3, 2)
 

@@ -252,8 +252,8 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
         Offset added to every collection, training and problem seed.
     progress : callable(str)
     """
-    from joulepath.cli.models import evaluate, fit_ramp, train
     from joulepath.cli.plan import benchmark_planner
+    from joulepath.models.training import fit_ramp, train_conv1d
     from joulepath.sim.collect import collect
     from joulepath.terrain.families import generate
     from joulepath.terrain.io import write
@@ -326,14 +326,14 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     ck100, ck25, ramp = model_dir / "conv1d.ckpt", model_dir / "conv1d-25.ckpt", model_dir / "ramp.json"
     for stage, path, frac in (("train-100", ck100, 1.0), ("train-25", ck25, 0.25)):
         def do_train(path: Path = path, frac: float = frac) -> None:
-            train(data=met_dirs, out=path, fraction=frac, epochs=sc.epochs, variant="conv1d", seed=seed,
-                  patience=sc.patience, batch_size=64, learning_rate=1e-4, threads=1)
+            train_conv1d(met_dirs, path, fraction=frac, epochs=sc.epochs, variant="conv1d", seed=seed,
+                         patience=sc.patience, batch_size=64, learning_rate=1e-4, threads=1)
 
         run.stage(stage, {"data": met_digests, "fraction": frac, "epochs": sc.epochs, "patience": sc.patience,
                           "seed": seed}, [path], do_train)
 
     run.stage("fit-ramp", {"data": run.digest("collect-ramps")}, [ramp],
-              lambda: fit_ramp(data=data_dir / "ramps", out=ramp))
+              lambda: fit_ramp(data_dir / "ramps", ramp))
 
     # Table I -------------------------------------------------------------------------------------------------
     t1 = out / "table1"
@@ -354,8 +354,16 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
                 usable.append(d)
         t1.mkdir(parents=True, exist_ok=True)
         (t1 / "skipped.json").write_text(json.dumps(skipped, indent=1) + "\n")
-        evaluate(model=[str(ck100), str(ramp), str(ck25)], data=usable, json_out=t1 / "table1.json",
-                 markdown=t1 / "table1.md", plots=t1 / "plots", val_split_of=ck100)
+        from joulepath.evaluation.table1 import evaluate_table1
+        from joulepath.models import load_models
+        from joulepath.models.data import load_datasets
+        from joulepath.models.training import validation_rows
+
+        table = evaluate_table1(load_models([str(ck100), str(ramp), str(ck25)]),
+                                validation_rows(load_datasets(usable), ck100))
+        table.write_json(t1 / "table1.json")
+        (t1 / "table1.md").write_text(table.to_markdown())
+        table.plot(t1 / "plots")
 
     run.stage("table1", {"models": [run.digest(s) for s in ("train-100", "train-25", "fit-ramp")],
                          "data": [run.digest(f"collect-{d.name}") for d in eval_dirs]},

@@ -21,7 +21,7 @@ import numpy as np
 
 from joulepath.evaluation.metrics import TARGETS, energy_metrics
 from joulepath.models.base import EnergyModel, EnergyPrediction
-from joulepath.models.data import DatasetArrays, subset_edges
+from joulepath.models.data import DatasetArrays
 
 PREDICT_CHUNK = 4096
 """Edges per ``predict`` call during evaluation."""
@@ -143,7 +143,7 @@ def predict_dataset(model: EnergyModel, data: DatasetArrays, chunk: int = PREDIC
     if isinstance(model, SimulatorModel) and model.timestep is None and data.timestep is not None:
         model = model.with_timestep(data.timestep)
     edges = data.edges()
-    parts = [model.predict(subset_edges(edges, slice(i, i + chunk))) for i in range(0, len(edges), chunk)]
+    parts = [model.predict(edges.subset(slice(i, i + chunk))) for i in range(0, len(edges), chunk)]
     return EnergyPrediction(np.concatenate([p.energy_consumed for p in parts]),
                             np.concatenate([p.energy_recovered for p in parts]))
 

@@ -21,7 +21,7 @@ SHIPPED = {"conv1d": "conv1d.ckpt", "conv1d+": "conv1d-plus.ckpt", "ramp": "ramp
 MODEL_NAMES = (*SHIPPED, "sim")
 
 __all__ = ["MODEL_NAMES", "SHIPPED", "Conv1DEnergyModel", "EnergyModel", "EnergyPrediction", "Heuristic",
-           "RampModel", "SimulatorModel", "check_energy_model", "load_model", "shipped_path"]
+           "RampModel", "SimulatorModel", "check_energy_model", "load_model", "load_models", "shipped_path"]
 
 
 def shipped_path(name: str) -> Path:
@@ -56,3 +56,12 @@ def load_model(name_or_path: str | Path, spec: RoverSpec | None = None) -> Energ
     if not path.exists():
         raise ModelFileError(f"{key}: no such model file, and not one of the model names {', '.join(MODEL_NAMES)}")
     raise ModelFileError(f"{path}: unknown model file type {path.suffix!r} (expected .ckpt or .json)")
+
+
+def load_models(names_or_paths: list[str] | list[str | Path]) -> dict[str, EnergyModel]:
+    """``load_model`` of each, keyed by a unique label: the model name, or a file's stem (``ck``, ``ck#2``)."""
+    from joulepath.models.data import unique_names
+
+    keys = [str(m) for m in names_or_paths]
+    labels = unique_names([k if k in MODEL_NAMES else Path(k).stem for k in keys])
+    return {label: load_model(k) for label, k in zip(labels, keys, strict=True)}

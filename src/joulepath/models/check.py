@@ -6,7 +6,6 @@ import numpy as np
 
 from joulepath.features.edges import EdgeBatch
 from joulepath.models.base import EnergyModel, EnergyPrediction
-from joulepath.models.data import subset_edges
 
 
 def check_energy_model(model: EnergyModel, edges: EdgeBatch, *, rtol: float = 1e-5, atol: float = 1e-4) -> None:
@@ -32,7 +31,7 @@ def check_energy_model(model: EnergyModel, edges: EdgeBatch, *, rtol: float = 1e
     assert np.array_equal(p.energy_consumed, q.energy_consumed) and np.array_equal(
         p.energy_recovered, q.energy_recovered), "predicting the same edges twice gave different energies"
     k = n // 2
-    a, b = model.predict(subset_edges(edges, slice(0, k))), model.predict(subset_edges(edges, slice(k, n)))
+    a, b = model.predict(edges.subset(slice(0, k))), model.predict(edges.subset(slice(k, n)))
     for label, whole, parts in (
         ("energy_consumed", p.energy_consumed, np.concatenate([a.energy_consumed, b.energy_consumed])),
         ("energy_recovered", p.energy_recovered, np.concatenate([a.energy_recovered, b.energy_recovered])),
@@ -40,6 +39,6 @@ def check_energy_model(model: EnergyModel, edges: EdgeBatch, *, rtol: float = 1e
         err = np.abs(whole - parts)
         assert np.all(err <= atol + rtol * np.abs(whole)), (
             f"{label}: predicting the batch in two parts differs from the whole by up to {err.max():.3g} J")
-    e = model.predict(subset_edges(edges, slice(0, 0)))
+    e = model.predict(edges.subset(slice(0, 0)))
     assert np.asarray(e.energy_consumed).shape == (0,) and np.asarray(e.energy_recovered).shape == (0,), (
         "an empty batch must give empty predictions")

@@ -26,7 +26,6 @@ import contextlib
 import copy
 import math
 import time
-import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,21 +33,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from joulepath.errors import ModelFileError
 from joulepath.models.base import EnergyPrediction
-
-# padding='same' with the paper's even kernel (2) makes PyTorch copy a zero-padded input; that is intended.
-warnings.filterwarnings("ignore", message="Using padding='same' with even kernel", category=UserWarning)
+from joulepath.models.checkpoint import check_spec, read_checkpoint, write_checkpoint
+from joulepath.models.metrics import energy_metrics
+from joulepath.models.nets import build_net
 
 if TYPE_CHECKING:
-    import torch
 
     from joulepath.features.edges import EdgeBatch
 
 GRID_ROWS = 32
 GRID_COLS = 8
 VARIANTS = ("conv1d", "conv1d+")
-CHECKPOINT_FORMAT = "joulepath.conv1d"
-CHECKPOINT_VERSION = 1
 SMALL_BATCH = 64
 """Batches of at most this many edges take the small-batch runtime (see ``Conv1DEnergyModel.runtime``)."""
 SMALL_BATCH_RUNTIME = "numpy"
@@ -56,44 +53,6 @@ SMALL_BATCH_RUNTIME = "numpy"
 
 ProgressCallback = Callable[[int, float, float], None]
 """``callback(epoch, train_loss, val_loss)`` after every epoch (epoch counts from 1; losses are standardised MSE)."""
-
-
-def _build_net(widths: tuple[int, int, int], fc_units: int, n_extra: int) -> torch.nn.Module:
-    import torch
-    from torch import nn
-
-    class Conv1DNet(nn.Module):
-        """The paper's Conv1D network on standardised inputs: ``forward(x (n, 8, 32), extra (n, k)) -> (n, 2)``."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            w1, w2, w3 = widths
-            self.stack1 = nn.Sequential(
-                nn.Conv1d(GRID_COLS, w1, 2, padding="same"), nn.ReLU(),
-                nn.Conv1d(w1, w1, 2, padding="same"), nn.ReLU(), nn.MaxPool1d(2),
-            )
-            self.stack2 = nn.Sequential(
-                nn.Conv1d(w1, w2, 3), nn.ReLU(), nn.Conv1d(w2, w2, 3), nn.ReLU(), nn.MaxPool1d(2),
-            )
-            self.stack3 = nn.Sequential(
-                nn.Conv1d(w2, w3, 3), nn.ReLU(), nn.Conv1d(w3, w3, 3), nn.ReLU(), nn.MaxPool1d(2),
-            )
-            self.flatten = nn.Flatten()
-            self.fc1 = nn.Linear(w3 + n_extra, fc_units)
-            self.relu = nn.ReLU()
-            self.fc2 = nn.Linear(fc_units, 2)
-            self.n_extra = n_extra
-
-        def forward(self, x: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
-            with warnings.catch_warnings():  # see the module-level filter; pytest resets global filters
-                warnings.simplefilter("ignore", UserWarning)
-                h = self.stack1(x)
-            h = self.flatten(self.stack3(self.stack2(h)))
-            if self.n_extra:
-                h = torch.cat([h, extra], dim=1)
-            return self.fc2(self.relu(self.fc1(h)))
-
-    return Conv1DNet()
 
 
 @dataclass(frozen=True)
@@ -299,7 +258,8 @@ class Conv1DEnergyModel:
         t0 = time.perf_counter()
         with _torch_threads(self.num_threads), torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
-            net = _build_net(tuple(int(w) for w in self.widths), int(self.fc_units), self.n_extra)  # type: ignore[arg-type]
+            net = build_net(tuple(int(w) for w in self.widths), int(self.fc_units), self.n_extra,  # type: ignore[arg-type]
+                            GRID_COLS)
             opt = torch.optim.RMSprop(net.parameters(), lr=self.learning_rate)
             loss_fn = torch.nn.MSELoss()
             gen = torch.Generator().manual_seed(self.seed)
@@ -342,8 +302,6 @@ class Conv1DEnergyModel:
         self.train_index_ = train_idx
         self.val_index_ = val_idx
         self._reset_runtimes()
-        from joulepath.evaluation.metrics import energy_metrics
-
         p = self.predict_grids(x[val_idx], curvature=e[val_idx, 0] if self.n_extra else None,
                                speed=e[val_idx, 1] if self.n_extra else None)
         self.val_metrics_ = energy_metrics(y[val_idx, 0], y[val_idx, 1], p.energy_consumed, p.energy_recovered)
@@ -443,18 +401,52 @@ class Conv1DEnergyModel:
              val_split: dict[str, Any] | None = None) -> Path:
         """Write a ``.ckpt`` (``torch.save`` of plain dicts, lists, numbers and tensors; loads with weights_only).
 
-        ``val_split``: dataset name → sample ids of the validation rows (see `joulepath.models.checkpoint`).
+        ``metadata`` is merged over the model's own (``metadata_``, validation metrics, best epoch); ``spec_hash``
+        defaults to the model's own (or the default spec's). ``val_split`` maps dataset names to the ``sample_id``
+        values of the validation rows (so ``joulepath evaluate --val-split-of`` can evaluate on exactly the
+        held-out part); default: the model's own, if loaded with one. Layout: `joulepath.models.checkpoint`.
         """
-        from joulepath.models.checkpoint import save_checkpoint
+        from joulepath.rover import default_spec
 
-        return save_checkpoint(self, path, metadata=metadata, spec_hash=spec_hash, val_split=val_split)
+        self._check_fitted()
+        meta = dict(getattr(self, "metadata_", {}) or {})
+        meta.update(metadata or {})
+        meta.setdefault("metrics", getattr(self, "val_metrics_", None))
+        meta.setdefault("best_epoch", getattr(self, "best_epoch_", None))
+        return write_checkpoint(
+            path, hyperparameters=self.get_params(), state_dict=self.net_.state_dict(),
+            normalisation=self.normalisation_.to_dict(),
+            spec_hash=spec_hash or getattr(self, "spec_hash_", None) or default_spec().hash, metadata=meta,
+            history=getattr(self, "history_", []),
+            val_split=val_split if val_split is not None else getattr(self, "val_split_", {}))
 
     @classmethod
     def load(cls, path: str | Path, spec: Any = None) -> Conv1DEnergyModel:
-        """Read a ``.ckpt``; raises ModelFileError if it is missing, corrupt or made for another rover spec."""
-        from joulepath.models.checkpoint import load_checkpoint
-
-        return load_checkpoint(path, spec=spec)
+        """A fitted model from a ``.ckpt``; ModelFileError if it is missing, corrupt or made for another rover spec."""
+        blob = read_checkpoint(path)
+        check_spec(path, blob.get("spec_hash"), spec)
+        try:
+            hp = dict(blob["hyperparameters"])
+            hp["widths"] = tuple(hp["widths"])
+            model = cls(**hp)
+            model._validate()
+            net = build_net(model.widths, model.fc_units, model.n_extra, GRID_COLS)
+            net.load_state_dict(blob["state_dict"])
+            net.eval()
+            norm = Normalisation.from_dict(blob["normalisation"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise ModelFileError(
+                f"{path}: inconsistent checkpoint ({type(exc).__name__}: {str(exc)[:120]})") from None
+        model.net_ = net
+        model.normalisation_ = norm
+        model.spec_hash_ = blob["spec_hash"]
+        model.metadata_ = blob.get("metadata", {})
+        model.history_ = blob.get("history", [])
+        model.val_metrics_ = model.metadata_.get("metrics")
+        model.best_epoch_ = model.metadata_.get("best_epoch")
+        model.val_split_ = {str(k): v.numpy().astype(np.int64) for k, v in (blob.get("val_split") or {}).items()}
+        model._reset_runtimes()
+        return model
 
     def export_onnx(self, path: str | Path) -> Path:
         """Write the whole forward (normalisation, network, de-normalisation, clip) as ONNX."""

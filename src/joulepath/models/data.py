@@ -10,9 +10,9 @@ Which rows are used
 
 Feature cache
 -------------
-Computing grids is the slow part (≈ thousands of edges/s), so ``load_dataset`` caches the features in
-``<dataset>/features-<key>.npz``; ``key`` hashes the manifest, the rover spec, the lattice, the features module's
-source and the number of rows, so any change recomputes them. Delete the file to force it.
+Computing grids is the slow part (≈ thousands of edges/s), so ``load_dataset`` caches the features (every
+``EdgeFeatures`` field) in ``<dataset>/features-<key>.npz``; ``key`` hashes the manifest, the rover spec, the lattice,
+the features module's source and the number of rows, so any change recomputes them. Delete the file to force it.
 """
 
 from __future__ import annotations
@@ -30,61 +30,15 @@ import numpy as np
 
 from joulepath.errors import DatasetError
 from joulepath.features.edges import EdgeBatch
+from joulepath.features.grid import EdgeFeatures
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.terrain.bundle import Terrain
 
-FEATURE_FIELDS = ("grids", "pitch", "roll", "residual", "n_points", "traversable")
-"""Features kept in the cache (what the models need)."""
+FEATURE_FIELDS = tuple(f.name for f in dataclasses.fields(EdgeFeatures))
+"""Features kept in the cache: every field of ``EdgeFeatures``."""
 FEATURE_CHUNK = 4096
 """Edges per ``edge_features`` call while building a dataset's features."""
-
-
-@dataclass(frozen=True)
-class FeatureArrays:
-    """The subset of ``EdgeFeatures`` the models read (same names, same shapes), e.g. from the feature cache."""
-
-    grids: np.ndarray
-    pitch: np.ndarray
-    roll: np.ndarray
-    residual: np.ndarray
-    n_points: np.ndarray
-    traversable: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.grids.shape[0])
-
-    def take(self, index: np.ndarray) -> FeatureArrays:
-        return FeatureArrays(**{f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)})
-
-
-def edges_with_features(poses: np.ndarray, primitives: np.ndarray, terrain: Terrain, features: Any,
-                        lattice: Lattice | None = None, spec: RoverSpec | None = None) -> EdgeBatch:
-    """An EdgeBatch whose ``features`` are already known (so nothing is recomputed from the cloud)."""
-    edges = EdgeBatch(poses, primitives, terrain, lattice or Lattice(), spec or default_spec())
-    edges.__dict__["features"] = features  # pre-fills the cached_property
-    return edges
-
-
-def take_features(features: Any, index: np.ndarray) -> Any:
-    """Rows ``index`` of an EdgeFeatures-like object (its ``take`` or, for any dataclass, each array field)."""
-    if hasattr(features, "take"):
-        return features.take(index)
-    if dataclasses.is_dataclass(features):
-        n = len(features.grids)
-        return dataclasses.replace(features, **{
-            f.name: getattr(features, f.name)[index] for f in dataclasses.fields(features)
-            if isinstance(getattr(features, f.name), np.ndarray) and getattr(features, f.name).shape[:1] == (n,)})
-    raise TypeError(f"cannot subset features of type {type(features).__name__}")
-
-
-def subset_edges(edges: EdgeBatch, index: np.ndarray) -> EdgeBatch:
-    """Edges ``index`` (int array or slice) of a batch; already computed features are sliced, not recomputed."""
-    idx = np.arange(len(edges))[index] if isinstance(index, slice) else np.asarray(index)
-    sub = EdgeBatch(edges.poses[idx], edges.primitives[idx], edges.terrain, edges.lattice, edges.spec)
-    if "features" in edges.__dict__:
-        sub.__dict__["features"] = take_features(edges.__dict__["features"], idx)
-    return sub
 
 
 @dataclass
@@ -105,7 +59,8 @@ class DatasetArrays:
     energy_consumed, energy_recovered : (n,) float64 [J]
     end_poses : (n, 3) float64
         Achieved end poses.
-    features : FeatureArrays
+    features : EdgeFeatures
+        The rows' features (``len(features) == n``).
     terrain : Terrain
     n_rows : int
         Rows read (status "ok") before dropping untraversable ones.
@@ -113,6 +68,8 @@ class DatasetArrays:
         Rows dropped by the safety check.
     timestep : float or None
         Physics step [s] the dataset was collected with (from its manifest).
+    path : Path or None
+        The dataset directory, as it was given to ``load_dataset``.
     """
 
     name: str
@@ -124,13 +81,14 @@ class DatasetArrays:
     energy_consumed: np.ndarray
     energy_recovered: np.ndarray
     end_poses: np.ndarray
-    features: FeatureArrays
+    features: EdgeFeatures
     terrain: Terrain | LazyTerrain
     lattice: Lattice
     spec: RoverSpec
     n_rows: int = 0
     n_untraversable: int = 0
     timestep: float | None = None
+    path: Path | None = None
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
@@ -146,7 +104,8 @@ class DatasetArrays:
 
     def edges(self) -> EdgeBatch:
         """All rows as an EdgeBatch with their cached features."""
-        return edges_with_features(self.poses, self.primitives, self.terrain, self.features, self.lattice, self.spec)
+        return EdgeBatch(self.poses, self.primitives, self.terrain, self.lattice, self.spec,  # type: ignore[arg-type]
+                         features=self.features)
 
 
 class LazyTerrain:
@@ -191,22 +150,17 @@ def _features_key(dirpath: Path, n_rows: int, lattice: Lattice, spec: RoverSpec)
 
 def compute_features(terrain: Terrain, poses: np.ndarray, primitives: np.ndarray, lattice: Lattice,
                      spec: RoverSpec, chunk: int = FEATURE_CHUNK,
-                     progress: Callable[[int, int], None] | None = None) -> FeatureArrays:
+                     progress: Callable[[int, int], None] | None = None) -> EdgeFeatures:
     """Features of n edges, computed ``chunk`` edges at a time; ``progress(done, total)`` after each chunk."""
     from joulepath.features.grid import edge_features
 
     n = poses.shape[0]
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in FEATURE_FIELDS}
+    parts = []
     for i in range(0, n, chunk):
-        f = edge_features(terrain.cloud, poses[i:i + chunk], primitives[i:i + chunk], lattice, spec)
-        for k in FEATURE_FIELDS:
-            parts[k].append(np.asarray(getattr(f, k)))
+        parts.append(edge_features(terrain.cloud, poses[i:i + chunk], primitives[i:i + chunk], lattice, spec))
         if progress is not None:
             progress(min(i + chunk, n), n)
-    if n == 0:
-        return FeatureArrays(np.zeros((0, 32, 8), np.float32), *(np.zeros(0) for _ in range(3)),
-                             np.zeros(0, np.int64), np.zeros(0, bool))
-    return FeatureArrays(**{k: np.concatenate(v) for k, v in parts.items()})
+    return EdgeFeatures.concatenate(parts)
 
 
 def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: Lattice | None = None,
@@ -241,12 +195,12 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
     if n == 0:
         raise DatasetError(f"dataset {path} has no rows with status ok")
     terrain = LazyTerrain(lambda: dataset_terrain(path), name=path.resolve().name)
-    feats: FeatureArrays | None = None
+    feats: EdgeFeatures | None = None
     cache_file = path / f"features-{_features_key(path, n, lattice, spec)}.npz"
     if cache and cache_file.is_file():
         try:
             with np.load(cache_file) as z:
-                feats = FeatureArrays(**{k: z[k] for k in FEATURE_FIELDS})
+                feats = EdgeFeatures(**{k: z[k] for k in FEATURE_FIELDS})
             if len(feats) != n:
                 feats = None
         except (OSError, KeyError, ValueError):
@@ -267,7 +221,7 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
         energy_recovered=col["energy_recovered"][ok],
         end_poses=np.stack([col["end_x"], col["end_y"], col["end_yaw"]], axis=1)[ok],
         features=feats, terrain=terrain, lattice=lattice, spec=spec, n_rows=n,
-        timestep=None if config.get("timestep") is None else float(config["timestep"]))
+        timestep=None if config.get("timestep") is None else float(config["timestep"]), path=path)
     if drop_untraversable:
         keep = np.asarray(feats.traversable, bool) & np.isfinite(feats.grids).all(axis=(1, 2))
         data = data.take(np.flatnonzero(keep))
@@ -304,3 +258,28 @@ def _height(hm: Any, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     z = hm.z
     return ((1 - tx) * (1 - ty) * z[i, j] + tx * (1 - ty) * z[i, j + 1]
             + (1 - tx) * ty * z[i + 1, j] + tx * ty * z[i + 1, j + 1])
+
+
+def unique_names(names: list[str]) -> list[str]:
+    """``names`` with repeats numbered (``a, a, b`` → ``a, a#2, b``), so every dataset gets its own label."""
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}#{seen[n]}")
+    return out
+
+
+def load_datasets(paths: list[str | Path] | list[Path], *, spec: RoverSpec | None = None,
+                  progress: Callable[[Path, int, int], None] | None = None) -> list[DatasetArrays]:
+    """``load_dataset`` of each path, renamed by ``unique_names`` (the same directory twice: ``ds``, ``ds#2``).
+
+    ``progress(path, done, total)`` while a dataset's features are computed (not called when they are cached).
+    """
+    out = []
+    for p in map(Path, paths):
+        report = None if progress is None else (lambda done, total, p=p: progress(p, done, total))
+        out.append(load_dataset(p, spec=spec, progress=report))
+    for d, name in zip(out, unique_names([d.name for d in out]), strict=True):
+        d.name = name
+    return out

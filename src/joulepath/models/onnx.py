@@ -93,3 +93,26 @@ def ort_session(model_bytes: bytes | str | Path, threads: int = 1) -> Any:
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     src = model_bytes if isinstance(model_bytes, bytes) else str(model_bytes)
     return ort.InferenceSession(src, sess_options=opts, providers=["CPUExecutionProvider"])
+
+
+def onnx_parity(model: Conv1DEnergyModel, onnx_model: bytes | str | Path, n: int = 64, seed: int = 0) -> float:
+    """Largest difference between an ONNX export (run in onnxruntime) and the torch forward of ``model``.
+
+    Both predict ``n`` random grids (heights ~ N(0, 5 cm)) and, for ``conv1d+``, random lattice curvatures
+    (|κ| ≤ 1.14 m⁻¹) at 0.2 m/s, drawn with ``seed``.
+
+    Returns
+    -------
+    float
+        max |E_onnx − E_torch| / max |E_torch| over both outputs (dimensionless; ~1e-7 for float32 round-off).
+    """
+    rng = np.random.default_rng(seed)
+    g = rng.normal(0.0, 0.05, (n, 32, 8)).astype(np.float32)
+    k = rng.uniform(-1.14, 1.14, n)
+    feeds = {"grids": g}
+    if model.n_extra:
+        feeds["extra"] = np.stack([k, np.full(n, 0.2)], axis=1).astype(np.float32)
+    got = ort_session(onnx_model).run(None, feeds)[0]
+    ref = model.predict_grids(g, curvature=k, speed=0.2, runtime="torch")
+    want = np.stack([ref.energy_consumed, ref.energy_recovered], axis=1)
+    return float(np.abs(got - want).max() / max(np.abs(want).max(), 1e-9))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass, replace
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -82,20 +82,3 @@ class SwathBounds:
         y = poses[:, 1:2] + s * local[..., 0] + c * local[..., 1]
         return np.all(inside_bounds(self.heightmap, x, y), axis=1)
 
-
-def subset(edges: EdgeBatch, mask: np.ndarray) -> EdgeBatch:
-    """The edges of ``edges`` where ``mask`` (n,) bool holds, keeping already computed features (sliced)."""
-    sub = EdgeBatch(edges.poses[mask], edges.primitives[mask], edges.terrain, edges.lattice, edges.spec)
-    feats = edges.__dict__.get("features")
-    if feats is not None and is_dataclass(feats):
-        n = len(edges)
-        changes = {}
-        for f in fields(feats):
-            v = getattr(feats, f.name)
-            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
-                changes[f.name] = v[mask]
-        try:
-            sub.__dict__["features"] = replace(feats, **changes)
-        except (TypeError, ValueError):  # a features type with derived fields: let the subset recompute
-            pass
-    return sub

@@ -18,7 +18,7 @@ from joulepath.errors import PlanningError
 from joulepath.features.edges import EdgeBatch
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyModel
-from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds, subset
+from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds
 from joulepath.planning.heuristics import Heuristic, make_heuristic
 from joulepath.planning.result import PlanResult
 from joulepath.planning.search import Successors, astar
@@ -175,7 +175,7 @@ class Planner:
         self.counters["safety_time_s"] += t1 - t0
         self.counters["pruned_unsafe"] += int(m - safe.sum())
         if safe.any():
-            sub = batch if safe.all() else subset(batch, safe)
+            sub = batch if safe.all() else batch.subset(safe)
             pred = self.model.predict(sub)
             self.counters["model_time_s"] += time.perf_counter() - t1
             self.counters["model_calls"] += 1

@@ -1,0 +1,203 @@
+"""Training orchestration behind ``joulepath train``, ``fit-ramp`` and ``evaluate --val-split-of``.
+
+`train_conv1d` joins datasets, fits a `Conv1DEnergyModel`, records which rows it validated on (per dataset, by
+``sample_id``) and writes the checkpoint with its metadata; `fit_ramp` fits and writes a `RampModel`;
+`validation_rows` keeps only the rows a checkpoint was validated on. Nothing here prints: progress goes to the
+callbacks, and the returned models carry what a caller shows (``val_metrics_``, ``metadata_``, ``history_``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from joulepath.errors import DatasetError, JoulepathError, ModelFileError
+from joulepath.models.conv1d import VARIANTS, Conv1DEnergyModel, ProgressCallback
+from joulepath.models.data import DatasetArrays, chord_inclination, load_datasets, unique_names
+from joulepath.models.metrics import energy_metrics
+from joulepath.models.ramp import RampModel
+from joulepath.rover import RoverSpec, default_spec
+
+MIN_SAMPLES = 5
+"""Fewest usable samples `train_conv1d` accepts (a 20 % validation split needs at least one row)."""
+
+
+@dataclass(frozen=True)
+class TrainingSet:
+    """The usable rows of several datasets, joined in order.
+
+    Attributes
+    ----------
+    grids : (n, 32, 8) float32
+        Wheel-trace grids [m].
+    energy_consumed, energy_recovered : (n,) float64
+        Targets E_c, E_r [J].
+    curvature : (n,) float64 [1/m]
+    speed : (n,) float64 [m/s]
+    owner : (n,) int64
+        Index into ``names`` of each row's dataset.
+    sample_id : (n,) int64
+        Each row's ``sample_id`` in its dataset.
+    names : tuple of str
+        Dataset labels, unique (``unique_names``).
+    paths : tuple of str
+        The dataset directories as given.
+    """
+
+    grids: np.ndarray
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    curvature: np.ndarray
+    speed: np.ndarray
+    owner: np.ndarray
+    sample_id: np.ndarray
+    names: tuple[str, ...]
+    paths: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.grids.shape[0])
+
+    def split_ids(self, index: np.ndarray) -> dict[str, np.ndarray]:
+        """Dataset label → (m,) int64 ``sample_id`` of the joined rows ``index`` that belong to it."""
+        index = np.asarray(index)
+        return {name: self.sample_id[index[self.owner[index] == i]] for i, name in enumerate(self.names)}
+
+
+def join_datasets(sets: Sequence[DatasetArrays]) -> TrainingSet:
+    """One `TrainingSet` of ``sets`` (in order); DatasetError when fewer than ``MIN_SAMPLES`` rows are usable."""
+    n = sum(len(d) for d in sets)
+    if n < MIN_SAMPLES:
+        where = ", ".join(str(d.path if d.path is not None else d.name) for d in sets)
+        raise DatasetError(f"only {n} usable samples in {where}; collect more")
+    return TrainingSet(
+        grids=np.concatenate([d.features.grids for d in sets]),
+        energy_consumed=np.concatenate([d.energy_consumed for d in sets]),
+        energy_recovered=np.concatenate([d.energy_recovered for d in sets]),
+        curvature=np.concatenate([d.curvature for d in sets]),
+        speed=np.concatenate([d.speed for d in sets]),
+        owner=np.concatenate([np.full(len(d), i) for i, d in enumerate(sets)]),
+        sample_id=np.concatenate([d.sample_id for d in sets]),
+        names=tuple(unique_names([d.name for d in sets])),
+        paths=tuple(str(d.path if d.path is not None else d.name) for d in sets),
+    )
+
+
+def check_train_options(*, variant: str, fraction: float, out: str | Path) -> None:
+    """Refuse bad `train_conv1d` options before any data is read (JoulepathError / ModelFileError)."""
+    if variant not in VARIANTS:
+        raise JoulepathError(f"--variant must be conv1d or conv1d+, got {variant!r}")
+    if not 0.0 < fraction <= 1.0:
+        raise JoulepathError(f"--fraction must be in (0, 1], got {fraction}")
+    check_model_out(out, ".ckpt")
+
+
+def check_model_out(out: str | Path, suffix: str) -> None:
+    """ModelFileError unless ``out`` ends in ``suffix`` (``.ckpt`` for Conv1D, ``.json`` for RampModel)."""
+    what = {".ckpt": "a checkpoint file", ".json": "a RampModel file"}[suffix]
+    if Path(out).suffix != suffix:
+        raise ModelFileError(f"--out {out}: {what} must end in {suffix}")
+
+
+def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: str | Path, *,
+                 variant: str = "conv1d", fraction: float = 1.0, epochs: int = 100, seed: int = 0,
+                 patience: int | None = None, batch_size: int = 64, learning_rate: float = 1e-4,
+                 threads: int | None = 1, spec: RoverSpec | None = None,
+                 callback: ProgressCallback | None = None) -> Conv1DEnergyModel:
+    """Train a Conv1D model on datasets and write its checkpoint to ``out`` (``.ckpt``).
+
+    Parameters
+    ----------
+    data : TrainingSet, or sequence of DatasetArrays or dataset directories
+        Directories are read with ``load_datasets`` (features cached next to each).
+    out : path
+        Checkpoint to write; it records the hyperparameters, validation metrics, the datasets, the validation
+        rows' sample ids per dataset (for ``evaluate --val-split-of``) and the run's date and duration.
+    variant, fraction, epochs, seed, patience, batch_size, learning_rate, threads
+        As `Conv1DEnergyModel` (``fraction`` is its ``train_fraction``; ``threads`` its ``num_threads``).
+    spec : RoverSpec, optional
+        The rover the data was collected for (default: the default spec); its hash goes in the checkpoint.
+    callback : callable, optional
+        ``callback(epoch, train_loss, val_loss)`` after each epoch.
+
+    Returns
+    -------
+    Conv1DEnergyModel
+        Fitted, with ``metadata_`` (what the checkpoint holds) and ``val_split_`` set.
+    """
+    check_train_options(variant=variant, fraction=fraction, out=out)
+    spec = spec or default_spec()
+    if not isinstance(data, TrainingSet):
+        data = join_datasets([d if isinstance(d, DatasetArrays) else load_datasets([d], spec=spec)[0] for d in data])
+    model = Conv1DEnergyModel(variant=variant, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
+                              train_fraction=fraction, seed=seed, patience=patience, num_threads=threads)
+    t0 = time.perf_counter()
+    model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature, speed=data.speed,
+              callback=callback)
+    meta: dict[str, Any] = {
+        "data": list(data.paths), "datasets": list(data.names), "n_samples": int(model.n_train_ + model.n_val_),
+        "n_available": len(data), "fraction": fraction, "epochs": epochs, "epochs_run": len(model.history_),
+        "seed": seed, "patience": patience, "metrics": model.val_metrics_, "n_train": model.n_train_,
+        "n_val": model.n_val_, "train_seconds": round(time.perf_counter() - t0, 2),
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    split = data.split_ids(model.val_index_)
+    model.save(out, metadata=meta, spec_hash=spec.hash, val_split=split)
+    model.metadata_ = {**meta, "best_epoch": model.best_epoch_}
+    model.val_split_ = split
+    model.spec_hash_ = spec.hash
+    return model
+
+
+def fit_ramp(data: DatasetArrays | str | Path, out: str | Path) -> RampModel:
+    """Fit a `RampModel` (coefficients and the planner's heuristic G_up, G_down, β) on ramps data; write ``out``.
+
+    Returns the fitted model; ``metadata_["metrics"]`` holds its Table I metrics on ``data`` itself.
+    """
+    check_model_out(out, ".json")
+    d = data if isinstance(data, DatasetArrays) else load_datasets([data])[0]
+    f = d.features
+    model = RampModel(spec=d.spec, lattice=d.lattice).fit(f.pitch, f.roll, d.curvature, d.energy_consumed,
+                                                        d.energy_recovered, d.speed)
+    theta, dist = chord_inclination(d)
+    model.fit_heuristic(theta, dist, d.energy_consumed - d.energy_recovered)
+    p = model.predict_arrays(f.pitch, f.roll, d.curvature, d.speed)
+    m = energy_metrics(d.energy_consumed, d.energy_recovered, p.energy_consumed, p.energy_recovered)
+    meta = {"data": str(d.path if d.path is not None else d.name), "metrics": m,
+            "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+    model.save(out, metadata=meta)
+    model.metadata_ = model.to_dict(meta)["metadata"]
+    return model
+
+
+def validation_rows(sets: Sequence[DatasetArrays], checkpoint: str | Path | Conv1DEnergyModel) -> list[DatasetArrays]:
+    """``sets`` with every dataset the checkpoint trained on cut to its validation rows, renamed ``"<name> (val)"``.
+
+    Datasets are matched by name (``DatasetArrays.name``, as `train_conv1d` recorded them); others pass unchanged.
+
+    Raises
+    ------
+    DatasetError
+        None of ``sets`` was used to train the checkpoint.
+    ModelFileError
+        The checkpoint is missing, corrupt or for another rover spec.
+    """
+    model = checkpoint if isinstance(checkpoint, Conv1DEnergyModel) else Conv1DEnergyModel.load(checkpoint)
+    split = getattr(model, "val_split_", {}) or {}
+    out = []
+    for d in sets:
+        if d.name in split:
+            v = d.take(np.flatnonzero(np.isin(d.sample_id, split[d.name])))
+            v.name = f"{d.name} (val)"
+            out.append(v)
+        else:
+            out.append(d)
+    if not any(d.name in split for d in sets):
+        raise DatasetError(f"--val-split-of {checkpoint}: none of the datasets was used to train it "
+                           f"(it holds {', '.join(split) or 'no split'})")
+    return out
