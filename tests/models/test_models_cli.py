@@ -148,3 +148,43 @@ def test_cli_errors_are_one_line(tmp_path):
                            capture_output=True, text=True)
     assert p.returncode == 2
     assert "model file not found" in p.stderr and p.stderr.strip().count("\n") == 0
+
+
+def test_training_library_is_quiet_and_records_its_validation_rows(dataset, tmp_path, capsys):
+    """`train_conv1d` / `validation_rows` / `fit_ramp` / `onnx_parity` without the CLI: no output, same facts."""
+    import dataclasses
+
+    from joulepath.models.onnx import onnx_parity
+    from joulepath.models.training import fit_ramp, join_datasets, train_conv1d, validation_rows
+
+    data = load_dataset(dataset)
+    epochs: list[tuple[int, float, float]] = []
+    ckpt = tmp_path / "lib.ckpt"
+    model = train_conv1d([dataset], ckpt, epochs=2, learning_rate=1e-3, seed=4,
+                         callback=lambda e, tl, vl: epochs.append((e, tl, vl)))
+    assert [e for e, _, _ in epochs] == [1, 2] and all(np.isfinite([tl, vl]).all() for _, tl, vl in epochs)
+    # The recorded validation ids are the dataset rows the model held out, and evaluate's --val-split-of keeps
+    # exactly those rows (their energies are the dataset's).
+    n_val = round(0.2 * len(data))
+    np.testing.assert_array_equal(model.val_split_["plane"], data.sample_id[model.val_index_])
+    (val,) = validation_rows([data], ckpt)
+    assert val.name == "plane (val)" and len(val) == n_val
+    np.testing.assert_array_equal(val.energy_consumed, data.energy_consumed[model.val_index_])
+    assert model.metadata_["data"] == [str(dataset)] and model.metadata_["n_available"] == len(data)
+    # Same seed, same data → the same weights, whether given as a directory or as loaded arrays.
+    again = train_conv1d([data], tmp_path / "again.ckpt", epochs=2, learning_rate=1e-3, seed=4)
+    assert all(np.array_equal(a, b) for a, b in zip(model.state().values(), again.state().values(), strict=True))
+    assert onnx_parity(model, model.export_onnx(tmp_path / "lib.onnx")) <= 1e-5
+    ramp = fit_ramp(data, tmp_path / "ramp.json")
+    assert ramp.coef_.a_g == pytest.approx(TRUE.a_g, rel=0.01)
+    assert ramp.metadata_["metrics"]["total"]["r2"] > 0.999  # the data came from this physics
+    assert capsys.readouterr().out == ""
+
+    twice = join_datasets([data, data])
+    assert twice.names == ("plane", "plane#2") and len(twice) == 2 * len(data)
+    split = twice.split_ids(np.array([0, len(data) + 1]))
+    assert {k: v.tolist() for k, v in split.items()} == {"plane": [data.sample_id[0]], "plane#2": [data.sample_id[1]]}
+    with pytest.raises(DatasetError, match=f"^only 3 usable samples in {dataset}; collect more$"):
+        join_datasets([data.take(np.arange(3))])
+    with pytest.raises(DatasetError, match="none of the datasets was used to train it"):
+        validation_rows([dataclasses.replace(data, name="other")], ckpt)

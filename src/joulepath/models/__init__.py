@@ -10,7 +10,7 @@ from joulepath.errors import ModelFileError
 from joulepath.models.base import EnergyModel, EnergyPrediction
 from joulepath.models.check import check_energy_model
 from joulepath.models.conv1d import Conv1DEnergyModel
-from joulepath.models.ramp import Heuristic, RampModel
+from joulepath.models.ramp import InclinationHeuristic, RampModel
 from joulepath.models.sim import SimulatorModel
 
 if TYPE_CHECKING:
@@ -20,7 +20,7 @@ SHIPPED = {"conv1d": "conv1d.ckpt", "conv1d+": "conv1d-plus.ckpt", "ramp": "ramp
 """Shipped model names → files in ``joulepath/models/shipped/``."""
 MODEL_NAMES = (*SHIPPED, "sim")
 
-__all__ = ["MODEL_NAMES", "SHIPPED", "Conv1DEnergyModel", "EnergyModel", "EnergyPrediction", "Heuristic",
+__all__ = ["MODEL_NAMES", "SHIPPED", "Conv1DEnergyModel", "EnergyModel", "EnergyPrediction", "InclinationHeuristic",
            "RampModel", "SimulatorModel", "check_energy_model", "load_model", "load_models", "shipped_path"]
 
 

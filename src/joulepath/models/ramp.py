@@ -66,8 +66,11 @@ class RampCoefficients:
 
 
 @dataclass(frozen=True)
-class Heuristic:
-    """Planner heuristic ``H = (G·θ + β)·d`` [J], θ [deg], d [m]."""
+class InclinationHeuristic:
+    """The paper's planner heuristic ``H = (G·θ + β)·d`` [J], θ [deg], d [m], with constants fitted on ramps.
+
+    Not to be confused with `joulepath.planning.Heuristic`, the protocol every planner heuristic follows.
+    """
 
     G_up: float
     """J/m per degree, θ ≥ 0."""
@@ -80,6 +83,10 @@ class Heuristic:
         """(n,) H [J] for inclinations θ (n,) [deg] and distances d (n,) [m]."""
         t = np.asarray(theta_deg, dtype=np.float64)
         return (np.where(t >= 0, self.G_up, self.G_down) * t + self.beta) * np.asarray(distance, dtype=np.float64)
+
+
+Heuristic = InclinationHeuristic
+"""Former name of `InclinationHeuristic` (kept for importers of ``joulepath.models.ramp.Heuristic``)."""
 
 
 def _softplus(x: np.ndarray) -> np.ndarray:
@@ -198,7 +205,7 @@ class RampModel:
         g_up, g_down, beta = (float(v) for v in res.x)
         # Shave a hair so floating point never lets H exceed a sample.
         slack = float(np.min(e - a @ res.x))
-        self.heuristic_ = Heuristic(G_up=g_up, G_down=g_down, beta=beta + min(slack, 0.0) - 1e-9)
+        self.heuristic_ = InclinationHeuristic(G_up=g_up, G_down=g_down, beta=beta + min(slack, 0.0) - 1e-9)
         return self
 
     # ------------------------------------------------------------------ prediction
@@ -264,7 +271,7 @@ class RampModel:
             model.coef_ = RampCoefficients(float(c["a_g"]), float(c["a_rr"]), float(c["a_k"]), float(c["s"]))
             if d.get("heuristic"):
                 h = d["heuristic"]
-                model.heuristic_ = Heuristic(float(h["G_up"]), float(h["G_down"]), float(h["beta"]))
+                model.heuristic_ = InclinationHeuristic(float(h["G_up"]), float(h["G_down"]), float(h["beta"]))
             model.metadata_ = dict(d.get("metadata") or {})
             model.n_samples_ = model.metadata_.get("n_samples")
             model.rmse_ = model.metadata_.get("rmse")
