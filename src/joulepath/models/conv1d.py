@@ -34,9 +34,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from joulepath.errors import ModelFileError
+from joulepath.metrics import energy_metrics
 from joulepath.models.base import EnergyPrediction
 from joulepath.models.checkpoint import check_spec, read_checkpoint, write_checkpoint
-from joulepath.models.metrics import energy_metrics
 from joulepath.models.nets import build_net
 
 if TYPE_CHECKING:

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from joulepath.errors import DatasetError, JoulepathError, ModelFileError
+from joulepath.metrics import energy_metrics
 from joulepath.models.conv1d import VARIANTS, Conv1DEnergyModel, ProgressCallback
 from joulepath.models.data import DatasetArrays, chord_inclination, load_datasets, unique_names
-from joulepath.models.metrics import energy_metrics
 from joulepath.models.ramp import RampModel
 from joulepath.rover import RoverSpec, default_spec
 

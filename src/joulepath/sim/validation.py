@@ -6,16 +6,11 @@ import time
 
 import numpy as np
 
+from joulepath.metrics import r2
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.sim.analytic import plane_heightmap, ramp_energy
 from joulepath.sim.simulator import Simulator
 from joulepath.terrain.heightmap import HeightMap
-
-
-def r2_score(y: np.ndarray, yhat: np.ndarray) -> float:
-    """Coefficient of determination of predictions ``yhat`` (n,) for targets ``y`` (n,)."""
-    y, yhat = np.asarray(y, dtype=np.float64), np.asarray(yhat, dtype=np.float64)
-    return 1.0 - float(np.sum((y - yhat) ** 2) / np.sum((y - y.mean()) ** 2))
 
 
 def ramp_sweep(pitches_deg: np.ndarray, rolls_deg: np.ndarray, *, timestep: float | None = None,
@@ -42,7 +37,7 @@ def ramp_sweep(pitches_deg: np.ndarray, rolls_deg: np.ndarray, *, timestep: floa
     pitch, roll, e_sim, e_ref, status = (np.array(c) for c in zip(*rows, strict=True))
     ok = status == "ok"
     return {"pitch": pitch, "roll": roll, "sim": e_sim, "analytic": e_ref, "status": status,
-            "r2": r2_score(e_ref[ok], e_sim[ok])}
+            "r2": r2(e_ref[ok], e_sim[ok])}
 
 
 def timestep_comparison(heightmap: HeightMap, poses: np.ndarray, primitives: np.ndarray,

@@ -1,7 +1,8 @@
 """Regression metrics of the paper's Table I: MAE, MSE and R² for consumption, recovery and total (net) energy.
 
-The one implementation in joulepath (`joulepath.evaluation.metrics` re-exports it); models score their own
-validation split with it, so it lives below evaluation.
+The one implementation in joulepath: plain numpy that imports nothing from joulepath, so every layer may use it
+(``sim`` scores its ramp validation, ``models`` their validation split, ``evaluation`` Table I and II;
+`joulepath.evaluation.metrics` re-exports it). It sits at the bottom of the layer order, beside `joulepath.errors`.
 """
 
 from __future__ import annotations
