@@ -8,7 +8,7 @@ from models_synth import plane_terrain, synthetic_edges
 
 from joulepath.errors import ModelFileError
 from joulepath.features.edges import EdgeBatch
-from joulepath.models import RampModel, SimulatorModel, check_energy_model, load_model
+from joulepath.models import RampModel, SimulatorModel, check_energy_model, load_model, load_models
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +54,8 @@ def test_simulator_model_passes_on_a_tiny_map():
 
 def test_load_model_names():
     assert isinstance(load_model("sim"), SimulatorModel)
+    models = load_models(["sim", "sim"])  # one label each, as Table I's columns need
+    assert list(models) == ["sim", "sim#2"] and all(isinstance(m, SimulatorModel) for m in models.values())
     with pytest.raises(ModelFileError, match="no such model file"):
         load_model("nonsense")
     with pytest.raises(ModelFileError, match="unknown model file type"):

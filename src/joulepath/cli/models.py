@@ -13,25 +13,21 @@ from joulepath.errors import ModelFileError
 
 
 def _load(dirs: list[Path], label: str = "features") -> list:
-    """``load_datasets`` of ``dirs``, with a progress bar while features are computed and one line per dataset."""
-    from joulepath.models.data import load_dataset, unique_names
+    """``load_datasets`` of ``dirs``, with a progress bar while features are computed, then one line per dataset."""
+    from joulepath.models.data import load_datasets
 
-    out = []
-    for d in dirs:
-        with Progress(TextColumn(f"[cyan]{label}[/] {d.name}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=console, transient=True) as prog:
-            task = prog.add_task("", total=None)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as prog:
+        task = prog.add_task(f"[cyan]{label}[/]", total=None)
 
-            def report(done: int, total: int, prog: Progress = prog, task: int = task) -> None:
-                prog.update(task, completed=done, total=total)
+        def report(path: Path, done: int, total: int) -> None:
+            prog.update(task, description=f"[cyan]{label}[/] {path.name}", completed=done, total=total)
 
-            data = load_dataset(d, progress=report)
-        dropped = f", {data.n_untraversable} untraversable dropped" if data.n_untraversable else ""
-        console.print(f"{d}: {len(data)} samples{dropped}")
-        out.append(data)
-    for data, name in zip(out, unique_names([data.name for data in out]), strict=True):
-        data.name = name
-    return out
+        sets = load_datasets(dirs, progress=report)
+    for d in sets:
+        dropped = f", {d.n_untraversable} untraversable dropped" if d.n_untraversable else ""
+        console.print(f"{d.path}: {len(d)} samples{dropped}")
+    return sets
 
 
 @app.command()

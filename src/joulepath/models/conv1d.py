@@ -2,7 +2,7 @@
 
 The input is the 32×8 wheel-trace grid of an edge: its 32 rows (6.25 cm steps of arc length, in the order the
 robot meets them) are the *time* axis of the 1-D convolutions and its 8 columns (two lateral bands of 4 cells)
-are the *channels*. The network is the paper's, layer for layer::
+are the *channels*. The network (`joulepath.models.nets.build_net`) is the paper's, layer for layer::
 
     (n, 8, 32) ─ Conv1d k2 'same' ─ ReLU ─ Conv1d k2 'same' ─ ReLU ─ MaxPool 2 ─►  (n, w1, 16)
                ─ Conv1d k3 valid  ─ ReLU ─ Conv1d k3 valid  ─ ReLU ─ MaxPool 2 ─►  (n, w2,  6)   (16→14→12→6)
