@@ -1,4 +1,4 @@
-"""check_energy_model over every model, and load_model's names."""
+"""check_energy_model over every model, and load_model's names (broken models: test_check_broken.py)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,7 @@ from models_synth import plane_terrain, synthetic_edges
 
 from joulepath.errors import ModelFileError
 from joulepath.features.edges import EdgeBatch
-from joulepath.models import RampModel, SimulatorModel, check_energy_model, load_model
-from joulepath.models.base import EnergyPrediction
-from joulepath.models.data import subset_edges
+from joulepath.models import RampModel, SimulatorModel, check_energy_model, load_model, load_models
 
 
 @pytest.fixture(scope="module")
@@ -54,37 +52,10 @@ def test_simulator_model_passes_on_a_tiny_map():
     assert len(model._sims) == 1  # one simulator per terrain, reused
 
 
-def test_check_catches_a_broken_model(data, terrain):
-    class Negative:
-        name = "negative"
-
-        def predict(self, edges):
-            n = len(edges)
-            return EnergyPrediction(-np.ones(n), np.zeros(n))
-
-    class BatchDependent:
-        name = "batchdep"
-
-        def predict(self, edges):
-            n = len(edges)
-            return EnergyPrediction(np.full(n, float(n)), np.zeros(n))
-
-    edges = synthetic_edges(data, terrain, np.arange(10))
-    with pytest.raises(AssertionError, match="negative"):
-        check_energy_model(Negative(), edges)
-    with pytest.raises(AssertionError, match="two parts"):
-        check_energy_model(BatchDependent(), edges)
-
-
-def test_subset_edges_slices_cached_features(data, terrain):
-    edges = synthetic_edges(data, terrain, np.arange(10))
-    sub = subset_edges(edges, np.array([2, 5]))
-    np.testing.assert_array_equal(sub.features.grids, data["grids"][[2, 5]])
-    assert len(sub) == 2
-
-
 def test_load_model_names():
     assert isinstance(load_model("sim"), SimulatorModel)
+    models = load_models(["sim", "sim"])  # one label each, as Table I's columns need
+    assert list(models) == ["sim", "sim#2"] and all(isinstance(m, SimulatorModel) for m in models.values())
     with pytest.raises(ModelFileError, match="no such model file"):
         load_model("nonsense")
     with pytest.raises(ModelFileError, match="unknown model file type"):
