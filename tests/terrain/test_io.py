@@ -5,6 +5,7 @@ import pytest
 
 from joulepath.errors import TerrainFileError
 from joulepath.terrain import HeightMap, PointCloud, io, load_terrain
+from joulepath.terrain.formats.pcd import lzf_decompress
 
 REAL = Path("/work/shared/data/real")
 LAZ = REAL / "Blanca_in_Pozo_USGS_UTM11_NAD83_all_color_cl2_SC12.laz"
@@ -133,7 +134,7 @@ def test_pcd_binary_compressed_lzf(tmp_path):
 def test_lzf_back_references():
     # "abcabcabc": literal "abc" then a back reference of length 6 at distance 3 (ctrl = (6-2)<<5 | 0, off 2).
     data = bytes([2]) + b"abc" + bytes([(4 << 5) | 0, 2])
-    assert io._lzf_decompress(data, 9) == b"abcabcabc"
+    assert lzf_decompress(data, 9) == b"abcabcabc"
 
 
 @needs_real
