@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 
-from joulepath.lattice import Lattice, arc_poses
 from joulepath.terrain import PointCloud
-from joulepath.terrain.pointcloud import arc_coordinates
+from joulepath.terrain.arcs import arc_coordinates, arc_poses
+
+CURVATURES = np.linspace(-1.14, 1.14, 9)  # the lattice's 9 arcs [1/m] (DESIGN.md), without importing the lattice
 
 
 def test_bounds_density_recentre():
@@ -40,7 +41,6 @@ def test_band_query_matches_brute_force(case):
     rng = np.random.default_rng(2)
     pts = np.c_[rng.uniform(0, 12, (60000, 2)), rng.normal(size=60000)]
     pc = PointCloud(pts)
-    lat = Lattice()
     m = 70  # > 64: exercises the chunked path
     if case == "random":
         poses = np.c_[rng.uniform(2, 10, (m, 2)), rng.uniform(-np.pi, np.pi, m)]
@@ -48,7 +48,7 @@ def test_band_query_matches_brute_force(case):
     else:  # bands that leave the cloud, on the tightest arcs (outer edge stretched by 1 + |k|·w)
         poses = np.c_[rng.uniform(-0.5, 12.5, (m, 2)), rng.uniform(-np.pi, np.pi, m)]
         prim = rng.choice([0, 8], m)
-    k = lat.curvature(prim)
+    k = CURVATURES[prim]
     hits = pc.query_band(poses, k, 2.0, 0.375, start=-0.3125)
     assert np.all(np.diff(hits.band_idx) >= 0)
     for b in range(m):

@@ -10,46 +10,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from joulepath.terrain.arcs import arc_poses
+
 ARC_LENGTH = 1.375
 """Length of every primitive [m] (paper section III-C)."""
 MAX_CURVATURE = 1.14
 """Largest curvature magnitude [1/m]."""
 N_PRIMITIVES = 9
-
-
-def arc_poses(poses: np.ndarray, curvatures: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Poses reached after driving arc length ``s`` along constant-curvature arcs.
-
-    Parameters
-    ----------
-    poses : (n, 3) float
-        Start poses (x [m], y [m], yaw [rad]).
-    curvatures : (n,) float
-        Signed curvature of each arc [1/m].
-    s : (m,) or (n, m) float
-        Arc lengths [m]; negative values extend the arc backwards.
-
-    Returns
-    -------
-    (n, m, 3) float
-        Poses along each arc.
-    """
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    k = np.asarray(curvatures, dtype=np.float64).reshape(-1, 1)
-    s = np.asarray(s, dtype=np.float64)
-    s = np.broadcast_to(s, (poses.shape[0], s.shape[-1]))
-    x0, y0, th0 = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
-    dth = k * s
-    # sin(ks)/k and (1-cos(ks))/k, with their straight-line limits where k → 0.
-    small = np.abs(k) < 1e-9
-    safe_k = np.where(small, 1.0, k)
-    a = np.where(small, s, np.sin(dth) / safe_k)
-    b = np.where(small, 0.5 * k * s**2, (1.0 - np.cos(dth)) / safe_k)
-    c, sn = np.cos(th0), np.sin(th0)
-    x = x0 + a * c - b * sn
-    y = y0 + a * sn + b * c
-    yaw = th0 + dth
-    return np.stack([x, y, yaw], axis=-1)
 
 
 @dataclass(frozen=True)

@@ -8,13 +8,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from joulepath.terrain.arcs import arc_coordinates, arc_poses
 from joulepath.terrain.heightmap import recentre_shift
 from joulepath.terrain.index import GridIndex
 
 INDEX_CELL = 0.25
 """Bucket size [m] of the `GridIndex` behind `PointCloud.query_band` (about a third of the 0.75 m swath)."""
 
-_STRAIGHT = 1e-12  # |curvature| [1/m] below which an arc is treated as a straight segment
 _CHUNK = 64  # bands per vectorised pass of query_band
 
 
@@ -158,8 +158,6 @@ class PointCloud:
         stretch = 1.0 + float(np.max(np.abs(k), initial=0.0)) * half_width
         s_samp = start + np.linspace(0.0, length, int(np.ceil(length * stretch / cell)) + 1)
         l_samp = np.linspace(-half_width, half_width, int(np.ceil(2 * half_width / cell)) + 1)
-        from joulepath.lattice.primitives import arc_poses
-
         ap = arc_poses(poses, k, s_samp)  # (m, ns, 3)
         nxv, nyv = -np.sin(ap[..., 2]), np.cos(ap[..., 2])
         sx = ap[..., 0, None] + l_samp * nxv[..., None]  # (m, ns, nl)
@@ -174,58 +172,3 @@ class PointCloud:
         s, lat = arc_coordinates((np.take(xs, pos), np.take(ys, pos)), poses, k, start + 0.5 * length, which=band)
         keep = (np.abs(lat) <= half_width) & (s >= start) & (s <= start + length)
         return BandPoints(self.index.order[pos[keep]], band[keep], s[keep], lat[keep])
-
-
-def arc_coordinates(
-    xy: np.ndarray,
-    poses: np.ndarray,
-    curvature: np.ndarray,
-    s_ref: float | np.ndarray = 0.0,
-    which: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Arc coordinates of points relative to constant-curvature arcs.
-
-    Parameters
-    ----------
-    xy : (k, 2) float, or a tuple of (k,) x and (k,) y
-        Points [m].
-    poses : (m, 3) float
-        Arc pose at s = 0 (x, y, yaw).
-    curvature : (m,) float
-        Signed curvature [1/m].
-    s_ref : float or (m,) float
-        Arc length [m] the angle is measured from; results are exact for points within ±π/|k| of arc length
-        around it (use the middle of the stretch of interest).
-    which : (k,) int or None
-        The arc of each point; None means one arc per point (m = k).
-
-    Returns
-    -------
-    s : (k,) float
-        Arc length [m] of the foot point (nearest point of the extended arc, i.e. of its circle).
-    lateral : (k,) float
-        Signed distance [m] from the circle, positive to the left of the direction of travel.
-    """
-    from joulepath.lattice.primitives import arc_poses
-
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    k = np.broadcast_to(np.asarray(curvature, dtype=np.float64).reshape(-1), (poses.shape[0],))
-    s_ref = np.broadcast_to(np.asarray(s_ref, dtype=np.float64), k.shape)
-    ref = arc_poses(poses, k, s_ref[:, None])[:, 0]  # (m, 3) pose at s_ref, computed once per arc
-    # Per-arc frames as separate contiguous columns, gathered per point (strided arithmetic is ~10× slower).
-    cols = [np.ascontiguousarray(v) for v in (ref[:, 0], ref[:, 1], np.cos(ref[:, 2]), np.sin(ref[:, 2]), k, s_ref)]
-    if which is not None:
-        cols = [np.take(v, which) for v in cols]
-    x0, y0, c, sn, k, s0 = cols
-    px, py = (xy[0], xy[1]) if isinstance(xy, tuple) else (xy[:, 0], xy[:, 1])
-    dx = px - x0
-    dy = py - y0
-    a = c * dx + sn * dy  # along the tangent at s_ref
-    b = c * dy - sn * dx  # to the left
-    # Circle of centre (0, 1/k) in this frame. Lateral offset d solves k d² − 2d − C = 0, C = k(a²+b²) − 2b;
-    # the root that stays finite as k → 0 is −C / (1 + sqrt(1 + kC)), and 1 + kC = (1 − kb)² + (ka)² ≥ 0.
-    cc = k * (a * a + b * b) - 2 * b
-    lateral = -cc / (1 + np.sqrt(np.maximum(1 + k * cc, 0.0)))
-    small = np.abs(k) < _STRAIGHT
-    s_local = np.where(small, a, np.arctan2(k * a, 1 - k * b) / np.where(small, 1.0, k))
-    return s0 + s_local, lateral
