@@ -3,6 +3,7 @@ import pytest
 
 from joulepath.errors import TerrainFileError
 from joulepath.terrain import HeightMap
+from joulepath.terrain.heightmap import bilinear_height
 
 
 def plane_map(a=0.3, b=-0.2, c=1.0, shape=(40, 50), res=0.25, origin=(2.0, -3.0)):
@@ -34,6 +35,32 @@ def test_bilinear_interpolates_cell_corners_and_nan_outside():
     assert hm.gradient(11.0, 21.0)[0] == pytest.approx(1.5)
     assert np.isnan(hm.height(9.99, 21.0)) and np.isnan(hm.height(11.0, 22.01))
     assert np.isnan(hm.gradient(13.0, 21.0)[1])
+
+
+
+def test_bilinear_height_clamps_to_the_nearest_point_of_the_extent():
+    # Plane z = 0.3 x − 0.2 y + 1 on x ∈ [2, 14.25], y ∈ [−3, 6.75]: outside, clamp reads the plane at the
+    # query's coordinates clipped into that rectangle; the NaN mode gives NaN there and agrees inside.
+    hm = plane_map()
+    x = np.array([0.0, 20.0, 5.0, -1.0, 7.3])
+    y = np.array([0.0, 1.0, 9.0, -8.0, 2.2])
+    xc, yc = np.clip(x, 2.0, 14.25), np.clip(y, -3.0, 6.75)
+    got = bilinear_height(hm.z, hm.origin, hm.resolution, x, y, clamp=True, nodata=False)
+    np.testing.assert_allclose(got, 0.3 * xc - 0.2 * yc + 1.0, atol=1e-12)
+    free = bilinear_height(hm.z, hm.origin, hm.resolution, x, y)
+    assert np.isnan(free[:4]).all() and free[4] == pytest.approx(got[4], abs=1e-15)
+
+
+def test_bilinear_height_nodata_weights_and_broadcasting():
+    z = np.array([[0.0, 1.0, np.nan], [2.0, 7.0, 4.0]])
+    # On the segment between two valid centres next to the NaN corner: defined when NaN-aware, NaN otherwise.
+    on_line = bilinear_height(z, (0.0, 0.0), 1.0, 1.5, 1.0)
+    assert on_line == pytest.approx(5.5)
+    assert np.isnan(bilinear_height(z, (0.0, 0.0), 1.0, 1.5, 1.0, nodata=False))
+    assert np.isnan(bilinear_height(z, (0.0, 0.0), 1.0, 1.5, 0.5))  # the NaN corner has weight 1/4
+    # A scalar x against a (2, 3) y broadcasts; heights along x = 0.5 vary linearly in y from 0.5 to 4.5.
+    y = np.array([[0.0, 0.25, 0.5], [0.75, 1.0, 1.0]])
+    np.testing.assert_allclose(bilinear_height(z, (0.0, 0.0), 1.0, 0.5, y), 0.5 + 4.0 * y, atol=1e-15)
 
 
 @pytest.mark.parametrize("policy", ["linear", "nearest"])

@@ -292,15 +292,4 @@ def chord_inclination(data: DatasetArrays) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _height(hm: Any, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    if hasattr(hm, "height"):
-        return np.asarray(hm.height(x, y), dtype=np.float64)
-    # Bilinear fallback on the HeightMap convention z[i, j] at (origin + (j, i)·res).
-    fx = (np.asarray(x) - hm.origin[0]) / hm.resolution
-    fy = (np.asarray(y) - hm.origin[1]) / hm.resolution
-    ny, nx = hm.z.shape
-    j = np.clip(np.floor(fx).astype(int), 0, nx - 2)
-    i = np.clip(np.floor(fy).astype(int), 0, ny - 2)
-    tx, ty = np.clip(fx - j, 0, 1), np.clip(fy - i, 0, 1)
-    z = hm.z
-    return ((1 - tx) * (1 - ty) * z[i, j] + tx * (1 - ty) * z[i, j + 1]
-            + (1 - tx) * ty * z[i + 1, j] + tx * ty * z[i + 1, j + 1])
+    return np.asarray(hm.height(x, y), dtype=np.float64)

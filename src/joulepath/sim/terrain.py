@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from joulepath.rover.mjcf import HField
-from joulepath.terrain.heightmap import HeightMap
+from joulepath.terrain.heightmap import HeightMap, bilinear_height
 
 BASE_THICKNESS = 1.0
 """Depth of the heightfield's solid base below its lowest point [m]."""
@@ -59,16 +59,7 @@ def hfield_for(heightmap: HeightMap) -> tuple[HField, np.ndarray]:
 
 def height(heightmap: HeightMap, z_filled: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear height [m] of ``z_filled`` (NaN-free ``heightmap.z``) at points ``x, y`` (...), clamped to the map."""
-    ny, nx = z_filled.shape
-    res = heightmap.resolution
-    u = np.clip((np.asarray(x, dtype=np.float64) - heightmap.origin[0]) / res, 0.0, nx - 1.0)
-    v = np.clip((np.asarray(y, dtype=np.float64) - heightmap.origin[1]) / res, 0.0, ny - 1.0)
-    j = np.minimum(np.floor(u).astype(np.int64), nx - 2)
-    i = np.minimum(np.floor(v).astype(np.int64), ny - 2)
-    fu, fv = u - j, v - i
-    z00, z01 = z_filled[i, j], z_filled[i, j + 1]
-    z10, z11 = z_filled[i + 1, j], z_filled[i + 1, j + 1]
-    return (z00 * (1 - fu) + z01 * fu) * (1 - fv) + (z10 * (1 - fu) + z11 * fu) * fv
+    return bilinear_height(z_filled, heightmap.origin, heightmap.resolution, x, y, clamp=True, nodata=False)
 
 
 def on_map(heightmap: HeightMap, x: np.ndarray, y: np.ndarray, margin: float = 0.0) -> np.ndarray:

@@ -93,40 +93,16 @@ class HeightMap:
         return bool(np.isnan(self.z).any())
 
     # ------------------------------------------------------------------ queries
-    def _locate(self, x: np.ndarray, y: np.ndarray):
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        x, y = np.broadcast_arrays(x, y)
-        ny, nx = self.z.shape
-        u = (x - self.origin[0]) / self.resolution
-        v = (y - self.origin[1]) / self.resolution
-        inside = (u >= -_EDGE_TOL) & (u <= nx - 1 + _EDGE_TOL) & (v >= -_EDGE_TOL) & (v <= ny - 1 + _EDGE_TOL)
-        uc = np.where(inside, u, 0.0)
-        vc = np.where(inside, v, 0.0)
-        j = np.clip(np.floor(uc).astype(np.int64), 0, nx - 2)
-        i = np.clip(np.floor(vc).astype(np.int64), 0, ny - 2)
-        fu = np.clip(uc - j, 0.0, 1.0)
-        fv = np.clip(vc - i, 0.0, 1.0)
-        z = self.z
-        return inside, fu, fv, z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
-
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear height [m] at points (x, y) [m] of any (broadcast) shape.
+        """Bilinear height [m] at points (x, y) [m] of any (broadcast) shape; see `bilinear_height`.
 
         NaN outside the map and wherever a no-data corner has a non-zero weight (exactly on a valid cell centre,
         or on a line between two valid centres, the height is defined even next to no-data)."""
-        inside, fu, fv, z00, z01, z10, z11 = self._locate(x, y)
-        if not self._has_nodata:
-            h = (1 - fv) * ((1 - fu) * z00 + fu * z01) + fv * ((1 - fu) * z10 + fu * z11)
-            return np.where(inside, h, np.nan)
-        h = np.zeros(fu.shape)
-        for w, zc in (((1 - fu) * (1 - fv), z00), (fu * (1 - fv), z01), ((1 - fu) * fv, z10), (fu * fv, z11)):
-            h += np.where(w > 0, w * zc, 0.0)  # a no-data corner of weight 0 (on a cell line) does not count
-        return np.where(inside, h, np.nan)
+        return bilinear_height(self.z, self.origin, self.resolution, x, y, nodata=self._has_nodata)
 
     def gradient(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(dz/dx, dz/dy) [-] of the bilinear surface at (x, y) [m], any shape; NaN outside the map."""
-        inside, fu, fv, z00, z01, z10, z11 = self._locate(x, y)
+        inside, fu, fv, z00, z01, z10, z11 = _bilinear_cell(self.z, self.origin, self.resolution, x, y, False)
         r = self.resolution
         gx = ((1 - fv) * (z01 - z00) + fv * (z11 - z10)) / r
         gy = ((1 - fu) * (z10 - z00) + fu * (z11 - z01)) / r
@@ -252,6 +228,78 @@ class TerrainStats:
     nodata_fraction: float
     window: float
     """Side [m] of the roughness window actually used (odd number of cells, at least 3)."""
+
+
+def bilinear_height(
+    z: np.ndarray,
+    origin: tuple[float, float],
+    resolution: float,
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    clamp: bool = False,
+    nodata: bool = True,
+) -> np.ndarray:
+    """Bilinear interpolation of a regular grid of heights: the one height look-up of the code base.
+
+    Parameters
+    ----------
+    z : (ny, nx) float
+        Heights [m] at the cell centres, ``z[i, j]`` at ``(origin[0] + j·resolution, origin[1] + i·resolution)``
+        (the `HeightMap` convention); ny, nx ≥ 2. May hold NaN (no data).
+    origin : (2,) float
+        (x, y) [m] of the centre of cell (0, 0).
+    resolution : float
+        Cell size [m].
+    x, y : (...) float
+        Query points [m]; any shapes that broadcast together.
+    clamp : bool
+        False: NaN outside the cell-centre extent (points within 1e-9 cell of it count as inside). True: a point
+        outside takes the height of the nearest point of the extent (MuJoCo's view of a heightfield's edge).
+    nodata : bool
+        Whether ``z`` may hold NaN. True: a NaN corner of zero weight is ignored, so the height is defined on a
+        valid cell centre, or on the line between two valid centres, even next to no-data; a NaN corner of non-zero
+        weight gives NaN. False: faster, for NaN-free grids (a NaN would spread to all four neighbouring cells).
+
+    Returns
+    -------
+    (...) float
+        Heights [m], the broadcast shape of ``x`` and ``y``.
+    """
+    inside, fu, fv, z00, z01, z10, z11 = _bilinear_cell(z, origin, resolution, x, y, clamp)
+    if not nodata:
+        h = (1 - fv) * ((1 - fu) * z00 + fu * z01) + fv * ((1 - fu) * z10 + fu * z11)
+    else:
+        h = np.zeros(fu.shape)
+        for w, zc in (((1 - fu) * (1 - fv), z00), (fu * (1 - fv), z01), ((1 - fu) * fv, z10), (fu * fv, z11)):
+            h += np.where(w > 0, w * zc, 0.0)  # a no-data corner of weight 0 (on a cell line) does not count
+    return h if clamp else np.where(inside, h, np.nan)
+
+
+def _bilinear_cell(z: np.ndarray, origin: tuple[float, float], resolution: float, x: np.ndarray, y: np.ndarray,
+                   clamp: bool):
+    """The cell under each query point: (inside mask, fractions fu, fv ∈ [0, 1] along x and y, corner heights
+    z00, z01, z10, z11), all of the broadcast shape of ``x`` and ``y``; see `bilinear_height`."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.shape != y.shape:
+        x, y = np.broadcast_arrays(x, y)
+    ny, nx = z.shape
+    u = (x - origin[0]) / resolution
+    v = (y - origin[1]) / resolution
+    if clamp:
+        inside = None
+        uc = np.clip(u, 0.0, nx - 1.0)  # a NaN query stays NaN
+        vc = np.clip(v, 0.0, ny - 1.0)
+    else:
+        inside = (u >= -_EDGE_TOL) & (u <= nx - 1 + _EDGE_TOL) & (v >= -_EDGE_TOL) & (v <= ny - 1 + _EDGE_TOL)
+        uc = np.fmin(np.fmax(u, 0.0), nx - 1.0)  # fmax: a NaN query reads cell 0 (then masked by `inside`)
+        vc = np.fmin(np.fmax(v, 0.0), ny - 1.0)
+    j = np.minimum(uc.astype(np.int64), nx - 2)  # truncation is floor here: uc ≥ 0
+    i = np.minimum(vc.astype(np.int64), ny - 2)
+    fu = uc - j  # in [0, 1]: uc ≤ nx − 1
+    fv = vc - i
+    return inside, fu, fv, z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
 
 
 def _global_plane(hm: HeightMap) -> np.ndarray:
