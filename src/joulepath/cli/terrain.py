@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
@@ -37,16 +36,14 @@ def _parse_params(items: list[str]) -> dict:
 
 def _load_map(path: Path):
     """(object read, height map for statistics/plots): clouds are rasterised at their automatic resolution."""
-    from joulepath.terrain import auto_resolution, io, rasterise
-    from joulepath.terrain.pointcloud import PointCloud
+    from joulepath.terrain import io
+    from joulepath.terrain.stats import stats_map
 
     obj = io.read(path)
-    if isinstance(obj, PointCloud):
-        try:
-            return obj, rasterise(obj.recentred(), auto_resolution(obj.density()))
-        except JoulepathError as exc:
-            raise JoulepathError(f"{path}: {exc}") from None
-    return obj, obj
+    try:
+        return obj, stats_map(obj)
+    except JoulepathError as exc:
+        raise JoulepathError(f"{path}: {exc}") from None
 
 
 @terrain_app.command()
@@ -75,37 +72,6 @@ def generate(
     )
 
 
-def terrain_info(path: Path) -> dict:
-    """Summary of a terrain file as a JSON-ready dict (extent, resolution or density, sizes, slope, roughness)."""
-    from joulepath.terrain.pointcloud import PointCloud
-
-    obj, hm = _load_map(path)
-    xmin, ymin, xmax, ymax = obj.bounds
-    st = hm.stats()
-    info: dict = {
-        "file": str(path),
-        "kind": "pointcloud" if isinstance(obj, PointCloud) else "heightmap",
-        "crs": obj.crs,
-        "extent": {"xmin": xmin, "ymin": ymin, "xmax": xmax, "ymax": ymax, "width": xmax - xmin,
-                   "height": ymax - ymin},
-    }
-    if isinstance(obj, PointCloud):
-        info.update(n_points=len(obj), density=obj.density(), zmin=obj.zrange[0], zmax=obj.zrange[1],
-                    stats_resolution=hm.resolution)
-    else:
-        info.update(resolution=hm.resolution, n_cells=int(hm.z.size), shape=list(hm.shape),
-                    nodata_fraction=st.nodata_fraction, zmin=float(np.nanmin(hm.z)), zmax=float(np.nanmax(hm.z)))
-    info.update(
-        slope_mean_deg=float(np.degrees(st.slope_mean)),
-        slope_p95_deg=float(np.degrees(st.slope_p95)),
-        slope_max_deg=float(np.degrees(st.slope_max)),
-        roughness_mean=st.roughness_mean,
-        roughness_p95=st.roughness_p95,
-        roughness_window=st.window,
-    )
-    return info
-
-
 @terrain_app.command()
 def info(
     file: Annotated[Path, typer.Argument(help="Terrain file.")],
@@ -114,10 +80,13 @@ def info(
     """Extent, resolution or density, slope and roughness statistics of a terrain file."""
     from rich.table import Table
 
-    data = terrain_info(file)
+    from joulepath.terrain.stats import terrain_info
+
+    summary = terrain_info(file)
     if as_json:
-        print(json.dumps(data, indent=2))
+        print(summary.to_json())
         return
+    data = summary.to_dict()
     table = Table(title=str(file), show_header=False)
     table.add_column("quantity")
     table.add_column("value", justify="right")

@@ -6,6 +6,7 @@ from joulepath.terrain.heightmap import HeightMap, TerrainStats
 from joulepath.terrain.index import GridIndex
 from joulepath.terrain.io import load_terrain
 from joulepath.terrain.pointcloud import BandPoints, PointCloud
+from joulepath.terrain.stats import TerrainInfo, terrain_info
 
 __all__ = [
     "BandPoints",
@@ -13,9 +14,11 @@ __all__ = [
     "HeightMap",
     "PointCloud",
     "Terrain",
+    "TerrainInfo",
     "TerrainStats",
     "auto_resolution",
     "load_terrain",
     "rasterise",
     "sample_cloud",
+    "terrain_info",
 ]
