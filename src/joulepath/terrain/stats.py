@@ -17,6 +17,7 @@ import numpy as np
 from joulepath.errors import JoulepathError
 from joulepath.terrain.convert import auto_resolution, rasterise
 from joulepath.terrain.heightmap import HeightMap, TerrainStats
+from joulepath.terrain.io import read
 from joulepath.terrain.pointcloud import PointCloud
 
 
@@ -108,9 +109,7 @@ def terrain_info(source: str | Path | HeightMap | PointCloud, *, file: str | Non
     if isinstance(source, HeightMap | PointCloud):
         obj, name = source, file or ""
     else:
-        from joulepath.terrain import io
-
-        obj, name = io.read(source), file if file is not None else str(source)
+        obj, name = read(source), file if file is not None else str(source)
     try:
         hm = stats_map(obj)
     except JoulepathError as exc:
