@@ -1,4 +1,4 @@
-"""Collection throughput: `joulepath.sim.collect.collect` against a bare `mujoco.rollout` of the same work.
+"""Collection throughput: `joulepath.sim.collection.collect` against a bare `mujoco.rollout` of the same work.
 
 Measured in one run, on the same terrain (a 16 m rough map at 6.25 cm written to a temporary .npz) and the same
 N start poses and primitives:
@@ -45,7 +45,7 @@ from mujoco import rollout as mj_rollout
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
 from joulepath.sim import Simulator
-from joulepath.sim.collect import PoseSampler, collect, default_run_in, sample_starts
+from joulepath.sim.collection import CollectJob, PoseSampler, collect, default_run_in, sample_starts
 from joulepath.terrain import io as terrain_io
 from joulepath.terrain.heightmap import HeightMap
 
@@ -126,7 +126,7 @@ def fixed_costs(terrain: Path, dt: float, n: int = 256) -> dict[str, float]:
     The per-sample part (drawing start poses, assembling the shard table, writing it atomically) is timed on
     one ``n``-sample shard with placeholder physics results, so it isolates this layer's own cost.
     """
-    from joulepath.sim.collect import CollectJob, shard_table, write_shard
+    from joulepath.dataset import write_shard
     from joulepath.terrain import load_terrain
 
     spec, lattice = default_spec(), Lattice()
@@ -141,7 +141,7 @@ def fixed_costs(terrain: Path, dt: float, n: int = 256) -> dict[str, float]:
     ids = np.arange(n)
     poses, prims = sample_starts(hm, sampler, SEED, ids)
     zeros = np.zeros(n)
-    table = shard_table(job, 0, ids, poses, prims, zeros, zeros, ["ok"] * n, poses)
+    table = job.table(0, ids, poses, prims, zeros, zeros, ["ok"] * n, poses)
     write_shard(table, terrain.parent / "fixed" / "shard.parquet")
     per_sample = (_cpu() - c0) / n
     return {"startup_cpu_s": startup, "layer_cpu_s_per_sample": per_sample}

@@ -46,14 +46,14 @@ def dataset(tmp_path, monkeypatch):
         "end_y": end[:, 1], "end_yaw": end[:, 2]})
     d = tmp_path / "plane"
     d.mkdir()
-    import joulepath.sim.collect as collect
+    import joulepath.dataset as dataset
 
     config = {"terrain": "plane.npy", "spec_hash": default_spec().hash, "n_trajectories": N}
-    (d / "manifest.json").write_text(json.dumps({"format": collect.FORMAT, "version": collect.FORMAT_VERSION,
+    (d / "manifest.json").write_text(json.dumps({"format": dataset.FORMAT, "version": dataset.FORMAT_VERSION,
                                                  "config": config}))
 
-    monkeypatch.setattr(collect, "read_dataset", lambda path, **kw: table)
-    monkeypatch.setattr(collect, "dataset_terrain", lambda path, **kw: terrain)
+    monkeypatch.setattr(dataset, "read_dataset", lambda path, **kw: table)
+    monkeypatch.setattr(dataset, "dataset_terrain", lambda path, **kw: terrain)
     return d
 
 

@@ -17,7 +17,7 @@ from joulepath.terrain import HeightMap
 
 @pytest.fixture(scope="module")
 def collected(tmp_path_factory):
-    from joulepath.sim.collect import collect
+    from joulepath.sim.collection import collect
     from joulepath.terrain.io import write
 
     root = tmp_path_factory.mktemp("pipeline")
@@ -41,7 +41,7 @@ def test_sim_model_reproduces_the_dataset(collected):
 
 def test_sim_model_uses_the_dataset_timestep(collected):
     """A dataset collected at a 2 ms step is reproduced by the default sim model (it adopts the 2 ms step)."""
-    from joulepath.sim.collect import collect
+    from joulepath.sim.collection import collect
 
     root = collected.parent
     collect(root / "bumpy.npz", root / "ds2ms", 3, 4, shard_size=3, timestep=0.002)
@@ -72,7 +72,7 @@ def test_ramp_model_fits_simulated_planes(tmp_path):
     """On simulated planar ramps (two planes, 8 % and 18 %, 96 random edges) the RampModel explains ≥ 99 % of the
     net energy and its gravity coefficient is within 15 % of m·g (the paper: R² 0.996 on its Ramps set)."""
     from joulepath.rover import default_spec
-    from joulepath.sim.collect import collect
+    from joulepath.sim.collection import collect
     from joulepath.terrain.io import write
 
     res = 0.0625

@@ -18,16 +18,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from joulepath.dataset import SCHEMA, dataset_terrain, read_dataset, read_manifest
 from joulepath.errors import DatasetError
 from joulepath.lattice import Lattice
-from joulepath.sim.collect import (
-    MANIFEST,
-    SCHEMA,
-    collect,
-    dataset_terrain,
-    read_dataset,
-    read_manifest,
-)
+from joulepath.sim.collection import collect
 from joulepath.terrain import io as terrain_io
 from joulepath.terrain.heightmap import HeightMap
 
@@ -197,19 +191,6 @@ def test_dataset_terrain_rebuilds_the_collection_terrain(reference):
     assert abs(len(t1.cloud) / area - 256.0) / 256.0 < 0.1
     dense = dataset_terrain(reference, density=64.0)
     assert abs(len(dense.cloud) / area - 64.0) / 64.0 < 0.1
-
-
-def test_read_dataset_errors(tmp_path, reference):
-    with pytest.raises(DatasetError, match="does not exist"):
-        read_dataset(tmp_path / "nope")
-    (tmp_path / "empty").mkdir()
-    with pytest.raises(DatasetError, match="manifest"):
-        read_dataset(tmp_path / "empty")
-    bad = tmp_path / "bad"
-    shutil.copytree(reference, bad)
-    (bad / MANIFEST).write_text("{not json")
-    with pytest.raises(DatasetError, match="JSON"):
-        read_dataset(bad)
 
 
 @pytest.mark.ray

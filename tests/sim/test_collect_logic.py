@@ -1,8 +1,9 @@
-"""Pure logic of dataset collection: shard planning, pose sampling, shard files, validation.
+"""Pure logic of dataset collection: pose sampling, driving one shard, re-validating a shard on resume.
 
 The physics is not involved here; `collect_shard` takes the drive function as an argument, and these tests pass a
 closed-form one (energy = 10 J per metre of arc, end pose = nominal arc end) so the bookkeeping can be checked
-exactly. End-to-end tests with the real simulator are in test_collect.py.
+exactly. End-to-end tests with the real simulator are in test_collect.py; the file format's own tests (schema,
+manifest, shard checks, `read_dataset`) are in tests/dataset/.
 """
 
 from __future__ import annotations
@@ -14,19 +15,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from joulepath.dataset import SCHEMA, write_shard
 from joulepath.errors import DatasetError
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
-from joulepath.sim.collect import (
-    SCHEMA,
-    CollectJob,
-    PoseSampler,
-    collect_shard,
-    plan_shards,
-    sample_starts,
-    shard_is_valid,
-    write_shard,
-)
+from joulepath.sim.collection import CollectJob, PoseSampler, collect_shard, sample_starts, shard_is_valid
 from joulepath.terrain.heightmap import HeightMap
 
 SPEC = default_spec()
@@ -56,18 +49,6 @@ def arc_drive(poses: np.ndarray, primitives: np.ndarray) -> SimpleNamespace:
         status=np.array(["ok"] * n, dtype=object),
         end_poses=LATTICE.end_poses(poses, primitives),
     )
-
-
-def test_plan_shards_partitions_sample_ids_exactly():
-    for n, size in [(1, 256), (256, 256), (257, 256), (1000, 7)]:
-        ranges = plan_shards(n, size)
-        ids = np.concatenate([np.arange(a, b) for a, b in ranges])
-        assert np.array_equal(ids, np.arange(n))
-        assert all(b - a == size for a, b in ranges[:-1]) and 1 <= ranges[-1][1] - ranges[-1][0] <= size
-    with pytest.raises(DatasetError, match="--trajectories"):
-        plan_shards(0, 10)
-    with pytest.raises(DatasetError, match="--shard-size"):
-        plan_shards(10, 0)
 
 
 def test_sample_depends_only_on_seed_and_id():
@@ -146,6 +127,7 @@ def test_write_is_atomic_and_validation_catches_damage(tmp_path):
     j = job()
     hm = flat_map()
     path = j.shard_path(tmp_path, 1)
+    assert path == tmp_path / "shards" / "shard-00001.parquet"
     table = collect_shard(j, hm, arc_drive, 1)
     write_shard(table, path)
     assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary file left behind
@@ -158,6 +140,26 @@ def test_write_is_atomic_and_validation_catches_damage(tmp_path):
     assert not shard_is_valid(j, hm, path, 1)
     path.write_bytes(data)
     assert shard_is_valid(j, hm, path, 1)
+
+
+def test_validation_redraws_the_start_poses(tmp_path):
+    """A shard whose ids, seed and terrain are right but whose poses the sampler would not draw is redone."""
+    j = job()
+    hm = flat_map()
+    table = collect_shard(j, hm, arc_drive, 1)
+    moved = table.set_column(table.schema.get_field_index("x"), SCHEMA.field("x"),
+                             [table.column("x").to_numpy() + 1e-9])
+    write_shard(moved, tmp_path / "moved.parquet")
+    assert not shard_is_valid(j, hm, tmp_path / "moved.parquet", 1)
+    prims = table.column("primitive").to_numpy()
+    other = table.set_column(table.schema.get_field_index("primitive"), SCHEMA.field("primitive"),
+                             [((prims + 1) % LATTICE.n).astype(np.int8)])
+    write_shard(other, tmp_path / "other.parquet")
+    assert not shard_is_valid(j, hm, tmp_path / "other.parquet", 1)
+    write_shard(table, tmp_path / "good.parquet")
+    assert shard_is_valid(j, hm, tmp_path / "good.parquet", 1)
+    wider = replace(j, sampler=replace(j.sampler, margin=1.0))  # a smaller admissible set: other positions
+    assert not shard_is_valid(wider, hm, tmp_path / "good.parquet", 1)
 
 
 def test_shard_bytes_do_not_depend_on_chunking(tmp_path):
@@ -182,32 +184,11 @@ def test_outline_containment_equals_full_footprint_containment():
     assert np.array_equal(s.admissible(hm, poses, prims), inside)
 
 
-def test_faults_are_kept_and_filtered_on_read(tmp_path):
-    from joulepath.sim.collect import job_config, read_dataset, write_manifest
-
-    j = job(n=20, shard_size=8)
-    hm = flat_map()
-
-    def faulty_drive(poses: np.ndarray, primitives: np.ndarray) -> SimpleNamespace:
-        res = arc_drive(poses, primitives)
-        res.status = np.array(["stall" if int(x * 1e6) % 3 == 0 else "ok" for x in poses[:, 0]], dtype=object)
-        return res
-
-    for k in range(j.n_shards):
-        write_shard(collect_shard(j, hm, faulty_drive, k), j.shard_path(tmp_path, k))
-    write_manifest(tmp_path, job_config(j, "0" * 64, None), complete=True)
-    everything = read_dataset(tmp_path, include_faults=True)
-    ok = read_dataset(tmp_path)
-    status = np.array(everything.column("status").to_pylist())
-    assert everything.num_rows == 20 and 0 < (status != "ok").sum() < 20
-    assert ok.column("sample_id").to_pylist() == everything.column("sample_id").to_numpy()[status == "ok"].tolist()
-
-
 def test_ray_backend_without_ray_is_a_clear_error(monkeypatch):
     import sys
 
-    from joulepath.sim.collect import _import_ray
+    from joulepath.sim.collection.executors import import_ray
 
     monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail as if it were not installed
     with pytest.raises(DatasetError, match=r"joulepath\[distributed\]"):
-        _import_ray()
+        import_ray()

@@ -20,7 +20,6 @@ from rich.table import Table
 from rich.text import Text
 
 from joulepath.cli import app, console
-from joulepath.errors import DatasetError
 
 
 class _RateColumn(ProgressColumn):
@@ -66,12 +65,8 @@ def collect(
     ] = None,
 ) -> None:
     """Drive random primitives over a terrain in the simulator and write them as a Parquet dataset."""
-    from joulepath.sim.collect import collect as run_collect
+    from joulepath.sim.collection import collect as run_collect
 
-    if backend not in ("local", "ray"):
-        raise DatasetError(f"--backend must be 'local' or 'ray', got {backend!r}")
-    if workers is None and backend == "local":
-        workers = 1
     columns = (
         TextColumn("[bold]collect"),
         BarColumn(),

@@ -5,7 +5,7 @@
 ==================  =====================================================================================
 ``terrains``        the procedural maps (`joulepath.terrain.families.generate`): ``met`` for training (seeds
                     0…), ``ramps`` and the four test families with seeds 1000+ (never used in training)
-``collect-<set>``   `joulepath.sim.collect.collect` per dataset (``met-<i>``, ``ramps``, ``utias``, ``seeker``,
+``collect-<set>``   `joulepath.sim.collection.collect` per dataset (``met-<i>``, ``ramps``, ``utias``, ``seeker``,
                     ``quarry``, ``gravelpit``); its own shard-level resume keeps every finished shard
 ``train-100``       ``joulepath train`` on all ``met`` datasets → ``models/conv1d.ckpt``
 ``train-25``        the same on a 25 % random subset → ``models/conv1d-25.ckpt``
@@ -245,7 +245,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
         Output directory; must be empty or absent unless ``resume``.
     scale : "tiny", "small", "paper" or a `Scale`
     backend : "local" or "ray"
-        Collection backend (`joulepath.sim.collect.collect`).
+        Collection backend (`joulepath.sim.collection.collect`).
     workers : int or None
         Collection processes / Ray actors (None: all CPUs).
     seed : int
@@ -254,7 +254,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     """
     from joulepath.cli.models import evaluate, fit_ramp, train
     from joulepath.cli.plan import benchmark_planner
-    from joulepath.sim.collect import collect
+    from joulepath.sim.collection import collect
     from joulepath.terrain.families import generate
     from joulepath.terrain.io import write
 

@@ -219,7 +219,7 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
     DatasetError
         Missing/inconsistent dataset (from ``read_dataset``) or no usable rows.
     """
-    from joulepath.sim.collect import dataset_terrain, read_dataset, read_manifest
+    from joulepath.dataset import dataset_terrain, read_dataset, read_manifest
 
     path = Path(path)
     spec = spec or default_spec()

@@ -1,15 +1,12 @@
-"""Physics validation runs (ramps against the analytic model, 1 ms against 2 ms): used by tests and docs/sim.md."""
+"""Physics validation runs (ramps against the analytic model): used by tests and docs/sim.md."""
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.sim.analytic import plane_heightmap, ramp_energy
 from joulepath.sim.simulator import Simulator
-from joulepath.terrain.heightmap import HeightMap
 
 
 def r2_score(y: np.ndarray, yhat: np.ndarray) -> float:
@@ -43,22 +40,3 @@ def ramp_sweep(pitches_deg: np.ndarray, rolls_deg: np.ndarray, *, timestep: floa
     ok = status == "ok"
     return {"pitch": pitch, "roll": roll, "sim": e_sim, "analytic": e_ref, "status": status,
             "r2": r2_score(e_ref[ok], e_sim[ok])}
-
-
-def timestep_comparison(heightmap: HeightMap, poses: np.ndarray, primitives: np.ndarray,
-                        timesteps: tuple[float, float] = (0.001, 0.002), nthread: int | None = None,
-                        spec: RoverSpec | None = None) -> dict[str, object]:
-    """Drive the same samples at two physics steps; energies, statuses and wall/CPU times of each.
-
-    Returns
-    -------
-    dict
-        For each step ``dt`` (key ``f"{dt:g}"``): a `DriveResult` and ``wall_s``, ``cpu_s``.
-    """
-    out: dict[str, object] = {}
-    for dt in timesteps:
-        with Simulator(heightmap, spec=spec, timestep=dt, nthread=nthread) as sim:
-            t0, c0 = time.perf_counter(), time.process_time()
-            res = sim.drive(poses, primitives)
-            out[f"{dt:g}"] = {"result": res, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
-    return out

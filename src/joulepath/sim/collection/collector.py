@@ -1,0 +1,248 @@
+"""`collect`: one terrain, N seeded samples, driven in the simulator and written as a resumable Parquet dataset.
+
+Orchestration only: options and the manifest are checked here, start poses come from `sampling`, shards are
+driven by an executor (`executors`), and the files are written with `joulepath.dataset`. Resumability: a shard is
+written to a temporary file and renamed into place, so a file under ``shards/`` is either complete or absent;
+``resume=True`` keeps every shard that re-validates (schema, row count, sample ids, poses re-drawn from the
+seed) and redoes the others.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+
+from joulepath.dataset import (
+    DEFAULT_SHARD_SIZE,
+    MANIFEST,
+    SHARD_DIR,
+    config_diff,
+    file_sha256,
+    plan_shards,
+    read_manifest,
+    status_counts,
+    write_manifest,
+    write_shard,
+)
+from joulepath.errors import DatasetError
+from joulepath.lattice import Lattice
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.sim.collection.executors import check_backend, run_shards
+from joulepath.sim.collection.job import CollectJob, job_config, shard_is_valid
+from joulepath.sim.collection.sampling import PoseSampler, default_run_in
+from joulepath.terrain import load_terrain
+from joulepath.terrain.heightmap import HeightMap
+
+ProgressFn = Callable[[int, int], None]
+"""``progress(samples_done, samples_total)``; called from the collecting process only."""
+
+
+@dataclass
+class CollectSummary:
+    """What `collect` did.
+
+    Attributes
+    ----------
+    out : Path
+    n_trajectories, n_shards : int
+    shards_run, shards_kept : int
+        Shards simulated by this call / found complete and kept (resume).
+    status_counts : dict[str, int]
+        Samples per status over the whole dataset.
+    elapsed_s : float
+        Wall time of this call [s].
+    """
+
+    out: Path
+    n_trajectories: int
+    n_shards: int
+    shards_run: int
+    shards_kept: int
+    status_counts: dict[str, int] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    samples_run: int = 0
+
+    @property
+    def samples_per_s(self) -> float:
+        return self.samples_run / self.elapsed_s if self.elapsed_s > 0 else float("nan")
+
+
+def collect(
+    terrain: str | os.PathLike | None,
+    out: str | os.PathLike,
+    n_trajectories: int | None,
+    seed: int | None,
+    *,
+    workers: int | None = 1,
+    backend: str = "local",
+    resume: bool = False,
+    shard_size: int | None = None,
+    timestep: float | None = None,
+    resolution: float | None = None,
+    spec: RoverSpec | None = None,
+    lattice: Lattice | None = None,
+    margin: float = 0.25,
+    progress: ProgressFn | None = None,
+    ray_address: str | None = None,
+) -> CollectSummary:
+    """Collect a dataset of simulated primitives on one terrain into directory ``out``.
+
+    Parameters
+    ----------
+    terrain : path or None
+        Any file `joulepath.terrain.load_terrain` reads; clouds are rasterised at ``resolution``. With
+        ``resume`` it may be None (the copy in ``out`` is used).
+    out : path
+        Dataset directory (created). Must be empty or absent unless ``resume``.
+    n_trajectories, seed : int or None
+        Samples to collect and the seed they are drawn from; None with ``resume`` takes the manifest's.
+    workers : int or None
+        Simulator processes (local) or actors (ray; None = all cluster CPUs). 1 runs in this process with a
+        multi-threaded simulator; more run one single-threaded simulator per process.
+    backend : "local" or "ray"
+    resume : bool
+        Keep the valid shards already in ``out`` and simulate the rest; the settings must match the manifest,
+        except that a larger ``n_trajectories`` grows the collection (its first samples are the old ones).
+    shard_size : int or None
+        Samples per shard file (None: 256, or the manifest's with ``resume``).
+    timestep : float or None
+        Physics step [s] (None: the rover spec's).
+    resolution : float or None
+        Rasterisation cell [m] for point-cloud terrains (None: `load_terrain`'s default).
+    spec, lattice : optional
+        Rover and primitives (defaults: `default_spec()`, `Lattice()`).
+    margin : float
+        Clearance [m] between the checked footprint and the map edge.
+    progress : callable, optional
+        ``progress(samples_done, samples_total)`` after each driven chunk.
+    ray_address : str or None
+        Cluster to join with ``backend="ray"`` (None: ``RAY_ADDRESS`` or a local instance).
+
+    Returns
+    -------
+    CollectSummary
+
+    Raises
+    ------
+    DatasetError
+        Bad options, a non-empty ``out`` without ``resume``, or a manifest that does not match.
+    TerrainFileError
+        From reading the terrain file.
+    """
+    t0 = time.perf_counter()
+    out = Path(out)
+    check_backend(backend)
+    if workers is not None and workers < 1:
+        raise DatasetError(f"--workers must be at least 1, got {workers}")
+    if timestep is not None and not (0 < timestep <= 0.01):
+        raise DatasetError(f"--timestep must be in (0, 0.01] s, got {timestep}")
+
+    old = read_manifest(out) if (out / MANIFEST).exists() else None
+    if resume and old is not None:
+        oc = old["config"]
+        terrain = terrain if terrain is not None else out / oc["terrain"]
+        n_trajectories = n_trajectories if n_trajectories is not None else oc["n_trajectories"]
+        seed = seed if seed is not None else oc["seed"]
+        timestep = timestep if timestep is not None else oc["timestep"]
+        resolution = resolution if resolution is not None else oc["resolution"]
+        shard_size = shard_size if shard_size is not None else oc["shard_size"]
+    shard_size = DEFAULT_SHARD_SIZE if shard_size is None else shard_size
+    if terrain is None or n_trajectories is None or seed is None:
+        raise DatasetError("--terrain, --trajectories and --seed are required unless --resume finds a manifest")
+    plan_shards(int(n_trajectories), int(shard_size))  # validates the counts
+    terrain = Path(terrain)
+
+    hm = load_terrain(terrain, resolution=resolution).heightmap
+    spec = spec or default_spec()
+    lattice = lattice or Lattice()
+    timestep = float(spec.control.timestep if timestep is None else timestep)  # the manifest records the value
+    job = CollectJob(
+        terrain=terrain.name,
+        n_trajectories=int(n_trajectories),
+        seed=int(seed),
+        shard_size=int(shard_size),
+        timestep=timestep,
+        spec=spec,
+        lattice=lattice,
+        sampler=PoseSampler.for_rover(spec, lattice, default_run_in(spec), margin),
+    )
+    config = job_config(job, file_sha256(terrain), resolution)
+    _check_out(out, old, config, resume)
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / SHARD_DIR).mkdir(exist_ok=True)
+    copy = out / job.terrain
+    if not (copy.exists() and copy.resolve() == terrain.resolve()):
+        if not copy.exists() or file_sha256(copy) != config["terrain_sha256"]:
+            shutil.copyfile(terrain, copy)
+    for stale in (out / SHARD_DIR).glob(".*.tmp"):
+        stale.unlink()
+    info = manifest_info(hm)
+    write_manifest(out, config, complete=False, **info)
+
+    shards = list(range(job.n_shards))
+    kept = [k for k in shards if resume and job.shard_path(out, k).exists() and shard_is_valid(
+        job, hm, job.shard_path(out, k), k)]
+    todo = [k for k in shards if k not in set(kept)]
+    done = sum(job.shard_range(k)[1] - job.shard_range(k)[0] for k in kept)
+    total = job.n_trajectories
+    if progress is not None:
+        progress(done, total)
+
+    state = {"done": done}
+
+    def on_samples(n: int) -> None:
+        state["done"] += n
+        if progress is not None:
+            progress(state["done"], total)
+
+    for k, table in run_shards(job, hm, todo, on_samples, backend=backend, workers=workers,
+                               ray_address=ray_address):
+        write_shard(table, job.shard_path(out, k))
+
+    counts = status_counts(job.shard_path(out, k) for k in shards)
+    write_manifest(out, config, complete=True, n_shards=job.n_shards, status_counts=counts, **info)
+    run = sum(job.shard_range(k)[1] - job.shard_range(k)[0] for k in todo)
+    return CollectSummary(out=out, n_trajectories=total, n_shards=job.n_shards, shards_run=len(todo),
+                          shards_kept=len(kept), status_counts=counts,
+                          elapsed_s=time.perf_counter() - t0, samples_run=run)
+
+
+def _check_out(out: Path, old: dict[str, Any] | None, config: dict[str, Any], resume: bool) -> None:
+    """DatasetError unless ``out`` may receive the collection ``config``: absent, empty, or (with ``resume``)
+    holding a manifest of the same collection, possibly of fewer samples."""
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"--out {out} exists and is not a directory")
+    if not (out.exists() and any(out.iterdir())):
+        return
+    if old is None:
+        raise DatasetError(f"--out {out} is not empty and holds no joulepath manifest; choose another directory")
+    prev = dict(old["config"])
+    if resume and config["n_trajectories"] > prev.get("n_trajectories", 0):
+        prev["n_trajectories"] = config["n_trajectories"]  # growing a collection: same samples, more of them
+    diff = config_diff(prev, config)
+    if diff:
+        raise DatasetError(f"--out {out} holds a different collection ({'; '.join(diff)}); choose another --out")
+    if not resume:
+        raise DatasetError(f"--out {out} already holds this collection; pass --resume to complete it")
+
+
+def manifest_info(hm: HeightMap) -> dict[str, Any]:
+    """Informational manifest keys (not compared on resume): the physics map and the library versions."""
+    from joulepath import __version__  # function-level: the package's __init__ may import this module
+
+    return {
+        "heightmap": {"shape": list(hm.shape), "resolution": hm.resolution, "bounds": list(hm.bounds),
+                      "no_data_cells": int(np.isnan(hm.z).sum())},
+        "versions": {"joulepath": __version__, "mujoco": mujoco.__version__, "pyarrow": pa.__version__,
+                     "numpy": np.__version__},
+    }

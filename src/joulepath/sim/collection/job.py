@@ -1,0 +1,180 @@
+"""The collection job: the settings that fix a dataset's samples, their manifest config, and one shard's drive.
+
+The physics of one trajectory does not depend on which batch or thread ran it, and shard files carry no
+timestamps, so a shard's bytes are a function of the job alone, whatever the worker count or backend.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import pyarrow as pa
+
+from joulepath.dataset import is_consistent, read_shard, shard_path, shard_table
+from joulepath.lattice import Lattice
+from joulepath.rover import RoverSpec
+from joulepath.sim import simulator
+from joulepath.sim.collection.sampling import PoseSampler, sample_starts
+from joulepath.terrain.heightmap import HeightMap
+
+
+class DriveResultLike(Protocol):
+    energy_consumed: np.ndarray
+    energy_recovered: np.ndarray
+    status: np.ndarray
+    end_poses: np.ndarray
+
+
+DriveFn = Callable[[np.ndarray, np.ndarray], DriveResultLike]
+"""``drive(poses (n, 3), primitives (n,)) -> DriveResult``, e.g. ``Simulator.drive``."""
+
+
+@dataclass(frozen=True)
+class CollectJob:
+    """Everything that determines a dataset's samples (picklable: it travels to worker processes).
+
+    Attributes
+    ----------
+    terrain : str
+        File name of the terrain copy inside the dataset directory (the ``terrain`` column).
+    n_trajectories, seed, shard_size : int
+    timestep : float or None
+        Physics step [s] passed to the simulator (`collect` always records the value used).
+    spec : RoverSpec
+    lattice : Lattice
+    sampler : PoseSampler
+    chunk : int
+        Samples per ``drive`` call inside a shard (progress granularity; does not change results).
+    """
+
+    terrain: str
+    n_trajectories: int
+    seed: int
+    shard_size: int
+    timestep: float | None
+    spec: RoverSpec
+    lattice: Lattice
+    sampler: PoseSampler
+    chunk: int = 16
+
+    @property
+    def n_shards(self) -> int:
+        return -(-self.n_trajectories // self.shard_size)
+
+    def shard_range(self, shard: int) -> tuple[int, int]:
+        """[start, stop) sample ids of shard ``shard``."""
+        if not 0 <= shard < self.n_shards:
+            raise IndexError(f"shard {shard} out of range 0..{self.n_shards - 1}")
+        start = shard * self.shard_size
+        return start, min(start + self.shard_size, self.n_trajectories)
+
+    def shard_path(self, out: Path, shard: int) -> Path:
+        """File of shard ``shard`` in dataset directory ``out``."""
+        return shard_path(out, shard)
+
+    def table(
+        self,
+        shard: int,
+        ids: np.ndarray,
+        poses: np.ndarray,
+        primitives: np.ndarray,
+        energy_consumed: np.ndarray,
+        energy_recovered: np.ndarray,
+        status: Sequence[str],
+        end_poses: np.ndarray,
+    ) -> pa.Table:
+        """Shard ``shard``'s table (`joulepath.dataset.shard_table`) from per-sample arrays of length n."""
+        return shard_table(shard, ids, poses, primitives, energy_consumed, energy_recovered, status, end_poses,
+                           terrain=self.terrain, seed=self.seed, curvature=self.lattice.curvature(primitives),
+                           speed=self.spec.control.speed)
+
+
+def job_config(job: CollectJob, terrain_sha256: str, resolution: float | None) -> dict[str, Any]:
+    """The manifest's ``config``: every setting that changes the samples; resuming requires it to match."""
+    return {
+        "terrain": job.terrain,
+        "terrain_sha256": terrain_sha256,
+        "resolution": resolution,
+        "n_trajectories": job.n_trajectories,
+        "seed": job.seed,
+        "shard_size": job.shard_size,
+        "timestep": job.timestep,
+        "spec_name": job.spec.name,
+        "spec_hash": job.spec.hash,
+        "lattice": {"length": job.lattice.length, "max_curvature": job.lattice.max_curvature, "n": job.lattice.n},
+        "protocol": protocol_config(),
+        "sampler": {
+            "run_in": job.sampler.run_in,
+            "rear": job.sampler.rear,
+            "front": job.sampler.front,
+            "half_width": job.sampler.half_width,
+            "margin": job.sampler.margin,
+        },
+    }
+
+
+def protocol_config() -> dict[str, float]:
+    """The simulator's drive protocol (settle, acceleration, hold, … [s]): part of what fixes the samples."""
+    return {k: float(v) for k, v in asdict(simulator.Protocol()).items()}
+
+
+def collect_shard(
+    job: CollectJob,
+    hm: HeightMap,
+    drive: DriveFn,
+    shard: int,
+    *,
+    on_samples: Callable[[int], None] | None = None,
+) -> pa.Table:
+    """Draw and drive the samples of one shard; the result is a table with schema `joulepath.dataset.SCHEMA`.
+
+    Parameters
+    ----------
+    job : CollectJob
+    hm : HeightMap
+        The physics map the poses are drawn on (the simulator's).
+    drive : callable
+        ``drive(poses (n, 3), primitives (n,)) -> DriveResult`` (``Simulator.drive``).
+    shard : int
+    on_samples : callable, optional
+        Called with the number of samples just driven after each chunk.
+    """
+    start, stop = job.shard_range(shard)
+    ids = np.arange(start, stop, dtype=np.int64)
+    poses, prims = sample_starts(hm, job.sampler, job.seed, ids)
+    n = ids.size
+    e_c = np.empty(n)
+    e_r = np.empty(n)
+    status = np.empty(n, dtype=object)
+    end = np.empty((n, 3))
+    for a in range(0, n, job.chunk):
+        b = min(a + job.chunk, n)
+        res = drive(poses[a:b], prims[a:b])
+        e_c[a:b] = np.asarray(res.energy_consumed, dtype=np.float64)
+        e_r[a:b] = np.asarray(res.energy_recovered, dtype=np.float64)
+        status[a:b] = [str(s) for s in res.status]
+        end[a:b] = np.asarray(res.end_poses, dtype=np.float64).reshape(-1, 3)
+        if on_samples is not None:
+            on_samples(b - a)
+    return job.table(shard, ids, poses, prims, e_c, e_r, status, end)
+
+
+def shard_is_valid(job: CollectJob, hm: HeightMap, path: Path, shard: int) -> bool:
+    """Whether ``path`` holds shard ``shard`` of ``job`` exactly: readable, right schema, ids, seed and poses.
+
+    The file checks are `joulepath.dataset.is_consistent`'s; on top, the start poses and primitives must be the
+    ones ``job``'s sampler draws again on ``hm``.
+    """
+    table = read_shard(path)
+    if table is None:
+        return False
+    start, stop = job.shard_range(shard)
+    if not is_consistent(table, start, stop, seed=job.seed, terrain=job.terrain):
+        return False
+    poses, prims = sample_starts(hm, job.sampler, job.seed, np.arange(start, stop))
+    got = np.stack([table.column(c).to_numpy() for c in ("x", "y", "yaw")], axis=1)
+    return bool(np.array_equal(got, poses) and np.array_equal(table.column("primitive").to_numpy(), prims))
