@@ -192,3 +192,79 @@ def test_ray_backend_without_ray_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail as if it were not installed
     with pytest.raises(DatasetError, match=r"joulepath\[distributed\]"):
         import_ray()
+
+
+class _Ref:
+    """An object reference: hashable by identity, holding the task's result."""
+
+    def __init__(self, value: object) -> None:
+        self.value = value
+
+
+class _FakeRay:
+    """Enough of Ray's API for `run_ray`, in this process: actors are objects, a task runs when submitted, and
+    `wait` hands back the most recent task first, so shards finish out of submission order."""
+
+    def __init__(self) -> None:
+        self.killed: list[object] = []
+        self.submitted: list[int] = []
+
+    def is_initialized(self) -> bool:
+        return True
+
+    def cluster_resources(self) -> dict[str, float]:
+        return {"CPU": 2.0}
+
+    def put(self, obj: object) -> object:
+        return obj
+
+    def remote(self, num_cpus: int = 1):
+        fake = self
+
+        def actor_class(cls):
+            class Actor:
+                def __init__(self, obj) -> None:
+                    def run(shard: int) -> object:
+                        fake.submitted.append(shard)
+                        return _Ref(obj.run(shard))
+
+                    self.run = SimpleNamespace(remote=run)
+
+            return SimpleNamespace(remote=lambda *args: Actor(cls(*args)))
+
+        return actor_class
+
+    def wait(self, refs: list, num_returns: int = 1) -> tuple[tuple, list]:
+        return (refs[-1],), refs[:-1]
+
+    def get(self, ref: _Ref) -> object:
+        return ref.value
+
+    def kill(self, actor: object) -> None:
+        self.killed.append(actor)
+
+
+def test_ray_executor_runs_every_shard_once_with_the_inline_results(monkeypatch):
+    import sys
+
+    from joulepath.sim.collection import executors
+
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    monkeypatch.setattr(executors, "_simulator", lambda hm, job, nthread: SimpleNamespace(drive=arc_drive,
+                                                                                         close=lambda: None))
+    j, hm = job(n=70, shard_size=16), flat_map()  # shards of 16, 16, 16, 16 and 6 samples
+    driven: list[int] = []
+    results = list(executors.run_shards(j, hm, range(5), driven.append, backend="ray", workers=None))
+    order = [k for k, _ in results]
+    assert sorted(order) == [0, 1, 2, 3, 4] and order != [0, 1, 2, 3, 4]  # each once, as they finish
+    assert sorted(fake.submitted) == [0, 1, 2, 3, 4]
+    assert len(fake.killed) == 2  # one actor per cluster CPU, all stopped at the end
+    assert sorted(driven) == [6, 16, 16, 16, 16]  # progress per finished shard
+    for k, table in results:
+        assert table.equals(collect_shard(j, hm, arc_drive, k))
+    inline = list(executors.run_shards(j, hm, [3, 1], driven.append, backend="local", workers=1))
+    assert [k for k, _ in inline] == [3, 1] and inline[0][1].equals(dict(results)[3])
+    assert list(executors.run_shards(j, hm, [], driven.append, backend="local", workers=4)) == []
+    with pytest.raises(DatasetError, match="--backend must be 'local' or 'ray', got 'slurm'"):
+        executors.run_shards(j, hm, [0], driven.append, backend="slurm")
