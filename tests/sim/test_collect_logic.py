@@ -1,8 +1,9 @@
-"""Pure logic of dataset collection: shard planning, pose sampling, shard files, validation.
+"""Pure logic of dataset collection: pose sampling, driving one shard, re-validating a shard on resume.
 
 The physics is not involved here; `collect_shard` takes the drive function as an argument, and these tests pass a
 closed-form one (energy = 10 J per metre of arc, end pose = nominal arc end) so the bookkeeping can be checked
-exactly. End-to-end tests with the real simulator are in test_collect.py.
+exactly. End-to-end tests with the real simulator are in test_collect.py; the file format's own tests (schema,
+manifest, shard checks, `read_dataset`) are in tests/dataset/.
 """
 
 from __future__ import annotations
@@ -14,19 +15,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from joulepath.dataset import SCHEMA, write_shard
 from joulepath.errors import DatasetError
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
-from joulepath.sim.collect import (
-    SCHEMA,
-    CollectJob,
-    PoseSampler,
-    collect_shard,
-    plan_shards,
-    sample_starts,
-    shard_is_valid,
-    write_shard,
-)
+from joulepath.sim.collection import CollectJob, PoseSampler, collect_shard, sample_starts, shard_is_valid
 from joulepath.terrain.heightmap import HeightMap
 
 SPEC = default_spec()
@@ -56,18 +49,6 @@ def arc_drive(poses: np.ndarray, primitives: np.ndarray) -> SimpleNamespace:
         status=np.array(["ok"] * n, dtype=object),
         end_poses=LATTICE.end_poses(poses, primitives),
     )
-
-
-def test_plan_shards_partitions_sample_ids_exactly():
-    for n, size in [(1, 256), (256, 256), (257, 256), (1000, 7)]:
-        ranges = plan_shards(n, size)
-        ids = np.concatenate([np.arange(a, b) for a, b in ranges])
-        assert np.array_equal(ids, np.arange(n))
-        assert all(b - a == size for a, b in ranges[:-1]) and 1 <= ranges[-1][1] - ranges[-1][0] <= size
-    with pytest.raises(DatasetError, match="--trajectories"):
-        plan_shards(0, 10)
-    with pytest.raises(DatasetError, match="--shard-size"):
-        plan_shards(10, 0)
 
 
 def test_sample_depends_only_on_seed_and_id():
@@ -146,6 +127,7 @@ def test_write_is_atomic_and_validation_catches_damage(tmp_path):
     j = job()
     hm = flat_map()
     path = j.shard_path(tmp_path, 1)
+    assert path == tmp_path / "shards" / "shard-00001.parquet"
     table = collect_shard(j, hm, arc_drive, 1)
     write_shard(table, path)
     assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary file left behind
@@ -158,6 +140,26 @@ def test_write_is_atomic_and_validation_catches_damage(tmp_path):
     assert not shard_is_valid(j, hm, path, 1)
     path.write_bytes(data)
     assert shard_is_valid(j, hm, path, 1)
+
+
+def test_validation_redraws_the_start_poses(tmp_path):
+    """A shard whose ids, seed and terrain are right but whose poses the sampler would not draw is redone."""
+    j = job()
+    hm = flat_map()
+    table = collect_shard(j, hm, arc_drive, 1)
+    moved = table.set_column(table.schema.get_field_index("x"), SCHEMA.field("x"),
+                             [table.column("x").to_numpy() + 1e-9])
+    write_shard(moved, tmp_path / "moved.parquet")
+    assert not shard_is_valid(j, hm, tmp_path / "moved.parquet", 1)
+    prims = table.column("primitive").to_numpy()
+    other = table.set_column(table.schema.get_field_index("primitive"), SCHEMA.field("primitive"),
+                             [((prims + 1) % LATTICE.n).astype(np.int8)])
+    write_shard(other, tmp_path / "other.parquet")
+    assert not shard_is_valid(j, hm, tmp_path / "other.parquet", 1)
+    write_shard(table, tmp_path / "good.parquet")
+    assert shard_is_valid(j, hm, tmp_path / "good.parquet", 1)
+    wider = replace(j, sampler=replace(j.sampler, margin=1.0))  # a smaller admissible set: other positions
+    assert not shard_is_valid(wider, hm, tmp_path / "good.parquet", 1)
 
 
 def test_shard_bytes_do_not_depend_on_chunking(tmp_path):
@@ -182,32 +184,87 @@ def test_outline_containment_equals_full_footprint_containment():
     assert np.array_equal(s.admissible(hm, poses, prims), inside)
 
 
-def test_faults_are_kept_and_filtered_on_read(tmp_path):
-    from joulepath.sim.collect import job_config, read_dataset, write_manifest
-
-    j = job(n=20, shard_size=8)
-    hm = flat_map()
-
-    def faulty_drive(poses: np.ndarray, primitives: np.ndarray) -> SimpleNamespace:
-        res = arc_drive(poses, primitives)
-        res.status = np.array(["stall" if int(x * 1e6) % 3 == 0 else "ok" for x in poses[:, 0]], dtype=object)
-        return res
-
-    for k in range(j.n_shards):
-        write_shard(collect_shard(j, hm, faulty_drive, k), j.shard_path(tmp_path, k))
-    write_manifest(tmp_path, job_config(j, "0" * 64, None), complete=True)
-    everything = read_dataset(tmp_path, include_faults=True)
-    ok = read_dataset(tmp_path)
-    status = np.array(everything.column("status").to_pylist())
-    assert everything.num_rows == 20 and 0 < (status != "ok").sum() < 20
-    assert ok.column("sample_id").to_pylist() == everything.column("sample_id").to_numpy()[status == "ok"].tolist()
-
-
 def test_ray_backend_without_ray_is_a_clear_error(monkeypatch):
     import sys
 
-    from joulepath.sim.collect import _import_ray
+    from joulepath.sim.collection.executors import import_ray
 
     monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail as if it were not installed
     with pytest.raises(DatasetError, match=r"joulepath\[distributed\]"):
-        _import_ray()
+        import_ray()
+
+
+class _Ref:
+    """An object reference: hashable by identity, holding the task's result."""
+
+    def __init__(self, value: object) -> None:
+        self.value = value
+
+
+class _FakeRay:
+    """Enough of Ray's API for `run_ray`, in this process: actors are objects, a task runs when submitted, and
+    `wait` hands back the most recent task first, so shards finish out of submission order."""
+
+    def __init__(self) -> None:
+        self.killed: list[object] = []
+        self.submitted: list[int] = []
+
+    def is_initialized(self) -> bool:
+        return True
+
+    def cluster_resources(self) -> dict[str, float]:
+        return {"CPU": 2.0}
+
+    def put(self, obj: object) -> object:
+        return obj
+
+    def remote(self, num_cpus: int = 1):
+        fake = self
+
+        def actor_class(cls):
+            class Actor:
+                def __init__(self, obj) -> None:
+                    def run(shard: int) -> object:
+                        fake.submitted.append(shard)
+                        return _Ref(obj.run(shard))
+
+                    self.run = SimpleNamespace(remote=run)
+
+            return SimpleNamespace(remote=lambda *args: Actor(cls(*args)))
+
+        return actor_class
+
+    def wait(self, refs: list, num_returns: int = 1) -> tuple[tuple, list]:
+        return (refs[-1],), refs[:-1]
+
+    def get(self, ref: _Ref) -> object:
+        return ref.value
+
+    def kill(self, actor: object) -> None:
+        self.killed.append(actor)
+
+
+def test_ray_executor_runs_every_shard_once_with_the_inline_results(monkeypatch):
+    import sys
+
+    from joulepath.sim.collection import executors
+
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    monkeypatch.setattr(executors, "_simulator", lambda hm, job, nthread: SimpleNamespace(drive=arc_drive,
+                                                                                         close=lambda: None))
+    j, hm = job(n=70, shard_size=16), flat_map()  # shards of 16, 16, 16, 16 and 6 samples
+    driven: list[int] = []
+    results = list(executors.run_shards(j, hm, range(5), driven.append, backend="ray", workers=None))
+    order = [k for k, _ in results]
+    assert sorted(order) == [0, 1, 2, 3, 4] and order != [0, 1, 2, 3, 4]  # each once, as they finish
+    assert sorted(fake.submitted) == [0, 1, 2, 3, 4]
+    assert len(fake.killed) == 2  # one actor per cluster CPU, all stopped at the end
+    assert sorted(driven) == [6, 16, 16, 16, 16]  # progress per finished shard
+    for k, table in results:
+        assert table.equals(collect_shard(j, hm, arc_drive, k))
+    inline = list(executors.run_shards(j, hm, [3, 1], driven.append, backend="local", workers=1))
+    assert [k for k, _ in inline] == [3, 1] and inline[0][1].equals(dict(results)[3])
+    assert list(executors.run_shards(j, hm, [], driven.append, backend="local", workers=4)) == []
+    with pytest.raises(DatasetError, match="--backend must be 'local' or 'ray', got 'slurm'"):
+        executors.run_shards(j, hm, [0], driven.append, backend="slurm")
