@@ -107,3 +107,7 @@ def smooth_random_map(seed: int, size: float = 12.0, res: float = 0.125, amp: fl
 @pytest.fixture
 def lattice() -> Lattice:
     return Lattice()
+
+
+LEGACY = {"mode": "hybrid", "weight": 1.0, "clamp": False}
+"""Planner options of the tests written before the bound-heuristic default: hybrid mode, plain A*, raw costs."""

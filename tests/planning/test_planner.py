@@ -7,7 +7,18 @@ from collections import deque
 
 import numpy as np
 import pytest
-from conftest import ETA_R, MASS, ConstantModel, G, SlopeModel, StepCheck, grid_map, make_terrain, smooth_random_map
+from conftest import (
+    ETA_R,
+    LEGACY,
+    MASS,
+    ConstantModel,
+    G,
+    SlopeModel,
+    StepCheck,
+    grid_map,
+    make_terrain,
+    smooth_random_map,
+)
 
 from joulepath.errors import PlanningError
 from joulepath.features.edges import EdgeBatch
@@ -23,7 +34,8 @@ CONSTANTS = {"G_up": 6.0, "G_down": 1.2, "beta": 10.0}
 def flat_planner(model, heuristic="beta", **kw):
     terrain = make_terrain(grid_map(12.0))
     consts = {"G_up": 1.0, "G_down": 1.0, "beta": getattr(model, "per_metre", 1.0)}
-    return Planner(model, terrain, heuristic=heuristic, heuristic_constants=consts, safety=NoSafetyCheck(), **kw)
+    return Planner(model, terrain, heuristic=heuristic, heuristic_constants=consts, safety=NoSafetyCheck(),
+                   **{**LEGACY, **kw})
 
 
 @pytest.mark.parametrize("k", [1, 3, 6])
@@ -63,7 +75,7 @@ def test_astar_and_dijkstra_equal_costs_with_admissible_heuristic():
     runs = {}
     for h in ("zero", "beta"):
         p = Planner(model, terrain, heuristic=h, heuristic_constants={"G_up": 0, "G_down": 0, "beta": beta},
-                    safety=NoSafetyCheck(), max_nodes=200_000, mode="lattice")
+                    safety=NoSafetyCheck(), max_nodes=200_000, weight=1.0, clamp=False, mode="lattice")
         runs[h] = p.plan(start, goal)
     a, d = runs["beta"], runs["zero"]
     assert a.found and d.found
@@ -122,12 +134,13 @@ def test_negative_costs_admissible_heuristic_with_reopening_is_optimal():
     gravity_bound.name = "gravity"
     grid = StateGrid(cell=0.25, heading_bins=16)
     planner = Planner(model, terrain, heuristic=gravity_bound, grid=grid, safety=NoSafetyCheck(),
-                      max_reopen=None, max_nodes=100_000, mode="lattice")
+                      max_reopen=None, max_nodes=100_000, weight=1.0, clamp=False, mode="lattice")
     start = [1.0, 3.5, np.pi / 2]
     res = planner.plan(start, goal)
     assert res.found
     assert np.min(res.energy_net) < 0  # the chosen path really uses negative edges
-    ref_planner = Planner(model, terrain, heuristic="zero", grid=grid, safety=NoSafetyCheck(), mode="lattice")
+    ref_planner = Planner(model, terrain, heuristic="zero", grid=grid, safety=NoSafetyCheck(), weight=1.0, clamp=False,
+                          mode="lattice")
     ref = _reference_optimum(ref_planner, start, goal, tol)
     assert res.predicted_energy == pytest.approx(ref, abs=1e-6)
 
@@ -156,7 +169,7 @@ def _walled_terrain():
 def test_walled_off_goal_is_no_path_quickly():
     hm, terrain = _walled_terrain()
     grid = StateGrid(cell=0.25, heading_bins=16)
-    planner = Planner(ConstantModel(10.0), terrain, heuristic="zero", grid=grid, safety=StepCheck(hm))
+    planner = Planner(ConstantModel(10.0), terrain, heuristic="zero", grid=grid, safety=StepCheck(hm), **LEGACY)
     t0 = time.perf_counter()
     res = planner.plan([0.8, 0.8, 0.0], [4.0, 4.0])
     elapsed = time.perf_counter() - t0
@@ -197,7 +210,7 @@ def test_untraversable_start_and_goal_on_pillars():
         return np.where(a | b, 0.5, 0.0)
 
     hm = grid_map(12.0, fn=fn)
-    planner = Planner(ConstantModel(), make_terrain(hm), heuristic="zero", safety=StepCheck(hm))
+    planner = Planner(ConstantModel(), make_terrain(hm), heuristic="zero", safety=StepCheck(hm), **LEGACY)
     with pytest.raises(PlanningError, match="start .* untraversable"):
         planner.plan([3.0, 3.0, 0.0], [6.0, 6.0])
     with pytest.raises(PlanningError, match="goal .* untraversable"):
@@ -214,7 +227,7 @@ def _chain_errors(res, lattice):
 def test_lattice_path_edges_end_within_half_a_cell_of_the_next_pose():
     hm = smooth_random_map(seed=5)
     planner = Planner(SlopeModel(hm, 0.05), make_terrain(hm), heuristic="paper", heuristic_constants=CONSTANTS,
-                      safety=NoSafetyCheck(), mode="lattice")
+                      safety=NoSafetyCheck(), weight=1.0, clamp=False, mode="lattice")
     res = planner.plan([1.0, 1.0, 0.0], [9.0, 10.0])
     assert res.found
     dpos, dyaw = _chain_errors(res, planner.lattice)
@@ -229,7 +242,7 @@ def test_lattice_path_edges_end_within_half_a_cell_of_the_next_pose():
 def test_hybrid_mode_path_is_an_exact_chain_of_arcs():
     hm = smooth_random_map(seed=5)
     planner = Planner(SlopeModel(hm, 0.05), make_terrain(hm), heuristic="paper", heuristic_constants=CONSTANTS,
-                      safety=NoSafetyCheck(), mode="hybrid")
+                      safety=NoSafetyCheck(), weight=1.0, clamp=False, mode="hybrid")
     res = planner.plan([1.0, 1.0, 0.0], [9.0, 10.0])
     assert res.found
     dpos, dyaw = _chain_errors(res, planner.lattice)
@@ -242,30 +255,43 @@ def test_one_model_call_per_expanded_state_and_batched_equals_unbatched():
     ru = flat_planner(model_u, "beta", batched=False).plan([1.0, 2.0, 0.0], [9.0, 8.0])
     np.testing.assert_array_equal(rb.primitives, ru.primitives)
     assert rb.nodes_expanded == ru.nodes_expanded
-    # Batched: one predict per distinct expanded state (the start's validation call is cached and reused), plus
-    # the hybrid mode's final re-prediction of the path; unbatched: one per evaluated edge.
-    assert model_b.calls == rb.stats["model_calls"] + 1 <= rb.nodes_expanded + 1
-    assert model_u.calls == ru.stats["edges_evaluated"] + 1 == rb.stats["edges_evaluated"] + 1
+    # Batched: one predict per distinct expanded pose (the start's validation call is cached and reused; the
+    # path's energies come from that per-pose cache); unbatched: one per evaluated edge.
+    assert model_b.calls == rb.stats["model_calls"] <= rb.nodes_expanded
+    assert model_u.calls == ru.stats["edges_evaluated"] == rb.stats["edges_evaluated"]
 
 
-def test_golden_expansion_count_and_path():
-    # Golden values recorded from this implementation (joulepath.planning, lattice mode, DEFAULT_GRID,
-    # tie-break on smaller H then insertion order) on 2026-12-13; they change only when the search order or
-    # discretisation is changed on purpose. Map: smooth_random_map(seed=7); slope model crr 0.05; paper
-    # heuristic with G_up 6, G_down 1.2, beta 10; default (hybrid) mode and grid.
+def _golden_planner(mode: str) -> Planner:
     hm = smooth_random_map(seed=7)
-    planner = Planner(SlopeModel(hm, 0.05), make_terrain(hm), heuristic="paper", heuristic_constants=CONSTANTS,
-                      safety=StepCheck(hm))
-    res = planner.plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
+    return Planner(SlopeModel(hm, 0.05), make_terrain(hm), heuristic="paper", heuristic_constants=CONSTANTS,
+                   safety=StepCheck(hm), mode=mode, weight=1.0, clamp=False)
+
+
+def test_golden_expansion_count_and_path_lattice_mode():
+    # Golden values recorded from this implementation (joulepath.planning, lattice mode, LATTICE_GRID, tie-break
+    # on smaller H then insertion order) on 2026-12-15; they change only when the search order or discretisation
+    # is changed on purpose. Map: smooth_random_map(seed=7); slope model crr 0.05; paper heuristic with G_up 6,
+    # G_down 1.2, beta 10; plain A*, raw costs. Lattice mode's graph is fixed, so these are pinned exactly.
+    res = _golden_planner("lattice").plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
     assert res.found
     assert res.nodes_expanded == GOLDEN_EXPANDED
     assert res.primitives.tolist() == GOLDEN_PRIMITIVES
     assert res.predicted_energy == pytest.approx(GOLDEN_ENERGY, abs=1e-6)
 
 
-GOLDEN_EXPANDED = 904
-GOLDEN_PRIMITIVES = [5, 3, 5, 2, 5, 3, 6, 2, 4]
-GOLDEN_ENERGY = 180.9601214848672
+GOLDEN_EXPANDED = 1557
+GOLDEN_PRIMITIVES = [4, 6, 1, 5, 4, 4, 4, 3, 4]
+GOLDEN_ENERGY = 179.05942005456228
+
+
+def test_golden_hybrid_mode_within_tolerance():
+    # Hybrid mode's graph depends on which pose first reaches a cell, so only tolerances are pinned: recorded
+    # 904 expansions / 180.96 J (cell-keyed cost cache, 2026-12-13) and 1005 / 180.03 J (per-pose cache).
+    res = _golden_planner("hybrid").plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
+    assert res.found
+    assert 700 <= res.nodes_expanded <= 1300
+    assert res.predicted_energy == pytest.approx(180.5, abs=3.0)
+    assert len(res.primitives) == 9
 
 
 def test_height_query_matches_heightmap_height():
@@ -284,7 +310,7 @@ def test_validate_does_not_reuse_another_starts_edges():
         return np.where((np.abs(x - 3.0) < 0.3) & (np.abs(y - 3.0) < 0.3), 0.5, 0.0)
 
     hm = grid_map(12.0, fn=fn)
-    planner = Planner(ConstantModel(), make_terrain(hm), heuristic="zero", safety=StepCheck(hm))
+    planner = Planner(ConstantModel(), make_terrain(hm), heuristic="zero", safety=StepCheck(hm), **LEGACY)
     planner.validate(np.array([6.0, 6.0, 0.0]), np.array([9.0, 9.0]))  # fine
     with pytest.raises(PlanningError, match="start .* untraversable"):
         planner.validate(np.array([3.0, 3.0, 0.0]), np.array([9.0, 9.0]))

@@ -44,6 +44,7 @@ problem = st.tuples(st.floats(2.0, SIZE - 2.0), st.floats(2.0, SIZE - 2.0), st.f
 
 def _planner(mode: str) -> Planner:
     return Planner(ClimbModel(), TERRAIN, heuristic="beta", heuristic_constants=CONSTANTS, mode=mode,
+                   weight=1.0, clamp=False,
                    safety=NoSafetyCheck(), max_nodes=2000)
 
 

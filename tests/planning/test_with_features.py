@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import grid_map
+from conftest import LEGACY, grid_map
 
 from joulepath.lattice import StateGrid
 from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel
@@ -38,7 +38,7 @@ def ring_terrain(gap: bool) -> Terrain:
 
 
 def test_feature_safety_check_walls_off_the_goal():
-    planner = Planner(ramp_model(), ring_terrain(gap=False), heuristic="zero", grid=COARSE)
+    planner = Planner(ramp_model(), ring_terrain(gap=False), heuristic="zero", grid=COARSE, **LEGACY)
     t0 = time.perf_counter()
     res = planner.plan([1.2, 1.2, 0.0], [4.0, 4.0])
     assert res.reason == "no_path"
@@ -48,7 +48,8 @@ def test_feature_safety_check_walls_off_the_goal():
 
 def test_path_goes_through_the_gap_and_every_edge_is_traversable():
     terrain = ring_terrain(gap=True)
-    planner = Planner(ramp_model(), terrain, heuristic="paper", heuristic_constants=ramp_model(), grid=COARSE)
+    planner = Planner(ramp_model(), terrain, heuristic="paper", heuristic_constants=ramp_model(), grid=COARSE,
+                      **LEGACY)
     res = planner.plan([1.0, 4.0, 0.0], [4.0, 4.0])
     assert res.found
     from joulepath.features.edges import EdgeBatch
@@ -68,7 +69,8 @@ def test_dynsim_plans_with_the_simulator_model():
     hm = grid_map(8.0, res=0.0625)
     terrain = Terrain(sample_cloud(hm, density=256.0, seed=0), hm, "flat")
     model = SimulatorModel(spec=default_spec())
-    planner = Planner(model, terrain, heuristic="beta", heuristic_constants={"G_up": 0, "G_down": 0, "beta": 3.0})
+    planner = Planner(model, terrain, heuristic="beta", heuristic_constants={"G_up": 0, "G_down": 0, "beta": 3.0},
+                      **LEGACY)
     res = planner.plan([2.0, 4.0, 0.0], [2.0 + 2 * 1.375, 4.0])
     assert res.found and len(res.primitives) == 2
     ver = verify_plan(res, terrain, model.simulator(hm))

@@ -8,14 +8,17 @@ for the optimality argument in docs/planning.md.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from joulepath.errors import ModelFileError
+from joulepath.lattice import ARC_LENGTH
 from joulepath.planning.terrain_query import height_at
+from joulepath.rover import RoverSpec, default_spec
+from joulepath.rover.bounds import EnergyBound, wheel_height
 from joulepath.terrain.heightmap import HeightMap
 
 PAPER_CONSTANTS = {"G_up": 6.13, "G_down": 1.18, "beta": 1.90}
@@ -102,6 +105,92 @@ class PaperHeuristic:
         return h
 
 
+@dataclass(frozen=True)
+class BoundHeuristic:
+    """Physics lower bound with Johnson's potential: H(u) = ε·b·d(u) + a·m·g·(z_goal − z̄(u)).
+
+    z̄ is `joulepath.rover.bounds.wheel_height` (mean ground height under the four wheels), a = r/η_motor the
+    largest admissible potential factor of the `EnergyBound`, z_goal the least z̄ any goal state can have (the
+    least map height within tolerance + the wheels' reach of the goal), d the horizontal distance to the goal
+    disc and b = (a·D − slack) / ``step`` [J/m] the least *reduced* cost per metre (an edge moves the pivot at most
+    ``step`` [m]). For every edge u → v whose cost c is ≥ the bound (costs clamped to it), the reduced cost
+    c + φ(u) − φ(v) (φ = a·m·g·z̄) is ≥ a·D − slack ≥ b·(d(u) − d(v)), so the ε = 1 heuristic is consistent
+    (hence admissible) and ≤ 0 on every goal state. ``weight`` (ε) multiplies only the non-negative part b·d:
+    weighted A* on the reduced, non-negative costs, whose reduced path cost is ≤ ε × the optimum's.
+    """
+
+    heightmap: HeightMap
+    bound: EnergyBound
+    spec: RoverSpec
+    step: float = ARC_LENGTH
+    length: float = ARC_LENGTH
+    weight: float = 1.0
+    name: str = "bound"
+
+    def __post_init__(self) -> None:
+        if self.bound.reduced_floor(self.length) < 0:
+            raise ValueError("bound slack exceeds the reduced floor: the potential cannot make edges non-negative")
+
+    @classmethod
+    def for_rover(cls, heightmap: HeightMap, spec: RoverSpec | None = None, *, step: float = ARC_LENGTH,
+                  length: float = ARC_LENGTH, weight: float = 1.0) -> BoundHeuristic:
+        """The heuristic for ``spec``'s validated bound; ``length`` [m] is the primitives' arc length."""
+        spec = spec or default_spec()
+        return cls(heightmap, EnergyBound.from_spec(spec), spec, float(step), float(length), float(weight))
+
+    @property
+    def per_metre(self) -> float:
+        """b [J/m]: the least reduced cost per metre of progress towards the goal."""
+        return self.bound.reduced_floor(self.length) / self.step
+
+    @property
+    def potential_factor(self) -> float:
+        """a: the potential is a·m·g·z̄ [J]."""
+        return self.bound.max_potential_factor
+
+    def potential(self, poses: np.ndarray) -> np.ndarray:
+        """(n,) potential φ = a·m·g·z̄ [J] of poses (n, 3)."""
+        return self.potential_factor * self.bound.weight * wheel_height(self.heightmap, poses, self.spec)
+
+    def goal_height(self, goal: np.ndarray, tolerance: float) -> float:
+        """Least z̄ [m] of any pose whose pivot is within ``tolerance`` of ``goal`` (2,)."""
+        hm = self.heightmap
+        g = self.spec.geometry
+        reach = float(tolerance) + float(np.hypot(0.5 * g.wheelbase, 0.5 * g.track)) + hm.resolution * np.sqrt(2)
+        x, y = hm.x, hm.y
+        jx = np.flatnonzero(np.abs(x - goal[0]) <= reach)
+        iy = np.flatnonzero(np.abs(y - goal[1]) <= reach)
+        zz = hm.z[np.ix_(iy, jx)]
+        near = np.hypot(x[jx][None, :] - goal[0], y[iy][:, None] - goal[1]) <= reach
+        vals = zz[near & np.isfinite(zz)]
+        return float(vals.min()) if vals.size else float(np.nanmin(hm.z))
+
+    def __call__(self, poses: np.ndarray, goal: np.ndarray, tolerance: float) -> np.ndarray:
+        return self.prepare(goal, tolerance)(poses)
+
+    def prepare(self, goal: np.ndarray, tolerance: float):  # noqa: ANN201 - returns a closure
+        """``h(poses (n, 3)) -> (n,)`` [J] for this goal (ε = ``weight``); NaN heights count as the map's lowest."""
+        gx, gy, tol = float(goal[0]), float(goal[1]), float(tolerance)
+        aw = self.potential_factor * self.bound.weight
+        phi_goal = aw * self.goal_height(goal, tolerance)
+        z_low = float(np.nanmin(self.heightmap.z))
+        wb = self.weight * self.per_metre
+        hm, spec = self.heightmap, self.spec
+
+        def h(poses: np.ndarray) -> np.ndarray:
+            poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+            d = np.maximum(np.hypot(poses[:, 0] - gx, poses[:, 1] - gy) - tol, 0.0)
+            z = wheel_height(hm, poses, spec)
+            z = np.where(np.isfinite(z), z, z_low)
+            return wb * d + (phi_goal - aw * z)
+
+        return h
+
+    def with_weight(self, weight: float) -> BoundHeuristic:
+        """The same heuristic with ε = ``weight`` on its non-negative part."""
+        return replace(self, weight=float(weight))
+
+
 def heuristic_constants(source: Any = None) -> tuple[dict[str, float], str]:
     """The paper heuristic's constants ``{"G_up", "G_down", "beta"}`` and a description of where they came from.
 
@@ -146,14 +235,20 @@ def _constants_from(value: Any, where: str) -> dict[str, float]:
 
 
 def make_heuristic(
-    name: str, heightmap: HeightMap, constants: Any = None
-) -> tuple[ZeroHeuristic | BetaHeuristic | PaperHeuristic, str]:
-    """Heuristic ``name`` ("zero", "beta" or "paper") on ``heightmap`` and where its constants came from."""
+    name: str, heightmap: HeightMap, constants: Any = None, *, spec: RoverSpec | None = None,
+    step: float = ARC_LENGTH,
+) -> tuple[ZeroHeuristic | BetaHeuristic | PaperHeuristic | BoundHeuristic, str]:
+    """Heuristic ``name`` ("bound", "zero", "beta" or "paper") on ``heightmap`` and where its constants came from.
+
+    ``spec`` and ``step`` (the most an edge moves the pivot [m]) only matter for "bound".
+    """
     if name == "zero":
         return ZeroHeuristic(), "none"
+    if name == "bound":
+        return BoundHeuristic.for_rover(heightmap, spec, step=step), "physics bound (rover spec)"
     c, origin = heuristic_constants(constants)
     if name == "beta":
         return BetaHeuristic(beta=c["beta"]), origin
     if name == "paper":
         return PaperHeuristic(G_up=c["G_up"], G_down=c["G_down"], beta=c["beta"], heightmap=heightmap), origin
-    raise ValueError(f"unknown heuristic {name!r}; choose zero, beta or paper")
+    raise ValueError(f"unknown heuristic {name!r}; choose bound, zero, beta or paper")

@@ -19,11 +19,12 @@ from joulepath.features.edges import EdgeBatch
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyModel
 from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds, subset
-from joulepath.planning.heuristics import Heuristic, make_heuristic
+from joulepath.planning.heuristics import BoundHeuristic, Heuristic, make_heuristic
 from joulepath.planning.result import PlanResult
 from joulepath.planning.search import Successors, astar
 from joulepath.planning.terrain_query import height_at
 from joulepath.rover import RoverSpec, default_spec
+from joulepath.rover.bounds import EnergyBound, wheel_height
 from joulepath.terrain.bundle import Terrain
 
 HYBRID_GRID = StateGrid(cell=0.25, heading_bins=32)
@@ -34,7 +35,19 @@ LATTICE_GRID = StateGrid(cell=0.125, heading_bins=32)
 exactly on cell centres) and 32 heading bins of 11.25° (each primitive turns 0, ±2, ±4, ±6 or ±8 bins within
 0.05°), which keeps the snapping error of a successor within 0.088 m and 5.6°."""
 
-DEFAULT_GRID = HYBRID_GRID
+DEFAULT_MODE = "lattice"
+"""Default search mode: the snapped lattice, whose graph is fixed, so the reported guarantee is exact on it."""
+
+DEFAULT_GRID = LATTICE_GRID
+
+DEFAULT_HEURISTIC = "bound"
+"""Default heuristic: the physics lower bound with Johnson's potential (`BoundHeuristic`), consistent for
+costs clamped to the bound."""
+
+DEFAULT_WEIGHT = 9.0
+"""Default ε on the reduced (non-negative) cost: weighted A* with the "bound" heuristic, so ε·b ≈ 25 J/m, about
+what the learned model predicts per metre on rough ground (docs/planning.md). The plan reports the ε it
+certifies (this one, or the tighter one its lower bound proves) and its gap in joules."""
 
 DEFAULT_TOLERANCE = 0.5
 """Goal radius [m]: the goal is reached when the pivot is within this horizontal distance of the goal (x, y)."""
@@ -52,21 +65,22 @@ class Planner:
         Supplies edge costs: ``predict(EdgeBatch).net`` [J].
     terrain : Terrain
     heuristic : str or Heuristic
-        "zero", "beta", "paper" (default) or any callable ``h(poses (n,3), goal (2,), tolerance) -> (n,)``.
+        "bound" (default, `BoundHeuristic`), "zero", "beta", "paper" or any callable
+        ``h(poses (n,3), goal (2,), tolerance) -> (n,)``.
     heuristic_constants : dict, path, model or None
         Source of G_up, G_down, beta (see `heuristics.heuristic_constants`); None: the shipped ramp model.
     lattice, spec : Lattice, RoverSpec
     grid : StateGrid or None
         Closed-set discretisation; None: `HYBRID_GRID` in hybrid mode, `LATTICE_GRID` in lattice mode.
-    mode : "hybrid" or "lattice"
-        "hybrid" (default, like Hybrid-A*): poses stay continuous, so the path is an exact chain of arcs; the grid
-        only detects duplicates, and cached costs of a re-expanded state come from the first pose expanded in it
-        (the path's energies are re-predicted exactly from its own poses at the end). "lattice": successor poses
-        are snapped to their cell centre and heading-bin centre, so the search graph is fixed and edge costs are
-        exact functions of the discretised state — the mode the optimality statements of docs/planning.md are
-        about.
+    mode : "lattice" or "hybrid"
+        "lattice" (default): successor poses are snapped to their cell centre and heading-bin centre, so the
+        search graph is fixed and edge costs are exact functions of the discretised state — the mode the
+        optimality statements of docs/planning.md are about. "hybrid" (like Hybrid-A*): poses stay continuous,
+        so the path is an exact chain of arcs; the grid only detects duplicates (a cheaper arrival in a cell
+        replaces its node), edge costs are cached per exact pose, and no guarantee is reported.
     weight : float
-        Heuristic weight ε ≥ 1 (weighted A*: P = g + ε·H); 1 is plain A*.
+        Heuristic weight ε ≥ 1; default `DEFAULT_WEIGHT`. With the "bound" heuristic it multiplies only the
+        non-negative part of H (ε on the reduced cost); otherwise P = g + ε·H. 1 is plain A*.
     tolerance : float
         Goal radius [m].
     max_nodes : int
@@ -79,6 +93,10 @@ class Planner:
     batched : bool
         True: one ``predict`` (and one safety check) per node for all in-bounds successors. False: one call per
         edge (the benchmark's baseline).
+    clamp : bool or None
+        Raise every edge cost to the physics lower bound (`joulepath.rover.bounds`), which makes the "bound"
+        heuristic consistent and the certified gap valid. None (default): clamp every model except the simulator
+        (`SimulatorModel`, the ground truth the bound was validated on).
     """
 
     def __init__(
@@ -86,18 +104,19 @@ class Planner:
         model: EnergyModel,
         terrain: Terrain,
         *,
-        heuristic: str | Heuristic = "paper",
+        heuristic: str | Heuristic = DEFAULT_HEURISTIC,
         heuristic_constants: Any = None,
         lattice: Lattice | None = None,
         spec: RoverSpec | None = None,
         grid: StateGrid | None = None,
-        mode: str = "hybrid",
-        weight: float = 1.0,
+        mode: str = DEFAULT_MODE,
+        weight: float = DEFAULT_WEIGHT,
         tolerance: float = DEFAULT_TOLERANCE,
         max_nodes: int = 50_000,
         max_reopen: int | None = 2,
         safety: SafetyCheck | None = None,
         batched: bool = True,
+        clamp: bool | None = None,
     ) -> None:
         if mode not in ("lattice", "hybrid"):
             raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
@@ -113,10 +132,24 @@ class Planner:
         self.max_reopen = max_reopen
         self.safety: SafetyCheck = safety if safety is not None else FeatureSafetyCheck()
         self.batched = batched
+        # the most an edge moves the pivot towards the goal: the arc (chord ≤ arc) plus the snapping offset
+        step = self.lattice.length + (self.grid.cell / np.sqrt(2.0) if mode == "lattice" else 0.0)
         if isinstance(heuristic, str):
-            self.heuristic, self.heuristic_origin = make_heuristic(heuristic, terrain.heightmap, heuristic_constants)
+            self.heuristic, self.heuristic_origin = make_heuristic(
+                heuristic, terrain.heightmap, heuristic_constants, spec=self.spec, step=step
+            )
         else:
             self.heuristic, self.heuristic_origin = heuristic, "given"
+        self.energy_bound = EnergyBound.from_spec(self.spec)
+        self.lower_bound = BoundHeuristic(
+            terrain.heightmap, self.energy_bound, self.spec, step=step, length=self.lattice.length
+        )
+        """The certificate: admissible for costs ≥ the bound, whatever heuristic orders the search."""
+        if clamp is None:
+            from joulepath.models.sim import SimulatorModel
+
+            clamp = not isinstance(model, SimulatorModel)
+        self.clamp = bool(clamp)
         self.bounds = SwathBounds(terrain.heightmap, self.lattice, self.spec)
         self._local_ends = self.lattice.end_poses(np.zeros((self.lattice.n, 3)), np.arange(self.lattice.n))
         self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -130,18 +163,28 @@ class Planner:
 
     def _reset_counters(self) -> None:
         self.counters = dict.fromkeys(
-            ("edges_evaluated", "pruned_off_map", "pruned_unsafe", "pruned_nonfinite", "model_calls", "cache_hits"), 0
+            ("edges_evaluated", "pruned_off_map", "pruned_unsafe", "pruned_nonfinite", "model_calls", "cache_hits",
+             "edges_clamped", "edges_below_bound"),
+            0,
         )
         self.counters.update(model_time_s=0.0, safety_time_s=0.0)
 
     # --- injected pieces -------------------------------------------------------------------------------------
 
+    def _cache_key(self, pose: np.ndarray, key: Hashable) -> Hashable:
+        """Edge-cost cache key: the state in lattice mode (its pose is the cell centre, a function of the key), the
+        exact pose in hybrid mode, so a cached cost is only ever served for the pose it was computed from."""
+        if self.mode == "lattice" or key == START_KEY:
+            return key
+        return (key, tuple(float(v) for v in pose))
+
     def edge_energies(self, pose: np.ndarray, key: Hashable) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Predicted (E_c (9,), E_r (9,), valid (9,) bool) of all primitives from ``pose``, cached by ``key``.
+        """Predicted (E_c (9,), E_r (9,), valid (9,) bool) of all primitives from ``pose``, cached per pose.
 
         An edge is invalid (pruned) when its swath leaves the map, it fails the safety check, or the model's
         prediction is not finite.
         """
+        key = self._cache_key(pose, key)
         hit = self._cache.get(key)
         if hit is not None:
             self.counters["cache_hits"] += 1
@@ -191,7 +234,11 @@ class Planner:
         return ec, er, ok
 
     def expand(self, pose: np.ndarray, key: Hashable) -> Successors:
-        """Successors of a state (the valid primitives from ``pose``) with their net-energy costs [J]."""
+        """Successors of a state (the valid primitives from ``pose``) with their net-energy costs [J].
+
+        With ``clamp`` the cost is max(net, bound), the bound taken between ``pose`` and the successor pose the
+        search sees (snapped in lattice mode), so the reduced costs of the searched graph are non-negative.
+        """
         if self.mode == "lattice":
             hit = self._succ_cache.get(key)
             if hit is not None:
@@ -201,7 +248,16 @@ class Planner:
         ends = self._ends(pose, idx)
         keys_arr = self.grid.key(ends)
         poses = self.grid.center(keys_arr) if self.mode == "lattice" else ends
-        succ = Successors(poses, [tuple(k) for k in keys_arr.tolist()], idx, (ec - er)[idx])
+        cost = (ec - er)[idx]
+        if idx.size:
+            z = wheel_height(self.terrain.heightmap, np.vstack([pose.reshape(1, 3), poses]), self.spec)
+            floor = self.energy_bound.net(z[1:] - z[0], self.lattice.length)
+            below = cost < floor  # NaN heights (no-data) give a NaN floor: neither counted nor clamped
+            self.counters["edges_below_bound"] += int(below.sum())
+            if self.clamp:
+                self.counters["edges_clamped"] += int(below.sum())
+                cost = np.where(below, floor, cost)
+        succ = Successors(poses, [tuple(k) for k in keys_arr.tolist()], idx, cost)
         if self.mode == "lattice":
             self._succ_cache[key] = succ
         return succ
@@ -279,33 +335,23 @@ class Planner:
         def is_goal(p: np.ndarray) -> bool:
             return (p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2 <= tol2
 
-        weight = self.weight
-        prepare = getattr(self.heuristic, "prepare", None)
-        if callable(prepare):
-            base = prepare(goal, self.tolerance)
-        else:
-            def base(p: np.ndarray) -> np.ndarray:
-                return self.heuristic(p, goal, self.tolerance)
-
-        def heuristic(p: np.ndarray) -> np.ndarray:
-            h = base(p)
-            return h if weight == 1.0 else weight * h
-
+        heuristic = self._priority_heuristic(goal)
         out = astar(
-            start, START_KEY, self.expand, heuristic, is_goal, max_nodes=self.max_nodes, max_reopen=self.max_reopen
+            start, START_KEY, self.expand, heuristic, is_goal, max_nodes=self.max_nodes, max_reopen=self.max_reopen,
+            lower_bound=self.lower_bound.prepare(goal, self.tolerance),
         )
         found = out.reason == "found"
         chain = out.node_chain
         poses = np.array([out.poses[i] for i in chain]).reshape(-1, 3)
         prims = np.array([out.primitives[i] for i in chain[1:]], dtype=np.int64)
-        if found and prims.size and self.mode == "hybrid":
-            pred = self.model.predict(EdgeBatch(poses[:-1], prims, self.terrain, self.lattice, self.spec))
-            ec = np.asarray(pred.energy_consumed, dtype=np.float64)
-            er = np.asarray(pred.energy_recovered, dtype=np.float64)
-        else:
-            keys = [START_KEY] + [tuple(k) for k in self.grid.key(poses[1:-1]).tolist()] if prims.size else []
-            ec = np.array([self._cache[k][0][p] for k, p in zip(keys, prims, strict=True)], dtype=np.float64)
-            er = np.array([self._cache[k][1][p] for k, p in zip(keys, prims, strict=True)], dtype=np.float64)
+        keys = [START_KEY] + [tuple(k) for k in self.grid.key(poses[1:-1]).tolist()] if prims.size else []
+        ckeys = [self._cache_key(p, k) for p, k in zip(poses[:-1], keys, strict=True)]
+        ec = np.array([self._cache[k][0][p] for k, p in zip(ckeys, prims, strict=True)], dtype=np.float64)
+        er = np.array([self._cache[k][1][p] for k, p in zip(ckeys, prims, strict=True)], dtype=np.float64)
+        # the guarantee (docs/planning.md): exact on the fixed lattice graph for costs ≥ the bound
+        certified = found and self.mode == "lattice" and (self.clamp or self.counters["edges_below_bound"] == 0)
+        gap = max(out.cost - out.lower_bound, 0.0) if certified else float("nan")
+        eps = self._epsilon(start, goal, out.cost, out.lower_bound) if certified else float("nan")
         stats = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.counters.items()}
         stats.update(
             mode=self.mode,
@@ -314,6 +360,8 @@ class Planner:
             heuristic_constants=self.heuristic_origin,
             cell_m=self.grid.cell,
             heading_bins=self.grid.heading_bins,
+            clamp=self.clamp,
+            lower_bound_j=float(out.lower_bound) if np.isfinite(out.lower_bound) else None,
         )
         return PlanResult(
             model=self.model_name,
@@ -335,7 +383,42 @@ class Planner:
             expand_time_s=out.expand_time_s,
             heuristic=getattr(self.heuristic, "name", type(self.heuristic).__name__),
             stats=stats,
+            suboptimality_bound=eps,
+            gap_j=gap,
         )
+
+    def _epsilon(self, start: np.ndarray, goal: np.ndarray, cost: float, lower: float) -> float:
+        """Certified factor ε on the reduced cost: the least of the weight (a priori, for the "bound" heuristic)
+        and (C + Δ) / (L + Δ) with L the certified lower bound and Δ = φ(start) − min φ over goal states
+        (a posteriori, for any heuristic); NaN when neither applies."""
+        lb = self.lower_bound
+        delta = float(lb.potential(start.reshape(1, 3))[0]) - lb.potential_factor * lb.bound.weight * lb.goal_height(
+            goal, self.tolerance
+        )
+        post = (cost + delta) / (lower + delta) if lower + delta > 0 else float("inf")
+        heur = self.heuristic
+        prior = self.weight * heur.weight if isinstance(heur, BoundHeuristic) else np.inf
+        eps = max(min(prior, post), 1.0)
+        return eps if np.isfinite(eps) else float("nan")
+
+    def _priority_heuristic(self, goal: np.ndarray):  # noqa: ANN202 - returns a closure
+        """``h(poses (m, 3)) -> (m,)`` that orders the search: ε on the reduced part for `BoundHeuristic`,
+        ε·H for any other heuristic."""
+        heur, weight = self.heuristic, self.weight
+        if isinstance(heur, BoundHeuristic):
+            return heur.with_weight(weight * heur.weight).prepare(goal, self.tolerance)
+        prepare = getattr(heur, "prepare", None)
+        if callable(prepare):
+            base = prepare(goal, self.tolerance)
+        else:
+            def base(p: np.ndarray) -> np.ndarray:
+                return heur(p, goal, self.tolerance)
+
+        def h(p: np.ndarray) -> np.ndarray:
+            v = base(p)
+            return v if weight == 1.0 else weight * v
+
+        return h
 
 
 def _fmt(p: np.ndarray) -> str:

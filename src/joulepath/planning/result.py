@@ -62,6 +62,11 @@ class PlanResult:
     expand_time_s: float
     heuristic: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
+    suboptimality_bound: float = float("nan")
+    """ε: the found path's *reduced* cost (net energy + φ(start) − φ(goal state), φ the `BoundHeuristic` potential,
+    non-negative for costs ≥ the bound) is ≤ ε × the optimum's, on the lattice graph; NaN: no such guarantee."""
+    gap_j: float = float("nan")
+    """Found cost minus the certified lower bound on the optimum [J] (raw, clamped costs); NaN: not certified."""
 
     @property
     def energy_net(self) -> np.ndarray:
@@ -111,6 +116,8 @@ class PlanResult:
             "search_cost": _num(self.search_cost),
         }
         d.update(self.stats)
+        d["suboptimality_bound"] = _num(self.suboptimality_bound)
+        d["gap_j"] = _num(self.gap_j)
         return d
 
 

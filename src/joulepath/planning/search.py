@@ -9,6 +9,11 @@ A cheaper arrival at a state creates a new node (the old one is left stale in th
 popped). If the state had already been expanded this is a *re-opening*; each state may be re-opened at most
 ``max_reopen`` times (``None``: unlimited), so every state is expanded at most ``1 + max_reopen`` times and the
 search terminates on a finite state space even when a learned model predicts negative cycles.
+
+Goal states may have a *negative* heuristic (the potential part of `BoundHeuristic` on a goal region of varying
+height): popping such a goal state v then pushes a terminal entry of priority g(v) (a virtual edge v → T of cost
+0), and the search ends when a terminal entry is popped, on the goal's g. With an optional admissible
+``lower_bound`` heuristic the search also certifies a lower bound on the optimum (`SearchOutcome.lower_bound`).
 """
 
 from __future__ import annotations
@@ -62,6 +67,10 @@ class SearchOutcome:
     max_expansions_per_state: int = 0
     expand_time_s: float = 0.0
     expansions: dict[Hashable, int] = field(default_factory=dict)
+    lower_bound: float = float("nan")
+    """Certified lower bound [J] on the least cost to a goal state (NaN without ``lower_bound``): the least
+    g + lower_bound(pose) over the live OPEN nodes, the improvements dropped by the re-open cap and the found
+    goal (docs/planning.md)."""
 
     @property
     def cost(self) -> float:
@@ -78,6 +87,7 @@ def astar(
     *,
     max_nodes: int = 50_000,
     max_reopen: int | None = 2,
+    lower_bound: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> SearchOutcome:
     """Best-first search on P = g + H from ``start_pose`` until a goal state is *popped*.
 
@@ -94,6 +104,9 @@ def astar(
     max_reopen : int or None
         Most re-openings of one state (None: unlimited). Improvements beyond it are dropped and counted in
         ``reopen_skipped`` (then the optimality guarantee of docs/planning.md no longer holds).
+    lower_bound : callable(poses (m, 3)) -> (m,) float [J], optional
+        An admissible heuristic (≤ the least cost from the pose to a goal state); when given, the outcome's
+        ``lower_bound`` is certified for any ``heuristic`` (the search order does not matter).
 
     Returns
     -------
@@ -109,26 +122,34 @@ def astar(
     expansions: dict[Hashable, int] = {}
     reopen_count: dict[Hashable, int] = {}
     h0 = float(heuristic(poses[0].reshape(1, 3))[0])
-    heap: list[tuple[float, float, int]] = [(h0, h0, 0)]
+    hval: list[float] = [h0]
+    closed: list[bool] = [False]
+    # heap entries (P, H, terminal, node id): terminal entries (1) stand for the virtual edge goal → T
+    heap: list[tuple[float, float, int, int]] = [(h0, h0, 0, 0)]
     out = SearchOutcome("no_path", [], poses, parents, prims, g, expansions=expansions)
     expanded = 0
     expand_time = 0.0
     reopened = skipped = 0
+    dropped: list[tuple[float, np.ndarray]] = []  # (g, pose) of improvements dropped by the re-open cap
+    goal_nid = -1
     while heap:
-        _, _, nid = heapq.heappop(heap)
+        _, _, terminal, nid = heapq.heappop(heap)
+        if terminal:
+            goal_nid = nid
+            break
         key = node_key[nid]
-        if best[key] != nid:
+        if best[key] != nid or closed[nid]:
             continue  # stale: a cheaper node for this state was found after this one was pushed
         if is_goal(poses[nid]):
-            chain = [nid]
-            while parents[chain[-1]] >= 0:
-                chain.append(parents[chain[-1]])
-            out.reason, out.node_chain = "found", chain[::-1]
-            break
+            if hval[nid] >= 0.0:  # terminal entry would have the same priority: end now
+                goal_nid = nid
+                break
+            heapq.heappush(heap, (g[nid], 0.0, 1, nid))
         if expanded >= max_nodes:
             out.reason = "budget_exhausted"
             break
         t0 = time.perf_counter()
+        closed[nid] = True
         expanded += 1
         expansions[key] = expansions.get(key, 0) + 1
         succ = expand(poses[nid], key)
@@ -148,6 +169,8 @@ def astar(
                         used = reopen_count.get(k, 0)
                         if max_reopen is not None and used >= max_reopen:
                             skipped += 1
+                            if lower_bound is not None:
+                                dropped.append((gj, succ.poses[j]))
                             continue
                         reopen_count[k] = used + 1
                         reopened += 1
@@ -159,8 +182,24 @@ def astar(
                 node_key.append(k)
                 best[k] = new
                 hj = float(hs[j])
-                heapq.heappush(heap, (gj + hj, hj, new))
+                hval.append(hj)
+                closed.append(False)
+                heapq.heappush(heap, (gj + hj, hj, 0, new))
         expand_time += time.perf_counter() - t0
+    if goal_nid >= 0:
+        chain = [goal_nid]
+        while parents[chain[-1]] >= 0:
+            chain.append(parents[chain[-1]])
+        out.reason, out.node_chain = "found", chain[::-1]
+    if lower_bound is not None:
+        live = [nid for nid in best.values() if not closed[nid]]
+        cand = [g[nid] for nid in live] + [gd for gd, _ in dropped]
+        lb = float("inf")  # the reachable graph is exhausted: nothing cheaper than the found goal exists
+        if cand:
+            pts = np.array([poses[nid] for nid in live] + [p for _, p in dropped]).reshape(-1, 3)
+            lb = float(np.min(np.asarray(cand) + np.asarray(lower_bound(pts), dtype=np.float64)))
+        lb = min([lb] + [g[nid] for _, _, t, nid in heap if t])  # goal states whose terminal is still queued
+        out.lower_bound = min(lb, out.cost) if goal_nid >= 0 else lb
     out.nodes_expanded = expanded
     out.nodes_generated = len(g) - 1
     out.reopened = reopened
