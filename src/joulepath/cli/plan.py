@@ -16,8 +16,8 @@ from rich.table import Table
 from joulepath.cli import app, console
 from joulepath.errors import JoulepathError, PlanningError
 
-HEURISTICS = ("paper", "beta", "zero")
-MODES = ("hybrid", "lattice")
+HEURISTICS = ("bound", "paper", "beta", "zero")
+MODES = ("lattice", "hybrid")
 
 
 def _floats(text: str, n: int, option: str) -> np.ndarray:
@@ -102,13 +102,13 @@ def plan(
     goal: Annotated[str, typer.Option("--goal", help="Goal position X,Y [m].")],
     model: Annotated[list[str], typer.Option("--model", help="Model name (conv1d, conv1d+, ramp, sim) or file; "
                                              "repeatable.")],
-    heuristic: Annotated[str, typer.Option("--heuristic", help="paper, beta or zero.")] = "paper",
+    heuristic: Annotated[str, typer.Option("--heuristic", help="bound, paper, beta or zero.")] = "bound",
     heuristic_constants: Annotated[Path | None, typer.Option(
         "--heuristic-constants", help="RampModel JSON with G_up, G_down, beta (default: the shipped ramp).")] = None,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Expansion budget per model.")] = 50_000,
-    mode: Annotated[str, typer.Option("--mode", help="hybrid (exact arcs) or lattice (snapped states).")] = "hybrid",
+    mode: Annotated[str, typer.Option("--mode", help="lattice (snapped states) or hybrid (exact arcs).")] = "lattice",
     tolerance: Annotated[float, typer.Option("--tolerance", help="Goal radius [m].")] = 0.5,
-    weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (weighted A*; 1 = A*).")] = 1.0,
+    weight: Annotated[float, typer.Option("--weight", help="Heuristic weight ε (weighted A*; 1 = A*).")] = 12.0,
     max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
     cell: Annotated[float | None, typer.Option("--cell", help="Closed-set cell [m] (default by mode).")] = None,
     heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = None,

@@ -44,10 +44,10 @@ DEFAULT_HEURISTIC = "bound"
 """Default heuristic: the physics lower bound with Johnson's potential (`BoundHeuristic`), consistent for
 costs clamped to the bound."""
 
-DEFAULT_WEIGHT = 9.0
-"""Default ε on the reduced (non-negative) cost: weighted A* with the "bound" heuristic, so ε·b ≈ 25 J/m, about
-what the learned model predicts per metre on rough ground (docs/planning.md). The plan reports the ε it
-certifies (this one, or the tighter one its lower bound proves) and its gap in joules."""
+DEFAULT_WEIGHT = 12.0
+"""Default ε on the reduced (non-negative) cost: weighted A* with the "bound" heuristic, so ε·b ≈ 32 J/m, above
+the 15–25 J/m the learned model predicts on rough ground (below that the search floods: docs/planning.md). The
+plan reports the ε it certifies (this one, or the tighter one its lower bound proves) and its gap in joules."""
 
 DEFAULT_TOLERANCE = 0.5
 """Goal radius [m]: the goal is reached when the pivot is within this horizontal distance of the goal (x, y)."""
