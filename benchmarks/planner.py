@@ -14,6 +14,13 @@ steady-state coefficients of the 25 kg rover. ``sim`` (DynSim) runs on a few nod
     .venv/bin/python benchmarks/planner.py [--quick]
 
 Prints the figures and writes benchmarks/results/planner.json.
+
+``--range`` measures search at range instead (issue 9), on a 44 m map: expansions and wall time per problem
+against straight-line distance (5, 15, 30, 50 m) for conv1d and ramp with the default search (lattice mode,
+bound heuristic, ε = `DEFAULT_WEIGHT`), the previous default (hybrid mode, paper heuristic, plain A*) in the
+same run as the baseline, and, on the small problems, the default's cost against the exact optimum of the
+same lattice graph (A* with ε = 1 and unlimited re-opening, whose certified gap is 0: Dijkstra on the reduced,
+non-negative costs ordered by an admissible heuristic). Writes benchmarks/results/planner_range.json.
 """
 
 from __future__ import annotations
@@ -38,6 +45,9 @@ from joulepath.terrain import Terrain, sample_cloud
 from joulepath.terrain.families import generate
 
 OUT = Path(__file__).parent / "results" / "planner.json"
+OUT_RANGE = Path(__file__).parent / "results" / "planner_range.json"
+BASELINE = {"heuristic": "paper", "mode": "hybrid", "weight": 1.0}
+"""The planner's defaults before issue 9 (hybrid mode, paper heuristic, plain A*)."""
 
 
 def models() -> dict[str, tuple[object, str]]:
@@ -102,15 +112,78 @@ def peak_memory(planner: Planner, problem) -> float:
     return peak / 2**20
 
 
+def range_problems(size: float, distances: tuple[float, ...]) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """(distance [m], start (3,), goal (2,)) along the two diagonals of a ``size`` m map, 4 m from its corners."""
+    out = []
+    for d in distances:
+        for (x0, y0), yaw in (((4.0, 4.0), np.pi / 4), ((4.0, size - 4.0), -np.pi / 4)):
+            start = np.array([x0, y0, yaw])
+            out.append((d, start, start[:2] + d * np.array([np.cos(yaw), np.sin(yaw)])))
+    return out
+
+
+def one(planner: Planner, start: np.ndarray, goal: np.ndarray) -> dict[str, float | str | None]:
+    t0 = time.perf_counter()
+    r = planner.plan(start, goal)
+    return {"reason": r.reason, "nodes_expanded": r.nodes_expanded, "wall_s": time.perf_counter() - t0,
+            "node_time_ms": 1e3 * r.node_time_s, "cost_j": float(r.search_cost) if r.found else None,
+            "suboptimality_bound": float(r.suboptimality_bound) if np.isfinite(r.suboptimality_bound) else None,
+            "gap_j": float(r.gap_j) if np.isfinite(r.gap_j) else None}
+
+
+def range_benchmark(args: argparse.Namespace) -> None:
+    """Search at range (module docstring): figures printed, JSON written to ``OUT_RANGE``."""
+    size = 44.0
+    hm = generate(args.family, size=size, resolution=0.0625, seed=args.seed)
+    terrain = Terrain(sample_cloud(hm, density=256.0, seed=0), hm, args.family)
+    distances = (5.0, 15.0) if args.quick else (5.0, 15.0, 30.0, 50.0)
+    budget = 2000 if args.quick else args.baseline_nodes
+    rows = []
+    ms = models()
+    for name in ("conv1d", "ramp"):
+        model = ms[name][0]
+        default = Planner(model, terrain)
+        baseline = Planner(model, terrain, heuristic_constants=ms["ramp"][0], max_nodes=budget, **BASELINE)
+        one(default, *range_problems(size, (5.0,))[0][1:])  # warm-up
+        for d, start, goal in range_problems(size, distances):
+            a, b = one(default, start, goal), one(baseline, start, goal)
+            rows.append({"model": name, "distance_m": d, "start": start.tolist(), "goal": goal.tolist(),
+                         "default": a, "baseline": b})
+            print(f"{name:6s} {d:4.0f} m  default {a['reason']:5s} {a['nodes_expanded']:6d} nodes {a['wall_s']:6.1f} s"
+                  f" ε {a['suboptimality_bound']} gap {a['gap_j']}  | baseline {b['reason']} "
+                  f"{b['nodes_expanded']} nodes {b['wall_s']:.1f} s")
+        for d, start, goal in range_problems(size, (3.0, 5.0))[:: 1 if not args.quick else 4]:
+            exact = Planner(model, terrain, weight=1.0, max_reopen=None, max_nodes=args.exact_nodes)
+            e, a = one(exact, start, goal), one(default, start, goal)
+            rel = None if e["cost_j"] is None or a["cost_j"] is None else a["cost_j"] - e["cost_j"]
+            rows.append({"model": name, "distance_m": d, "start": start.tolist(), "goal": goal.tolist(),
+                         "default": a, "exact": e, "default_minus_optimum_j": rel})
+            print(f"{name:6s} {d:4.0f} m  optimum {e['cost_j']} J ({e['reason']}, {e['nodes_expanded']} nodes, gap "
+                  f"{e['gap_j']}), default {a['cost_j']} J: excess {rel} J")
+    doc = {"benchmark": "planner_range", "terrain": {"family": args.family, "size_m": size, "seed": args.seed},
+           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+           "baseline": BASELINE, "baseline_max_nodes": budget, "rows": rows}
+    OUT_RANGE.parent.mkdir(parents=True, exist_ok=True)
+    OUT_RANGE.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {OUT_RANGE}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer problems and nodes")
+    ap.add_argument("--range", action="store_true", help="search at range (5–50 m) instead of node time")
+    ap.add_argument("--seed", type=int, default=1, help="--range: terrain seed")
+    ap.add_argument("--baseline-nodes", type=int, default=5000, help="--range: the baseline's expansion budget")
+    ap.add_argument("--exact-nodes", type=int, default=20000, help="--range: the exact search's budget")
     ap.add_argument("--problems", type=int, default=6)
     ap.add_argument("--max-nodes", type=int, default=1500)
     ap.add_argument("--sim-nodes", type=int, default=3)
     ap.add_argument("--family", default="met")
     ap.add_argument("--repeat", type=int, default=2, help="best of N identical runs")
     args = ap.parse_args()
+    if args.range:
+        range_benchmark(args)
+        return
     n_problems = 2 if args.quick else args.problems
     max_nodes = 300 if args.quick else args.max_nodes
 
@@ -125,7 +198,7 @@ def main() -> None:
     ms = models()
     ramp_model = ms["ramp"][0]
     for name, (model, origin) in ms.items():
-        kw = dict(heuristic="paper", heuristic_constants=ramp_model)
+        kw = dict(heuristic_constants=ramp_model, **BASELINE)  # node time on the searches measured before issue 9
         if name == "sim":
             planner = Planner(model, terrain, max_nodes=args.sim_nodes, **kw)
             res = run_queries(planner, problems[:1])

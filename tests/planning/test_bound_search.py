@@ -118,6 +118,12 @@ def test_default_search_is_within_its_reported_epsilon_and_gap_of_the_bellman_fo
     assert opt + delta > 0
     assert res.search_cost + delta <= res.suboptimality_bound * (opt + delta) + 1e-6
     assert any(e < 0 for e in exact.energy_net)  # the instance really has negative edges
+    # anytime: passes at ε = 12, 9.8, …, 1 on the shared edge cache end on the optimum, proven (gap 0)
+    anytime = Planner(NoisyModel(hm), terrain, safety=NoSafetyCheck(), grid=grid, max_nodes=200_000, max_reopen=None,
+                      anytime_s=600.0).plan(start, goal)
+    assert anytime.search_cost == pytest.approx(opt, abs=1e-6) and anytime.gap_j == pytest.approx(0.0, abs=1e-6)
+    passes = anytime.stats["anytime_passes"]
+    assert passes[0]["weight"] == 12.0 and all(a["weight"] > b["weight"] for a, b in zip(passes, passes[1:], strict=False))
 
 
 def test_hybrid_cache_never_serves_a_cost_for_another_pose():

@@ -93,6 +93,11 @@ class Planner:
     batched : bool
         True: one ``predict`` (and one safety check) per node for all in-bounds successors. False: one call per
         edge (the benchmark's baseline).
+    anytime_s : float or None
+        Anytime mode (restarting ARA*-style): after the first search at ``weight``, search again with ε lowered
+        towards 1 (ε ← 1 + 0.8·(ε − 1): 12 → 9.8 → 8.0 → 6.6 → … → 1), reusing every cached edge cost, until
+        this many seconds of the query have passed or a pass proves its path optimal; the plan is the cheapest
+        found and the certified lower bound the best of all passes. None (default): one search.
     clamp : bool or None
         Raise every edge cost to the physics lower bound (`joulepath.rover.bounds`), which makes the "bound"
         heuristic consistent and the certified gap valid. None (default): clamp every model except the simulator
@@ -117,6 +122,7 @@ class Planner:
         safety: SafetyCheck | None = None,
         batched: bool = True,
         clamp: bool | None = None,
+        anytime_s: float | None = None,
     ) -> None:
         if mode not in ("lattice", "hybrid"):
             raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
@@ -150,6 +156,7 @@ class Planner:
 
             clamp = not isinstance(model, SimulatorModel)
         self.clamp = bool(clamp)
+        self.anytime_s = None if anytime_s is None else float(anytime_s)
         self.bounds = SwathBounds(terrain.heightmap, self.lattice, self.spec)
         self._local_ends = self.lattice.end_poses(np.zeros((self.lattice.n, 3)), np.arange(self.lattice.n))
         self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -335,11 +342,40 @@ class Planner:
         def is_goal(p: np.ndarray) -> bool:
             return (p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2 <= tol2
 
-        heuristic = self._priority_heuristic(goal)
-        out = astar(
-            start, START_KEY, self.expand, heuristic, is_goal, max_nodes=self.max_nodes, max_reopen=self.max_reopen,
-            lower_bound=self.lower_bound.prepare(goal, self.tolerance),
-        )
+        lower = self.lower_bound.prepare(goal, self.tolerance)
+        weights = [self.weight]
+        if self.anytime_s is not None:
+            while weights[-1] > 1.0:
+                weights.append(1.0 + 0.8 * (weights[-1] - 1.0) if weights[-1] > 1.1 else 1.0)
+        deadline = None if self.anytime_s is None else t0 + self.anytime_s
+        out, best_w, lb_best, passes = None, self.weight, -np.inf, []
+        expanded = generated = reopened = skipped = 0
+        expand_time = 0.0
+        for i, w in enumerate(weights):
+            run = astar(
+                start, START_KEY, self.expand, self._priority_heuristic(goal, w), is_goal, max_nodes=self.max_nodes,
+                max_reopen=self.max_reopen, lower_bound=lower, deadline=deadline if i else None,
+            )
+            passes.append({"weight": w, "reason": run.reason, "nodes_expanded": run.nodes_expanded,
+                           "cost_j": float(run.cost) if run.reason == "found" else None})
+            expanded += run.nodes_expanded
+            generated += run.nodes_generated
+            reopened += run.reopened
+            skipped += run.reopen_skipped
+            expand_time += run.expand_time_s
+            if np.isfinite(run.lower_bound) or run.lower_bound == np.inf:
+                lb_best = max(lb_best, run.lower_bound)
+            if out is None or (run.reason == "found" and (out.reason != "found" or run.cost < out.cost - 1e-9)):
+                out, best_w = run, w
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            if run.reason == "found" and lb_best >= run.cost - 1e-9:
+                break  # proven optimal
+        out.lower_bound = lb_best if np.isfinite(lb_best) or lb_best == np.inf else out.lower_bound
+        if out.reason == "found":
+            out.lower_bound = min(out.lower_bound, out.cost)
+        out.nodes_expanded, out.nodes_generated = expanded, generated
+        out.reopened, out.reopen_skipped, out.expand_time_s = reopened, skipped, expand_time
         found = out.reason == "found"
         chain = out.node_chain
         poses = np.array([out.poses[i] for i in chain]).reshape(-1, 3)
@@ -351,11 +387,12 @@ class Planner:
         # the guarantee (docs/planning.md): exact on the fixed lattice graph for costs ≥ the bound
         certified = found and self.mode == "lattice" and (self.clamp or self.counters["edges_below_bound"] == 0)
         gap = max(out.cost - out.lower_bound, 0.0) if certified else float("nan")
-        eps = self._epsilon(start, goal, out.cost, out.lower_bound) if certified else float("nan")
+        eps = self._epsilon(start, goal, out.cost, out.lower_bound, best_w) if certified else float("nan")
         stats = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.counters.items()}
         stats.update(
             mode=self.mode,
             weight=self.weight,
+            weight_used=best_w,
             max_expansions_per_state=out.max_expansions_per_state,
             heuristic_constants=self.heuristic_origin,
             cell_m=self.grid.cell,
@@ -363,6 +400,8 @@ class Planner:
             clamp=self.clamp,
             lower_bound_j=float(out.lower_bound) if np.isfinite(out.lower_bound) else None,
         )
+        if self.anytime_s is not None:
+            stats["anytime_passes"] = passes
         return PlanResult(
             model=self.model_name,
             found=found,
@@ -387,7 +426,7 @@ class Planner:
             gap_j=gap,
         )
 
-    def _epsilon(self, start: np.ndarray, goal: np.ndarray, cost: float, lower: float) -> float:
+    def _epsilon(self, start: np.ndarray, goal: np.ndarray, cost: float, lower: float, weight: float) -> float:
         """Certified factor ε on the reduced cost: the least of the weight (a priori, for the "bound" heuristic)
         and (C + Δ) / (L + Δ) with L the certified lower bound and Δ = φ(start) − min φ over goal states
         (a posteriori, for any heuristic); NaN when neither applies."""
@@ -397,14 +436,14 @@ class Planner:
         )
         post = (cost + delta) / (lower + delta) if lower + delta > 0 else float("inf")
         heur = self.heuristic
-        prior = self.weight * heur.weight if isinstance(heur, BoundHeuristic) else np.inf
+        prior = weight * heur.weight if isinstance(heur, BoundHeuristic) else np.inf
         eps = max(min(prior, post), 1.0)
         return eps if np.isfinite(eps) else float("nan")
 
-    def _priority_heuristic(self, goal: np.ndarray):  # noqa: ANN202 - returns a closure
-        """``h(poses (m, 3)) -> (m,)`` that orders the search: ε on the reduced part for `BoundHeuristic`,
-        ε·H for any other heuristic."""
-        heur, weight = self.heuristic, self.weight
+    def _priority_heuristic(self, goal: np.ndarray, weight: float):  # noqa: ANN202 - returns a closure
+        """``h(poses (m, 3)) -> (m,)`` that orders the search: ε = ``weight`` on the reduced part for
+        `BoundHeuristic`, ε·H for any other heuristic."""
+        heur = self.heuristic
         if isinstance(heur, BoundHeuristic):
             return heur.with_weight(weight * heur.weight).prepare(goal, self.tolerance)
         prepare = getattr(heur, "prepare", None)

@@ -88,6 +88,7 @@ def astar(
     max_nodes: int = 50_000,
     max_reopen: int | None = 2,
     lower_bound: Callable[[np.ndarray], np.ndarray] | None = None,
+    deadline: float | None = None,
 ) -> SearchOutcome:
     """Best-first search on P = g + H from ``start_pose`` until a goal state is *popped*.
 
@@ -107,6 +108,8 @@ def astar(
     lower_bound : callable(poses (m, 3)) -> (m,) float [J], optional
         An admissible heuristic (≤ the least cost from the pose to a goal state); when given, the outcome's
         ``lower_bound`` is certified for any ``heuristic`` (the search order does not matter).
+    deadline : float, optional
+        ``time.perf_counter()`` value after which the search stops with reason "budget_exhausted".
 
     Returns
     -------
@@ -145,7 +148,7 @@ def astar(
                 goal_nid = nid
                 break
             heapq.heappush(heap, (g[nid], 0.0, 1, nid))
-        if expanded >= max_nodes:
+        if expanded >= max_nodes or (deadline is not None and time.perf_counter() > deadline):
             out.reason = "budget_exhausted"
             break
         t0 = time.perf_counter()
