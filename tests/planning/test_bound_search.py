@@ -123,7 +123,8 @@ def test_default_search_is_within_its_reported_epsilon_and_gap_of_the_bellman_fo
                       anytime_s=600.0).plan(start, goal)
     assert anytime.search_cost == pytest.approx(opt, abs=1e-6) and anytime.gap_j == pytest.approx(0.0, abs=1e-6)
     passes = anytime.stats["anytime_passes"]
-    assert passes[0]["weight"] == 12.0 and all(a["weight"] > b["weight"] for a, b in zip(passes, passes[1:], strict=False))
+    weights = [p["weight"] for p in passes]
+    assert weights[0] == 12.0 and weights == sorted(weights, reverse=True) and len(set(weights)) == len(weights)
 
 
 def test_hybrid_cache_never_serves_a_cost_for_another_pose():
