@@ -179,3 +179,23 @@ def test_flat_ground_default_plan_reports_its_guarantee():
     assert d["gap_j"] == pytest.approx(res.gap_j) and res.gap_j >= 0
     # certified: cost − gap ≤ the true optimum, which on flat ground is ≥ 10 J/m × (distance − tolerance)
     assert res.search_cost - res.gap_j <= 10.0 * (np.hypot(8.0, 6.0) - 0.5) + 1e-6
+
+
+def test_goal_region_of_varying_height_ends_on_the_cheapest_goal_state():
+    # A 15 % slope falling towards +x, a 1 m goal disc on it: driving on downhill inside the disc recovers energy,
+    # so the first goal state popped is not the optimum. The search pushes a terminal entry instead of stopping
+    # (H < 0 there) and must match Bellman–Ford over the same graph, whose goal states are not terminal.
+    grade = 0.15
+    hm = grid_map(9.0, fn=lambda x, y: -grade * x)
+    terrain = make_terrain(hm)
+    grid = StateGrid(cell=0.5, heading_bins=8)
+    start, goal = np.array([1.5, 4.5, 0.0]), np.array([5.0, 4.5])
+    kw = dict(safety=NoSafetyCheck(), grid=grid, tolerance=1.0, max_nodes=100_000)
+    ref = Planner(SlopeModel(hm, crr=0.02), terrain, **kw)
+    ref.validate(start, goal)
+    opt = _bellman_ford(ref, start, goal, 1.0)
+    res = Planner(SlopeModel(hm, crr=0.02), terrain, weight=1.0, max_reopen=None, **kw).plan(start, goal)
+    assert res.found and res.search_cost == pytest.approx(opt, abs=1e-6) and res.gap_j == pytest.approx(0, abs=1e-6)
+    first_in_disc = next(i for i, p in enumerate(res.poses) if np.hypot(*(p[:2] - goal)) <= 1.0)
+    assert first_in_disc < len(res.poses) - 1  # it drove on inside the goal disc, downhill
+    assert res.energy_net[-1] < 0
