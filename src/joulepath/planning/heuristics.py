@@ -1,8 +1,9 @@
 """Pluggable A* heuristics: an estimate H [J] of the net energy still needed from a pose to the goal.
 
 A heuristic is any callable ``h(poses (n, 3), goal (2,), tolerance) -> (n,) float [J]``. Distances are measured
-to the goal *disc* (radius ``tolerance``), not its centre, so every heuristic here is 0 on goal states — needed
-for the optimality argument in docs/planning.md.
+to the goal *disc* (radius ``tolerance``), not its centre, so every heuristic here is ≤ 0 on goal states (0 for
+zero, beta and paper; the potential part of `BoundHeuristic` where a goal state lies above the disc's lowest
+point) — needed for the optimality argument in docs/planning.md.
 """
 
 from __future__ import annotations
