@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from joulepath.features.grid import CELL, HALF_WIDTH, N_ROWS, cloud_data, edge_features
+from joulepath.features.grid import CELL, GRID_ROWS, SWATH_HALF_WIDTH, cloud_data, edge_features
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
 from joulepath.terrain import PointCloud
@@ -57,7 +57,7 @@ def random_edges(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarr
 def reference_edge(points: np.ndarray, pose: np.ndarray, kappa: float, s_start: float) -> tuple[np.ndarray, int]:
     """Plain per-edge implementation of the documented definition: (32, 8) grid and point count."""
     x0, y0, th = pose
-    reach = N_ROWS * CELL + 1.0
+    reach = GRID_ROWS * CELL + 1.0
     box = (np.abs(points[:, 0] - x0) < reach) & (np.abs(points[:, 1] - y0) < reach)
     p = points[box]
     if kappa == 0.0:
@@ -72,21 +72,21 @@ def reference_edge(points: np.ndarray, pose: np.ndarray, kappa: float, s_start: 
         a = np.arctan2(p[:, 1] - cy, p[:, 0] - cx)
         s = np.angle(np.exp(1j * (a - a0))) / kappa
     row = np.floor((s - s_start) / CELL).astype(int)
-    lat = np.floor((HALF_WIDTH - d) / CELL).astype(int)
-    inside = (row >= 0) & (row < N_ROWS) & (lat >= 0) & (lat < 12)
+    lat = np.floor((SWATH_HALF_WIDTH - d) / CELL).astype(int)
+    inside = (row >= 0) & (row < GRID_ROWS) & (lat >= 0) & (lat < 12)
     p, row, lat = p[inside], row[inside], lat[inside]
     local = np.c_[np.cos(th) * (p[:, 0] - x0) + np.sin(th) * (p[:, 1] - y0),
                   -np.sin(th) * (p[:, 0] - x0) + np.cos(th) * (p[:, 1] - y0)]
     coef = np.linalg.lstsq(np.c_[np.ones(len(p)), local], p[:, 2], rcond=None)[0]
-    grid = np.full((N_ROWS, 8), np.nan)
+    grid = np.full((GRID_ROWS, 8), np.nan)
     for col, lc in enumerate([0, 1, 2, 3, 8, 9, 10, 11]):
-        for r in range(N_ROWS):
+        for r in range(GRID_ROWS):
             sel = (row == r) & (lat == lc)
             if sel.any():
                 grid[r, col] = p[sel, 2].mean() - coef[0]
         known = ~np.isnan(grid[:, col])
         if known.any():
-            grid[:, col] = np.interp(np.arange(N_ROWS), np.flatnonzero(known), grid[known, col])
+            grid[:, col] = np.interp(np.arange(GRID_ROWS), np.flatnonzero(known), grid[known, col])
     return grid, len(p)
 
 

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from joulepath.features.grid import CELL, HALF_WIDTH
+from joulepath.features.grid import CELL, SWATH_HALF_WIDTH
 from joulepath.lattice import arc_poses
 from joulepath.terrain import PointCloud
 
@@ -39,7 +39,7 @@ def arc_to_world(pose: np.ndarray, curvature: float, s: np.ndarray, d: np.ndarra
 
 def cell_centres(row: np.ndarray, lateral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(s, d) [m] of the centres of swath cells (row along s, lateral cell 0 = leftmost of 12)."""
-    return S_START + (np.asarray(row) + 0.5) * CELL, HALF_WIDTH - (np.asarray(lateral) + 0.5) * CELL
+    return S_START + (np.asarray(row) + 0.5) * CELL, SWATH_HALF_WIDTH - (np.asarray(lateral) + 0.5) * CELL
 
 
 def swath_cell_cloud(

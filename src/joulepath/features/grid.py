@@ -31,16 +31,16 @@ from joulepath.terrain.pointcloud import PointCloud
 
 CELL = 0.0625
 """Grid cell size [m], along the arc and laterally."""
-N_ROWS = 32
-"""Rows along the arc: 32 × 6.25 cm = 2.0 m = arc length 1.375 m + wheelbase 0.625 m."""
+GRID_ROWS = 32
+"""Rows of the grid along the arc: 32 × 6.25 cm = 2.0 m = arc length 1.375 m + wheelbase 0.625 m."""
 N_LATERAL = 12
 """Lateral cells of the full swath (0.75 m), before the central band is dropped."""
 N_CENTRAL = 4
 """Central lateral cells dropped from the grid (0.25 m under the belly)."""
-N_COLS = N_LATERAL - N_CENTRAL
+GRID_COLS = N_LATERAL - N_CENTRAL
 """Columns of the returned grid: cols 0–3 left band (outermost first), cols 4–7 right band (innermost first)."""
-HALF_WIDTH = N_LATERAL * CELL / 2.0
-"""Half width of the swath [m]."""
+SWATH_HALF_WIDTH = N_LATERAL * CELL / 2.0
+"""Half width of the full swath (12 cells × 6.25 cm / 2 = 0.375 m, the rover's wheel-track width) [m]."""
 
 # Safety-check flags (bit mask in EdgeFeatures.flags).
 FLAG_PITCH = 1
@@ -258,7 +258,7 @@ def swath_quads(
     poses : (n, 3) float
     curvature : (n,) float [1/m]
     s_start : float
-        Arc length [m] where the swath starts (−wheelbase/2); the swath is ``N_ROWS * CELL`` long.
+        Arc length [m] where the swath starts (−wheelbase/2); the swath is ``GRID_ROWS * CELL`` long.
     n_sub : int
         Pieces along s.
 
@@ -270,15 +270,15 @@ def swath_quads(
         Sagitta [m] of the outer boundary arc over one piece, (1/|κ| + w)(1 − cos(|κ| Δs / 2)): every swath point
         lies within ``pad`` of its piece's quadrilateral (radial sides are straight, the inner arc bulges less).
     """
-    length = N_ROWS * CELL
+    length = GRID_ROWS * CELL
     s = s_start + np.linspace(0.0, length, n_sub + 1)
     c = arc_poses(poses, curvature, s)  # (n, n_sub + 1, 3)
     normal = np.stack([-np.sin(c[..., 2]), np.cos(c[..., 2])], axis=-1)
-    left = c[..., :2] + HALF_WIDTH * normal
-    right = c[..., :2] - HALF_WIDTH * normal
+    left = c[..., :2] + SWATH_HALF_WIDTH * normal
+    right = c[..., :2] - SWATH_HALF_WIDTH * normal
     quads = np.stack([left[:, :-1], left[:, 1:], right[:, 1:], right[:, :-1]], axis=2)
     ak = np.abs(curvature)
-    radius = np.where(ak > 0, 1.0 / np.where(ak > 0, ak, 1.0) + HALF_WIDTH, 0.0)
+    radius = np.where(ak > 0, 1.0 / np.where(ak > 0, ak, 1.0) + SWATH_HALF_WIDTH, 0.0)
     pad = radius * (1.0 - np.cos(ak * length / n_sub / 2.0)) + 1e-6
     return quads, pad
 
@@ -485,7 +485,7 @@ def _candidate_cells(
     row = x.astype(np.int32)
     row -= np.int32(64)
     y *= f32(-1.0 / CELL)
-    y += f32(64.0 + HALF_WIDTH / CELL)
+    y += f32(64.0 + SWATH_HALF_WIDTH / CELL)
     lat = y.astype(np.int32)
     lat -= np.int32(64)
     return row, lat, u, v
@@ -502,7 +502,6 @@ def _features_chunk(
 ) -> EdgeFeatures:
     n = poses.shape[0]
     s_start = -spec.geometry.wheelbase / 2.0
-    f32 = np.float32
 
     # 1. Candidates: scan-line runs of buckets under each swath, edge-major.
     quads, pad = swath_quads(poses, curvature, s_start, _N_SUB)
@@ -512,7 +511,7 @@ def _features_chunk(
 
     # 2. Exact arc coordinates (float32, in the start frame); keep the points inside the swath.
     row, lat, u, v = _candidate_cells(data, pos, edge, poses, curvature, s_start)
-    keep = np.flatnonzero((row.view(np.uint32) < N_ROWS) & (lat.view(np.uint32) < N_LATERAL))
+    keep = np.flatnonzero((row.view(np.uint32) < GRID_ROWS) & (lat.view(np.uint32) < N_LATERAL))
     edge, row, lat = edge[keep], row[keep], lat[keep]
     u = u[keep].astype(np.float64)
     v = v[keep].astype(np.float64)
@@ -524,35 +523,19 @@ def _features_chunk(
     starts = np.searchsorted(edge, np.arange(n))
     count = np.diff(np.append(starts, edge.size))
     present = count > 0
-    safe = np.maximum(count, 1).astype(np.float64)
     z0 = np.where(present, z[np.minimum(starts, max(z.size - 1, 0))] if z.size else 0.0, 0.0)
     zc = z
     zc -= z0[edge]
     su, sv, sz = (_segment_sum(x, starts, present) for x in (u, v, zc))
-    ubar, vbar, zbar = su / safe, sv / safe, sz / safe
     tmp = np.empty_like(u)
-    cuu = _segment_sum(np.multiply(u, u, out=tmp), starts, present) - su * ubar
-    cvv = _segment_sum(np.multiply(v, v, out=tmp), starts, present) - sv * vbar
-    cuv = _segment_sum(np.multiply(u, v, out=tmp), starts, present) - su * vbar
-    cuz = _segment_sum(np.multiply(u, zc, out=tmp), starts, present) - su * zbar
-    cvz = _segment_sum(np.multiply(v, zc, out=tmp), starts, present) - sv * zbar
-    czz = _segment_sum(np.multiply(zc, zc, out=tmp), starts, present) - sz * zbar
-    det = cuu * cvv - cuv * cuv
-    ok = (count >= 3) & (det > 1e-9 * np.maximum(cuu * cvv, 1e-300))
-    sdet = np.where(ok, det, 1.0)
-    gu = np.where(ok, (cvv * cuz - cuv * cvz) / sdet, 0.0)
-    gv = np.where(ok, (cuu * cvz - cuv * cuz) / sdet, 0.0)
-    residual = np.sqrt(np.maximum(czz - gu * cuz - gv * cvz, 0.0) / safe)
-    ref_rel = zbar - gu * ubar - gv * vbar  # plane height at the start pivot (u = v = 0), relative to z0
+    suu, svv, suv, suz, svz, szz = (
+        _segment_sum(np.multiply(a, b, out=tmp), starts, present)
+        for a, b in ((u, u), (v, v), (u, v), (u, zc), (v, zc), (zc, zc))
+    )
+    gu, gv, ref_rel, residual, ok = fit_plane(count, su, sv, sz, suu, svv, suv, suz, svz, szz)
     reference_z = np.where(present, z0 + ref_rel + data.centre[2], np.nan)
 
-    # Pitch and roll relative to the chord heading (start yaw + κL/2), as the ZYX angles of a body on the plane.
-    half = curvature * arc_length / 2.0
-    ca, sa = np.cos(half), np.sin(half)
-    slope_fwd = gu * ca + gv * sa
-    slope_left = gv * ca - gu * sa
-    pitch = np.arctan(slope_fwd)
-    roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
+    pitch, roll = plane_angles(gu, gv, curvature, arc_length)
 
     # 4. Belly clearance: the highest central-band point above the plane.
     central = np.flatnonzero((lat - np.int32(N_CENTRAL)).view(np.uint32) < N_LATERAL - 2 * N_CENTRAL)
@@ -567,19 +550,136 @@ def _features_chunk(
     if ec.size:
         max_belly[has_central] = np.maximum.reduceat(height, cstart[has_central])
 
-    # 5. Grid: cell means of the 12 × 32 swath (column-major here: (n, lateral, row)) relative to the reference.
+    # 5. Cell counts and sums of the 12 × 32 swath (column-major here: (n, lateral, row)).
     flat = edge * N_LATERAL
     flat += lat
-    flat *= N_ROWS
+    flat *= GRID_ROWS
     flat += row
-    cells = n * N_LATERAL * N_ROWS
-    ccount = np.bincount(flat, minlength=cells).reshape(n, N_LATERAL, N_ROWS)
-    csum = np.bincount(flat, zc, minlength=cells).reshape(n, N_LATERAL, N_ROWS)
+    cells = n * N_LATERAL * GRID_ROWS
+    ccount = np.bincount(flat, minlength=cells).reshape(n, N_LATERAL, GRID_ROWS)
+    csum = np.bincount(flat, zc, minlength=cells).reshape(n, N_LATERAL, GRID_ROWS)
+    return assemble_features(
+        ccount, csum, ref_rel, pitch, roll, residual, count, ok, reference_z, max_belly, spec, max_step, gap_rows
+    )
+
+
+def fit_plane(
+    count: np.ndarray,
+    su: np.ndarray,
+    sv: np.ndarray,
+    sz: np.ndarray,
+    suu: np.ndarray,
+    svv: np.ndarray,
+    suv: np.ndarray,
+    suz: np.ndarray,
+    svz: np.ndarray,
+    szz: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares planes ``z = a + gu·u + gv·v`` from the raw moments of n point sets.
+
+    Parameters
+    ----------
+    count : (n,) float or int
+        Points (or total weight) per set.
+    su, sv, sz, suu, svv, suv, suz, svz, szz : (n,) float
+        Σu, Σv, Σz, Σu², Σv², Σuv, Σuz, Σvz, Σz² [m, m²] over each set (z relative to any per-set origin, best
+        one close to the points so the moments do not cancel).
+
+    Returns
+    -------
+    gu, gv : (n,) float
+        Slopes [m/m]; 0 where the fit is not well posed.
+    a : (n,) float
+        Height [m] of the plane at u = v = 0, relative to the same origin as z.
+    residual : (n,) float
+        RMS vertical distance [m] of the points from the plane.
+    ok : (n,) bool
+        At least 3 points and a non-degenerate (u, v) spread.
+    """
+    safe = np.maximum(count, 1).astype(np.float64)
+    ubar, vbar, zbar = su / safe, sv / safe, sz / safe
+    cuu = suu - su * ubar
+    cvv = svv - sv * vbar
+    cuv = suv - su * vbar
+    cuz = suz - su * zbar
+    cvz = svz - sv * zbar
+    czz = szz - sz * zbar
+    det = cuu * cvv - cuv * cuv
+    ok = (count >= 3) & (det > 1e-9 * np.maximum(cuu * cvv, 1e-300))
+    sdet = np.where(ok, det, 1.0)
+    gu = np.where(ok, (cvv * cuz - cuv * cvz) / sdet, 0.0)
+    gv = np.where(ok, (cuu * cvz - cuv * cuz) / sdet, 0.0)
+    residual = np.sqrt(np.maximum(czz - gu * cuz - gv * cvz, 0.0) / safe)
+    return gu, gv, zbar - gu * ubar - gv * vbar, residual, ok
+
+
+def plane_angles(
+    gu: np.ndarray, gv: np.ndarray, curvature: np.ndarray, arc_length: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pitch and roll [rad] of planes ``z = a + gu·u + gv·v`` (slopes in the start frame) along the chord heading.
+
+    Parameters
+    ----------
+    gu, gv : (n,) float
+        Slopes [m/m] along the start heading (u) and to its left (v).
+    curvature : (n,) float
+        [1/m]; the chord heading is the start yaw + κL/2.
+    arc_length : float
+        L [m].
+
+    Returns
+    -------
+    pitch, roll : (n,) float
+        The ZYX angles of a body resting on the plane with its yaw on the chord (> 0 = uphill, left side higher).
+    """
+    half = curvature * arc_length / 2.0
+    ca, sa = np.cos(half), np.sin(half)
+    slope_fwd = gu * ca + gv * sa
+    slope_left = gv * ca - gu * sa
+    return np.arctan(slope_fwd), np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
+
+
+def assemble_features(
+    ccount: np.ndarray,
+    csum: np.ndarray,
+    offset: np.ndarray,
+    pitch: np.ndarray,
+    roll: np.ndarray,
+    residual: np.ndarray,
+    n_points: np.ndarray,
+    fit_ok: np.ndarray,
+    reference_z: np.ndarray,
+    max_belly: np.ndarray,
+    spec: RoverSpec,
+    max_step: float,
+    gap_rows: int,
+) -> EdgeFeatures:
+    """Grids (cell means, filled), steps, gaps and flags from per-cell point counts and height sums.
+
+    Shared by the exact path (this module) and the raster path (`joulepath.features.raster`).
+
+    Parameters
+    ----------
+    ccount : (n, 12, 32) int or float
+        Points per swath cell (lateral cell, row).
+    csum : (n, 12, 32) float
+        Sum of the cell's point heights [m], relative to any per-edge origin.
+    offset : (n,) float
+        Height [m] of the fitted plane at the start pivot relative to that origin: grid = cell mean − offset.
+    pitch, roll, residual, n_points, reference_z, max_belly : (n,)
+        As in `EdgeFeatures`.
+    fit_ok : (n,) bool
+        Whether the plane fit was well posed (≥ 3 points, non-degenerate); False sets ``no_data``.
+    spec, max_step, gap_rows
+        Limits; ``gap_rows`` is the longest allowed run of rows without a point in a wheel band.
+    """
+    n = ccount.shape[0]
+    f32 = np.float32
     band = np.r_[0:N_CENTRAL, N_LATERAL - N_CENTRAL : N_LATERAL]
     bcount = ccount[:, band]
     filled = bcount > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = (csum[:, band] / bcount - ref_rel[:, None, None]).astype(f32)
+        mean = (csum[:, band] / bcount - offset[:, None, None]).astype(f32)
     grid = _fill_linear(mean, filled)  # along travel, per column
     missing = np.isnan(grid)
     if missing.any():  # whole columns empty: across the columns of each row, then zero (the reference)
@@ -587,7 +687,7 @@ def _features_chunk(
         grid = np.nan_to_num(across.transpose(0, 2, 1), nan=0.0)
     coverage = filled.reshape(n, -1).mean(axis=1)
 
-    # 6. Data gaps along each wheel band and steps along the filled grid.
+    # Data gaps along each wheel band and steps along the filled grid.
     hit = np.stack([filled[:, :N_CENTRAL].any(axis=1), filled[:, N_CENTRAL:].any(axis=1)], axis=1)  # (n, 2, 32)
     gap = _longest_false_run(hit).max(axis=1)
     profile = np.stack([grid[:, :N_CENTRAL].mean(axis=1), grid[:, N_CENTRAL:].mean(axis=1)], axis=1)  # (n, 2, 32)
@@ -600,14 +700,14 @@ def _features_chunk(
         | np.where(residual > lim.max_residual, FLAG_RESIDUAL, 0)
         | np.where(max_belly > spec.geometry.belly_clearance, FLAG_BELLY, 0)
         | np.where(step > max_step, FLAG_STEP, 0)
-        | np.where((gap > gap_rows) | ~ok, FLAG_NO_DATA, 0)
+        | np.where((gap > gap_rows) | ~fit_ok, FLAG_NO_DATA, 0)
     ).astype(np.int64)
     return EdgeFeatures(
         grids=np.ascontiguousarray(grid.transpose(0, 2, 1), dtype=f32),
         pitch=pitch,
         roll=roll,
         residual=residual,
-        n_points=count.astype(np.int64),
+        n_points=np.asarray(n_points).astype(np.int64),
         traversable=flags == 0,
         flags=flags,
         reference_z=reference_z,
@@ -665,7 +765,7 @@ def _longest_false_run(flags: np.ndarray) -> np.ndarray:
 def _empty_features() -> EdgeFeatures:
     z = np.zeros(0)
     return EdgeFeatures(
-        grids=np.zeros((0, N_ROWS, N_COLS), dtype=np.float32),
+        grids=np.zeros((0, GRID_ROWS, GRID_COLS), dtype=np.float32),
         pitch=z,
         roll=z,
         residual=z,

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from joulepath.features.grid import GRID_COLS, GRID_ROWS
 from joulepath.models.base import EnergyPrediction
 
 # padding='same' with the paper's even kernel (2) makes PyTorch copy a zero-padded input; that is intended.
@@ -44,8 +45,6 @@ if TYPE_CHECKING:
 
     from joulepath.features.edges import EdgeBatch
 
-GRID_ROWS = 32
-GRID_COLS = 8
 VARIANTS = ("conv1d", "conv1d+")
 CHECKPOINT_FORMAT = "joulepath.conv1d"
 CHECKPOINT_VERSION = 1

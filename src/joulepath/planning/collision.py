@@ -8,13 +8,11 @@ from typing import Protocol
 import numpy as np
 
 from joulepath.features.edges import EdgeBatch
+from joulepath.features.grid import SWATH_HALF_WIDTH
 from joulepath.lattice import Lattice
 from joulepath.planning.terrain_query import inside_bounds
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.terrain.heightmap import HeightMap
-
-SWATH_HALF_WIDTH = 0.375
-"""Half the full wheel-trace swath (12 cells × 6.25 cm) [m]."""
 
 
 class SafetyCheck(Protocol):
