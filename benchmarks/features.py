@@ -1,6 +1,7 @@
 """Wheel-trace feature extraction throughput: edges/s on a 40 m × 40 m map sampled at 256 pts/m².
 
-Patterns measured in one run on the same cloud:
+Patterns measured in one run on the same cloud, for the exact path (``edge_features``) and the raster path
+(``raster_features``, the planner's) side by side, with their ratio:
   * planner: 9 successors of one node per call;
   * training: 4096 edges per call (and one 20,480-edge call, chunked internally);
   * baseline A: a Python loop calling ``edge_features`` on one edge at a time;
@@ -8,10 +9,13 @@ Patterns measured in one run on the same cloud:
     around the turning centre, ``np.linalg.lstsq`` plane, ``np.interp`` hole filling), which also cross-checks
     the vectorised results.
 
-    .venv/bin/python benchmarks/features.py [--quick] [--families]
+    .venv/bin/python benchmarks/features.py [--quick] [--families] [--accuracy]
 
 ``--families`` also reports, for 3,000 random edges on each procedural terrain family (seed 1, sampled at
 256 pts/m²), the fraction that passes the safety check and how often each flag fires.
+``--accuracy`` compares the raster path with the exact one on 3,000 random edges of the met, utias, quarry and
+gravelpit families and of a 40 m window of the real Pozo lidar survey: grid differences [m], the shipped conv1d's
+net-energy difference [J] and the safety verdicts that flip.
 
 Prints the figures and writes benchmarks/results/features.json.
 """
@@ -28,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from joulepath.features.grid import CELL, GRID_ROWS, SWATH_HALF_WIDTH, cloud_data, edge_features
+from joulepath.features.raster import RASTER_SUB, cloud_raster, raster_features
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
 from joulepath.terrain import PointCloud
@@ -127,10 +132,83 @@ def family_stats(lattice: Lattice, spec, n: int = 3000) -> dict:
     return out
 
 
+REAL_SURVEY = Path("/work/shared/data/real/Blanca_in_Pozo_USGS_UTM11_NAD83_all_color_cl2_SC12.laz")
+
+
+def accuracy_terrains() -> dict[str, PointCloud]:
+    """The clouds the raster path is checked on: four procedural families (40 m, seed 1, 256 pts/m², the training
+    sampling) and a 40 m × 40 m window at the centre of the real Pozo lidar survey (≈ 11 pts/m², UTM, recentred)."""
+    from joulepath.terrain import Terrain, io
+    from joulepath.terrain.families import generate
+
+    out = {f: Terrain.from_heightmap(generate(f, size=SIZE, seed=1), density=DENSITY, seed=1).cloud
+           for f in ("met", "utias", "quarry", "gravelpit")}
+    if REAL_SURVEY.is_file():
+        pts = io.read(REAL_SURVEY).points
+        mid = 0.5 * (pts[:, :2].min(axis=0) + pts[:, :2].max(axis=0))
+        win = pts[np.all(np.abs(pts[:, :2] - mid) < SIZE / 2, axis=1)]
+        out["pozo_real"] = PointCloud(win - np.r_[mid - SIZE / 2, 0.0])
+    return out
+
+
+def raster_accuracy(lattice: Lattice, spec, n: int = 3000, subs: tuple[int, ...] = (1, 2)) -> dict:
+    """Raster path vs exact path on ``n`` random edges per terrain: grids, conv1d net energy, safety verdicts."""
+    from joulepath.errors import ModelFileError
+    from joulepath.features.grid import FLAG_NAMES
+    from joulepath.models import load_model
+
+    try:
+        model = load_model("conv1d", spec=spec)
+    except ModelFileError:
+        model = None
+    rng = np.random.default_rng(2)
+    poses, prims = random_edges(n, rng)
+    curv = lattice.curvature(prims)
+    out: dict = {}
+    print(f"\nraster path vs exact path, {n} random edges per terrain (conv1d ΔE = |net_raster − net_exact|)")
+    for name, cloud in accuracy_terrains().items():
+        ex = edge_features(cloud, poses, prims, lattice, spec)
+        e_ex = None
+        if model is not None:
+            pe = model.predict_grids(ex.grids, curvature=curv, speed=spec.control.speed)
+            e_ex = pe.energy_consumed - pe.energy_recovered
+        row: dict = {"points": len(cloud), "density_pts_per_m2": len(cloud) / SIZE**2,
+                     "exact_traversable": int(ex.traversable.sum()), "exact_coverage": float(ex.coverage.mean())}
+        for sub in subs:
+            ra = raster_features(cloud, poses, prims, lattice, spec, sub=sub)
+            d = (ra.grids.astype(np.float64) - ex.grids).reshape(n, -1)
+            flip = ra.traversable != ex.traversable
+            r = {
+                "grid_max_m": float(np.abs(d).max()),
+                "grid_rms_m": float(np.sqrt(np.mean(d**2))),
+                "grid_p99_abs_m": float(np.quantile(np.abs(d), 0.99)),
+                "pitch_max_deg": float(np.degrees(np.abs(ra.pitch - ex.pitch).max())),
+                "roll_max_deg": float(np.degrees(np.abs(ra.roll - ex.roll).max())),
+                "residual_max_m": float(np.abs(ra.residual - ex.residual).max()),
+                "flipped_verdicts": int(flip.sum()),
+                "flipped_to_unsafe": int((flip & ex.traversable).sum()),
+                "flipped_flags": {nm: int(((ra.flags & b) != (ex.flags & b)).sum()) for b, nm in FLAG_NAMES.items()},
+            }
+            if e_ex is not None:
+                pr = model.predict_grids(ra.grids, curvature=curv, speed=spec.control.speed)
+                de = np.abs(pr.energy_consumed - pr.energy_recovered - e_ex)[ex.traversable]
+                r.update(conv1d_dnet_mean_j=float(de.mean()), conv1d_dnet_p99_j=float(np.quantile(de, 0.99)),
+                         conv1d_dnet_max_j=float(de.max()), conv1d_net_mean_abs_j=float(np.abs(e_ex).mean()))
+            row[f"sub{sub}"] = r
+            dj = (f"conv1d ΔE mean {r['conv1d_dnet_mean_j']:.2f} p99 {r['conv1d_dnet_p99_j']:.2f} "
+                  f"max {r['conv1d_dnet_max_j']:.2f} J" if e_ex is not None else "conv1d not installed")
+            print(f"  {name:10s} sub {sub}: grid max {r['grid_max_m']:.4f} rms {r['grid_rms_m']:.4f} m; {dj}; "
+                  f"flipped {r['flipped_verdicts']}/{n} ({r['flipped_to_unsafe']} to unsafe; exact unsafe "
+                  f"{n - row['exact_traversable']})")
+        out[name] = row
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--families", action="store_true", help="safety-check statistics per terrain family")
+    ap.add_argument("--accuracy", action="store_true", help="raster path vs exact path on five terrains")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "features.json"))
     args = ap.parse_args()
     rep = 2 if args.quick else 5
@@ -155,6 +233,20 @@ def main() -> None:
             edge_features(cloud, np.repeat(node[None], 9, axis=0), nine, lattice, spec)
 
     t_nine = timed(planner, max(1, rep // 2), "batch_9")
+
+    # The raster path (the planner's), same cloud and edges, same run.
+    t = time.perf_counter()
+    cloud_raster(cloud, RASTER_SUB)
+    t_raster_build = time.perf_counter() - t
+    t_rbig = timed(lambda: raster_features(cloud, big_poses, big_prims, lattice, spec), rep, "raster_batch_4096")
+
+    def raster_planner(per_call: int = 1) -> None:
+        for i in range(0, len(nodes), per_call):
+            group = nodes[i : i + per_call]
+            raster_features(cloud, np.repeat(group, 9, axis=0), np.tile(nine, len(group)), lattice, spec)
+
+    t_rnine = timed(raster_planner, rep, "raster_batch_9")
+    t_rnodes16 = timed(lambda: raster_planner(16), rep, "raster_batch_16_nodes")
 
     loop_poses, loop_prims = big_poses[:300], big_prims[:300]
 
@@ -182,6 +274,20 @@ def main() -> None:
         "baseline_loop_edge_features": 300 / t_loop,
         "baseline_reference_per_edge": n_ref / t_ref,
     }
+    raster = {
+        "sub": RASTER_SUB,
+        "build_s": t_raster_build,
+        "node_ms_wall": t_rnine / 200 * 1e3,
+        "node_ms_cpu": CPU_TIMES["raster_batch_9"] / 200 * 1e3,
+        "node_ms_wall_16_nodes_per_call": t_rnodes16 / 200 * 1e3,
+        "batch_4096_edges_per_s": 4096 / t_rbig,
+        "exact_node_ms_wall": t_nine / 200 * 1e3,
+        "exact_node_ms_cpu": CPU_TIMES["batch_9"] / 200 * 1e3,
+        "ratio_node_exact_over_raster_wall": t_nine / t_rnine,
+        "ratio_node_exact_over_raster_cpu": CPU_TIMES["batch_9"] / CPU_TIMES["raster_batch_9"],
+        "ratio_4096_raster_over_exact": t_big / t_rbig,
+        "target_node_ms": 0.3,
+    }
     result = {
         "cloud_points": len(cloud),
         "density_pts_per_m2": DENSITY,
@@ -202,6 +308,7 @@ def main() -> None:
         "target_edges_per_s": 20000,
         "meets_target": rate["batch_4096"] >= 20000,
         "meets_target_per_cpu_second": 4096 / CPU_TIMES["batch_4096"] >= 20000,
+        "raster_path": raster,
         "reference_check": {"edges": n_ref, "max_grid_diff_m": grid_err, "max_point_count_diff": count_err},
         "mean_points_per_edge": float(vec.n_points.mean()),
         "timing": f"best of {rep} (shared 2-core machine)",
@@ -219,8 +326,17 @@ def main() -> None:
     print(f"  reference check on {n_ref} edges: max grid diff {grid_err:.2e} m, max point-count diff {count_err}")
     print(f"  target ≥ 20,000 edges/s in big batches: wall {'met' if result['meets_target'] else 'NOT met'}, "
           f"per CPU-second {'met' if result['meets_target_per_cpu_second'] else 'NOT met'}")
+    print(f"  raster path (sub {RASTER_SUB}, built in {t_raster_build:.2f} s): node (9 edges) "
+          f"{raster['node_ms_wall']:.3f} ms wall, {raster['node_ms_cpu']:.3f} ms CPU "
+          f"(exact {raster['exact_node_ms_wall']:.3f} / {raster['exact_node_ms_cpu']:.3f}: "
+          f"×{raster['ratio_node_exact_over_raster_wall']:.1f} wall, "
+          f"×{raster['ratio_node_exact_over_raster_cpu']:.1f} CPU); 16 nodes per call "
+          f"{raster['node_ms_wall_16_nodes_per_call']:.3f} ms/node; 4096 batch {raster['batch_4096_edges_per_s']:,.0f} "
+          f"edges/s (×{raster['ratio_4096_raster_over_exact']:.1f})")
     if args.families:
         result["families"] = family_stats(lattice, spec)
+    if args.accuracy:
+        result["raster_vs_exact"] = raster_accuracy(lattice, spec)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
 

@@ -29,6 +29,9 @@ class EdgeBatch:
     terrain : Terrain
     lattice : Lattice
     spec : RoverSpec
+    feature_path : "exact" or "raster"
+        How ``features`` are computed: `edge_features` (the definition; datasets, training, evaluation) or
+        `raster_features` (fast, approximate; for planning, docs/features.md).
     """
 
     poses: np.ndarray
@@ -36,12 +39,15 @@ class EdgeBatch:
     terrain: Terrain
     lattice: Lattice = field(default_factory=Lattice)
     spec: RoverSpec = field(default_factory=default_spec)
+    feature_path: str = "exact"
 
     def __post_init__(self) -> None:
         self.poses = np.asarray(self.poses, dtype=np.float64).reshape(-1, 3)
         self.primitives = np.asarray(self.primitives, dtype=np.int64).reshape(-1)
         if self.poses.shape[0] != self.primitives.shape[0]:
             raise ValueError(f"{self.poses.shape[0]} poses but {self.primitives.shape[0]} primitives")
+        if self.feature_path not in ("exact", "raster"):
+            raise ValueError(f"feature_path must be 'exact' or 'raster', got {self.feature_path!r}")
 
     def __len__(self) -> int:
         return self.poses.shape[0]
@@ -55,8 +61,10 @@ class EdgeBatch:
     def features(self) -> EdgeFeatures:
         """Wheel-trace grids and safety-check results, computed once for all n edges."""
         from joulepath.features.grid import edge_features
+        from joulepath.features.raster import raster_features
 
-        return edge_features(self.terrain.cloud, self.poses, self.primitives, self.lattice, self.spec)
+        compute = raster_features if self.feature_path == "raster" else edge_features
+        return compute(self.terrain.cloud, self.poses, self.primitives, self.lattice, self.spec)
 
     @property
     def grids(self) -> np.ndarray:

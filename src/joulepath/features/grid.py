@@ -71,6 +71,8 @@ _N_SUB = 4
 """Pieces per swath along s for the candidate query (each covered by a grown quadrilateral)."""
 _CHUNK = 256
 """Edges processed per internal chunk: small enough that the per-candidate arrays stay in the CPU cache."""
+_BAND = np.r_[0:N_CENTRAL, N_LATERAL - N_CENTRAL : N_LATERAL]
+"""Lateral cells of the two wheel bands, in grid-column order."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -559,8 +561,9 @@ def _features_chunk(
     ccount = np.bincount(flat, minlength=cells).reshape(n, N_LATERAL, GRID_ROWS)
     csum = np.bincount(flat, zc, minlength=cells).reshape(n, N_LATERAL, GRID_ROWS)
     return assemble_features(
-        ccount, csum, ref_rel, pitch, roll, residual, count, ok, reference_z, max_belly, spec, max_step, gap_rows
-    )
+        ccount[:, _BAND], csum[:, _BAND], ref_rel, pitch, roll, residual, count, ok, reference_z, max_belly,
+        spec, max_step, gap_rows,
+    )  # fmt: skip
 
 
 def fit_plane(
@@ -640,8 +643,8 @@ def plane_angles(
 
 
 def assemble_features(
-    ccount: np.ndarray,
-    csum: np.ndarray,
+    bcount: np.ndarray,
+    bsum: np.ndarray,
     offset: np.ndarray,
     pitch: np.ndarray,
     roll: np.ndarray,
@@ -660,9 +663,9 @@ def assemble_features(
 
     Parameters
     ----------
-    ccount : (n, 12, 32) int or float
-        Points per swath cell (lateral cell, row).
-    csum : (n, 12, 32) float
+    bcount : (n, 8, 32) int or float
+        Points per band cell (grid column, row): lateral cells 0–3 and 8–11 of the swath.
+    bsum : (n, 8, 32) float
         Sum of the cell's point heights [m], relative to any per-edge origin.
     offset : (n,) float
         Height [m] of the fitted plane at the start pivot relative to that origin: grid = cell mean − offset.
@@ -673,13 +676,11 @@ def assemble_features(
     spec, max_step, gap_rows
         Limits; ``gap_rows`` is the longest allowed run of rows without a point in a wheel band.
     """
-    n = ccount.shape[0]
+    n = bcount.shape[0]
     f32 = np.float32
-    band = np.r_[0:N_CENTRAL, N_LATERAL - N_CENTRAL : N_LATERAL]
-    bcount = ccount[:, band]
     filled = bcount > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = (csum[:, band] / bcount - offset[:, None, None]).astype(f32)
+        mean = (bsum / bcount - offset[:, None, None]).astype(f32)
     grid = _fill_linear(mean, filled)  # along travel, per column
     missing = np.isnan(grid)
     if missing.any():  # whole columns empty: across the columns of each row, then zero (the reference)
@@ -688,9 +689,9 @@ def assemble_features(
     coverage = filled.reshape(n, -1).mean(axis=1)
 
     # Data gaps along each wheel band and steps along the filled grid.
-    hit = np.stack([filled[:, :N_CENTRAL].any(axis=1), filled[:, N_CENTRAL:].any(axis=1)], axis=1)  # (n, 2, 32)
+    hit = filled.reshape(n, 2, N_CENTRAL, GRID_ROWS).any(axis=2)  # (n, 2 bands, 32)
     gap = _longest_false_run(hit).max(axis=1)
-    profile = np.stack([grid[:, :N_CENTRAL].mean(axis=1), grid[:, N_CENTRAL:].mean(axis=1)], axis=1)  # (n, 2, 32)
+    profile = grid.reshape(n, 2, N_CENTRAL, GRID_ROWS).mean(axis=2)  # (n, 2 bands, 32)
     step = np.abs(profile[:, :, 2:] - profile[:, :, :-2]).max(axis=(1, 2)).astype(np.float64)
 
     lim = spec.limits

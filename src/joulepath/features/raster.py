@@ -1,0 +1,308 @@
+"""The fast path: wheel-trace grids and safety checks sampled from a per-terrain point-statistics raster.
+
+:func:`edge_features` (``joulepath.features.grid``) is the definition: every cloud point is placed in its
+trajectory-aligned cell by exact arc coordinates. That needs a point query per edge (≈ 490 candidates), which costs
+≈ 1 ms per planner node of 9 edges. Here the cloud is summarised once per terrain on a fine world-aligned raster
+(``sub`` × ``sub`` raster cells per 6.25 cm grid cell: 6.25 cm by default, 3.125 cm for ``sub = 2``) holding, per
+raster cell, the point count, the mean height, the sum of squared deviations and the highest point. An edge then
+reads, for each of its 32 × 12 swath cells, the ``sub²`` raster cells under the cell's sub-cell centres (fixed per
+primitive, moved to the edge's pose: a rotation, a floor and one gather), and runs the exact path's arithmetic on
+those statistics:
+
+* cell mean = Σ count·mean / Σ count over the sub-cells (empty cells filled along travel, as the exact path);
+* plane fit from the point moments, every raster cell's points placed at its sampled position;
+* residual = RMS over points (the within-cell deviations are kept in the raster, so it is a point RMS too);
+* belly = highest raster-cell maximum in the central band above the plane; steps, gaps, coverage as exact.
+
+The result is an approximation of the exact features: a point is counted in the cell whose sub-cell centre falls
+in its raster cell, so points within about one raster cell of a cell boundary may be counted in the neighbouring
+cell (or twice, or not at all, on a rotated edge). ``docs/features.md`` gives the measured differences to the
+exact path and where each path is used (exact for datasets, training and evaluation; this one for planning).
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from joulepath.features.grid import (
+    CELL,
+    GRID_ROWS,
+    N_CENTRAL,
+    N_LATERAL,
+    SWATH_HALF_WIDTH,
+    EdgeFeatures,
+    _empty_features,
+    assemble_features,
+    fit_plane,
+    plane_angles,
+)
+from joulepath.lattice import Lattice, arc_poses
+from joulepath.rover import RoverSpec
+from joulepath.terrain.pointcloud import PointCloud
+
+RASTER_SUB = 1
+"""Raster cells per grid cell side in the default raster (1: 6.25 cm raster cells, the speed the planner needs;
+2 halves the energy difference to the exact path at 2.5× the time, see docs/features.md)."""
+_CHUNK = 512
+"""Edges per internal chunk."""
+_LATERAL_ORDER = np.r_[0:N_CENTRAL, N_LATERAL - N_CENTRAL : N_LATERAL, N_CENTRAL : N_LATERAL - N_CENTRAL]
+"""Swath lateral cells in sample order: left band, right band (grid-column order), then the central band."""
+_REACH = 2.5
+"""Distance [m] from an edge's start pivot beyond which no swath sample lies (≈ 1.69 m + 0.375 m, with margin)."""
+
+
+@dataclass(frozen=True, eq=False)
+class PointRaster:
+    """Per-cell point statistics of a cloud on a regular xy grid (built once per cloud, cached).
+
+    Attributes
+    ----------
+    lo : (2,) float64
+        xy [m] of the raster's lower-left corner.
+    cell : float
+        Raster cell size [m] (``CELL / sub``).
+    sub : int
+        Raster cells per grid cell side.
+    shape : (int, int)
+        (nx, ny) cells; cell (ix, iy) has flat index ``iy * nx + ix``.
+    stats : (nx * ny + 1, 4) float64
+        Per cell: point count, mean height [m] relative to ``centre_z``, Σ(z − mean)² [m²], highest point [m]
+        relative to ``centre_z`` (−inf when empty). The last row is an empty cell, read for samples off the raster.
+    centre_z : float
+        Mean height [m] of the cloud.
+    """
+
+    lo: np.ndarray
+    cell: float
+    sub: int
+    shape: tuple[int, int]
+    stats: np.ndarray
+    centre_z: float
+
+    @property
+    def empty_index(self) -> int:
+        """Flat index of the empty row of ``stats``."""
+        return self.shape[0] * self.shape[1]
+
+
+def build_raster(points: np.ndarray, sub: int = RASTER_SUB) -> PointRaster:
+    """Point statistics of ``points`` (N, 3) float [m] on raster cells of ``CELL / sub``."""
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+        raise ValueError(f"cloud must be a non-empty (N, 3) array of points, got shape {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise ValueError("cloud holds non-finite coordinates")
+    cell = CELL / int(sub)
+    lo = points[:, :2].min(axis=0) - cell
+    ij = np.floor((points[:, :2] - lo) / cell).astype(np.int64)
+    nx, ny = (int(v) for v in ij.max(axis=0) + 2)
+    flat = ij[:, 1] * nx + ij[:, 0]
+    centre_z = float(points[:, 2].mean())
+    z = points[:, 2] - centre_z
+    size = nx * ny
+    count = np.bincount(flat, minlength=size).astype(np.float64)
+    mean = np.bincount(flat, z, minlength=size) / np.maximum(count, 1.0)
+    dev = z - mean[flat]
+    m2 = np.bincount(flat, dev * dev, minlength=size)
+    top = np.full(size, -np.inf)
+    np.maximum.at(top, flat, z)
+    stats = np.empty((size + 1, 4))
+    stats[:size] = np.stack([count, mean, m2, top], axis=1)
+    stats[size] = (0.0, 0.0, 0.0, -np.inf)
+    return PointRaster(lo=lo, cell=cell, sub=int(sub), shape=(nx, ny), stats=stats, centre_z=centre_z)
+
+
+_CACHE: dict[tuple[int, int], PointRaster] = {}
+"""PointRaster of live PointCloud objects, keyed by (id(), sub) and dropped when the cloud dies."""
+
+
+def cloud_raster(cloud: PointCloud | np.ndarray, sub: int = RASTER_SUB) -> PointRaster:
+    """The `PointRaster` of ``cloud`` (PointCloud or (N, 3) float); cached per PointCloud object and ``sub``."""
+    if not isinstance(cloud, PointCloud):
+        return build_raster(np.asarray(cloud, dtype=np.float64), sub)
+    key = (id(cloud), int(sub))
+    hit = _CACHE.get(key)
+    if hit is None:
+        hit = _CACHE[key] = build_raster(cloud.points, sub)
+        weakref.finalize(cloud, _CACHE.pop, key, None)
+    return hit
+
+
+@dataclass(frozen=True, eq=False)
+class _Template:
+    """Sample positions of every primitive's swath in its start frame, ordered (lateral cell, row, sub-cell).
+
+    Attributes
+    ----------
+    curvatures : (p,) float
+        [1/m] per primitive id.
+    moments : (S, p · 6) float
+        Per primitive the columns 1, u, v, u², v², uv [m, m²] of its samples: ``counts @ moments`` gives every
+        edge's point moments against every primitive in one matrix product (the edge's own block is kept).
+    linear : (S, p · 3) float
+        Per primitive the columns 1, u, v.
+    central : (p, 2, S_c) float
+        (u, v) [m] of the central-band samples (the last S_c = 4 · 32 · sub² samples).
+    w : (p, S) complex
+        u + i·v [m] of each sample.
+
+    The S = 12 · 32 · sub² samples are ordered (lateral cell, row, sub-cell) with the lateral cells in the order
+    of `_LATERAL_ORDER`: the 8 band cells first (grid-column order), then the 4 central ones.
+    """
+
+    curvatures: np.ndarray
+    moments: np.ndarray
+    linear: np.ndarray
+    central: np.ndarray
+    w: np.ndarray
+
+
+_TEMPLATES: dict[tuple, _Template] = {}
+
+
+def _template(lattice: Lattice, s_start: float, sub: int) -> _Template:
+    """The sample positions of the sub-cell centres of the 12 × 32 swath cells of each primitive (cached)."""
+    key = (lattice.length, lattice.max_curvature, lattice.n, float(s_start), int(sub))
+    hit = _TEMPLATES.get(key)
+    if hit is not None:
+        return hit
+    curv = np.asarray(lattice.curvatures, dtype=np.float64)
+    offs = (np.arange(sub) + 0.5) / sub
+    row = (np.arange(GRID_ROWS)[:, None] + offs[None, :]).reshape(-1)  # (32·sub,) in row units
+    lat = (np.arange(N_LATERAL)[:, None] + offs[None, :]).reshape(-1)  # (12·sub,)
+    s = s_start + row * CELL
+    d = SWATH_HALF_WIDTH - lat * CELL
+    c = arc_poses(np.zeros((curv.size, 3)), curv, s)  # (p, 32·sub, 3)
+    nx, ny = -np.sin(c[..., 2]), np.cos(c[..., 2])
+    u = c[:, None, :, 0] + d[None, :, None] * nx[:, None, :]  # (p, 12·sub, 32·sub)
+    v = c[:, None, :, 1] + d[None, :, None] * ny[:, None, :]
+    # (p, lat, sub_d, row, sub_s) → (p, lat (band cells first), row, sub_d, sub_s)
+    shape = (curv.size, N_LATERAL, sub, GRID_ROWS, sub)
+    u = u.reshape(shape)[:, _LATERAL_ORDER].transpose(0, 1, 3, 2, 4).reshape(curv.size, -1)
+    v = v.reshape(shape)[:, _LATERAL_ORDER].transpose(0, 1, 3, 2, 4).reshape(curv.size, -1)
+    one = np.ones_like(u)
+    moments = np.stack([one, u, v, u * u, v * v, u * v], axis=2).transpose(1, 0, 2).reshape(u.shape[1], -1)
+    linear = np.stack([one, u, v], axis=2).transpose(1, 0, 2).reshape(u.shape[1], -1)
+    nb = 2 * N_CENTRAL * GRID_ROWS * sub * sub
+    central = np.ascontiguousarray(np.stack([u[:, nb:], v[:, nb:]], axis=1))
+    out = _TEMPLATES[key] = _Template(
+        curvatures=curv,
+        moments=np.ascontiguousarray(moments),
+        linear=np.ascontiguousarray(linear),
+        central=central,
+        w=u + 1j * v,
+    )
+    return out
+
+
+def raster_features(
+    cloud: PointCloud | np.ndarray | PointRaster,
+    poses: np.ndarray,
+    primitives: np.ndarray,
+    lattice: Lattice,
+    spec: RoverSpec,
+    *,
+    max_step: float | None = None,
+    max_gap: float = 0.25,
+    sub: int = RASTER_SUB,
+    chunk: int = _CHUNK,
+) -> EdgeFeatures:
+    """Wheel-trace grids and safety checks of n edges from the cloud's point raster (fast, approximate).
+
+    Same parameters and result type as :func:`joulepath.features.grid.edge_features`, plus:
+
+    Parameters
+    ----------
+    cloud : PointCloud, (N, 3) float or PointRaster
+        A ``PointCloud``'s raster is built once (≈ 0.1 s per 400k points) and cached for the object's lifetime.
+    sub : int
+        Raster cells per 6.25 cm grid cell side (default 1: 6.25 cm raster cells; 2: 3.125 cm).
+
+    Returns
+    -------
+    EdgeFeatures
+        ``n_points`` is the sum of the sampled raster cells' counts (approximately the swath's point count).
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
+    if poses.shape[0] != primitives.shape[0]:
+        raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+    n = poses.shape[0]
+    if n == 0:
+        return _empty_features()
+    raster = cloud if isinstance(cloud, PointRaster) else cloud_raster(cloud, sub)
+    tmpl = _template(lattice, -spec.geometry.wheelbase / 2.0, raster.sub)
+    step = spec.geometry.wheel_radius if max_step is None else float(max_step)
+    gap_rows = int(np.floor(max_gap / CELL + 1e-9))
+    chunk = max(int(chunk), 1)
+    parts = [
+        _raster_chunk(
+            raster, tmpl, poses[i : i + chunk], primitives[i : i + chunk], lattice.length, spec, step, gap_rows
+        )
+        for i in range(0, n, chunk)
+    ]
+    return parts[0] if len(parts) == 1 else EdgeFeatures.concatenate(parts)
+
+
+def _raster_chunk(
+    raster: PointRaster,
+    tmpl: _Template,
+    poses: np.ndarray,
+    primitives: np.ndarray,
+    arc_length: float,
+    spec: RoverSpec,
+    max_step: float,
+    gap_rows: int,
+) -> EdgeFeatures:
+    n = poses.shape[0]
+    k = raster.sub * raster.sub
+    nx, ny = raster.shape
+    # World position in raster cells of every sample: (u + iv)·e^{iθ}/cell + pivot, as one complex product.
+    inv = 1.0 / raster.cell
+    rot = np.exp(1j * poses[:, 2]) * inv
+    origin = (poses[:, 0] - raster.lo[0]) * inv + 1j * ((poses[:, 1] - raster.lo[1]) * inv)
+    f = tmpl.w[primitives] * rot[:, None]
+    f += origin[:, None]
+    ij = np.floor(f.view(np.float64)).astype(np.int64).reshape(n, -1, 2)
+    flat = ij[..., 1] * nx
+    flat += ij[..., 0]
+    margin = _REACH * inv
+    safe_x = (origin.real >= margin) & (origin.real < nx - margin)
+    if not np.all(safe_x & (origin.imag >= margin) & (origin.imag < ny - margin)):  # some samples may lie off it
+        inside = (ij[..., 0].view(np.uint64) < nx) & (ij[..., 1].view(np.uint64) < ny)
+        flat = np.where(inside, flat, raster.empty_index)
+    st = raster.stats[flat]  # (n, S, 4): count, mean, m2, top
+    cnt = st[..., 0]
+    wz = cnt * st[..., 1]
+
+    # Plane: point moments with each raster cell's points at its sample position. One matrix product against
+    # every primitive's columns; each edge keeps its own primitive's block.
+    p = tmpl.curvatures.size
+    rows = np.arange(n)
+    mw = (cnt @ tmpl.moments).reshape(n, p, 6)[rows, primitives]  # Σw, Σwu, Σwv, Σwu², Σwv², Σwuv
+    mz = (wz @ tmpl.linear).reshape(n, p, 3)[rows, primitives]  # Σwz, Σwuz, Σwvz
+    szz = np.einsum("ns,ns->n", wz, st[..., 1]) + st[..., 2].sum(axis=1)
+    count = mw[:, 0]
+    gu, gv, ref, residual, ok = fit_plane(
+        count, mw[:, 1], mw[:, 2], mz[:, 0], mw[:, 3], mw[:, 4], mw[:, 5], mz[:, 1], mz[:, 2], szz
+    )
+    reference_z = np.where(count > 0, ref + raster.centre_z, np.nan)
+    pitch, roll = plane_angles(gu, gv, tmpl.curvatures[primitives], arc_length)
+
+    # Belly: highest raster-cell maximum of the central band above the plane (at the sample position).
+    nb = 2 * N_CENTRAL * GRID_ROWS * k  # samples of the two wheel bands (they come first)
+    uvc = tmpl.central[primitives]
+    above = st[:, nb:, 3] - ref[:, None]
+    above -= gu[:, None] * uvc[:, 0]
+    above -= gv[:, None] * uvc[:, 1]
+    max_belly = above.max(axis=1)
+
+    per_cell = (n, 2 * N_CENTRAL, GRID_ROWS, k)
+    bcount = cnt[:, :nb].reshape(per_cell).sum(axis=3)
+    bsum = wz[:, :nb].reshape(per_cell).sum(axis=3)
+    return assemble_features(
+        bcount, bsum, ref, pitch, roll, residual, count, ok, reference_z, max_belly, spec, max_step, gap_rows
+    )
