@@ -679,19 +679,20 @@ def assemble_features(
     n = bcount.shape[0]
     f32 = np.float32
     filled = bcount > 0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = (bsum / bcount - offset[:, None, None]).astype(f32)
+    mean = np.divide(bsum, bcount, out=np.zeros(bsum.shape), where=filled)
+    mean -= offset[:, None, None]
+    mean = mean.astype(f32)
     grid = _fill_linear(mean, filled)  # along travel, per column
     missing = np.isnan(grid)
     if missing.any():  # whole columns empty: across the columns of each row, then zero (the reference)
         across = _fill_linear(np.ascontiguousarray(grid.transpose(0, 2, 1)), ~missing.transpose(0, 2, 1))
         grid = np.nan_to_num(across.transpose(0, 2, 1), nan=0.0)
-    coverage = filled.reshape(n, -1).mean(axis=1)
+    coverage = np.count_nonzero(filled.reshape(n, -1), axis=1) / float(GRID_COLS * GRID_ROWS)
 
     # Data gaps along each wheel band and steps along the filled grid.
     hit = filled.reshape(n, 2, N_CENTRAL, GRID_ROWS).any(axis=2)  # (n, 2 bands, 32)
     gap = _longest_false_run(hit).max(axis=1)
-    profile = grid.reshape(n, 2, N_CENTRAL, GRID_ROWS).mean(axis=2)  # (n, 2 bands, 32)
+    profile = np.add.reduce(grid.reshape(n, 2, N_CENTRAL, GRID_ROWS), axis=2) / f32(N_CENTRAL)  # (n, 2 bands, 32)
     step = np.abs(profile[:, :, 2:] - profile[:, :, :-2]).max(axis=(1, 2)).astype(np.float64)
 
     lim = spec.limits

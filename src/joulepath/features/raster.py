@@ -4,14 +4,13 @@
 trajectory-aligned cell by exact arc coordinates. That needs a point query per edge (≈ 490 candidates), which costs
 ≈ 1 ms per planner node of 9 edges. Here the cloud is summarised once per terrain on a fine world-aligned raster
 (``sub`` × ``sub`` raster cells per 6.25 cm grid cell: 6.25 cm by default, 3.125 cm for ``sub = 2``) holding, per
-raster cell, the point count, the mean height, the sum of squared deviations and the highest point. An edge then
-reads, for each of its 32 × 12 swath cells, the ``sub²`` raster cells under the cell's sub-cell centres (fixed per
-primitive, moved to the edge's pose: a rotation, a floor and one gather), and runs the exact path's arithmetic on
-those statistics:
+occupied raster cell, the point moments (Σ1, Σx, Σy, Σx², Σy², Σxy, Σz, Σxz, Σyz, Σz²) and the highest point. An edge
+then reads, for each of its 32 × 12 swath cells, the ``sub²`` raster cells under the cell's sub-cell centres (fixed
+per primitive, moved to the edge's pose: a complex product, a floor and two gathers), sums the moments, and runs
+the exact path's arithmetic on them:
 
-* cell mean = Σ count·mean / Σ count over the sub-cells (empty cells filled along travel, as the exact path);
-* plane fit from the point moments, every raster cell's points placed at its sampled position;
-* residual = RMS over points (the within-cell deviations are kept in the raster, so it is a point RMS too);
+* cell mean = Σz / Σ1 over the cell's sampled raster cells (empty cells filled along travel, as the exact path);
+* plane fit, residual: the exact least-squares fit over the points of the sampled raster cells (from their moments);
 * belly = highest raster-cell maximum in the central band above the plane; steps, gaps, coverage as exact.
 
 The result is an approximation of the exact features: a point is counted in the cell whose sub-cell centre falls
@@ -54,6 +53,10 @@ _REACH = 2.5
 """Distance [m] from an edge's start pivot beyond which no swath sample lies (≈ 1.69 m + 0.375 m, with margin)."""
 
 
+_MOMENTS = ("n", "x", "y", "xx", "yy", "xy", "z", "xz", "yz", "zz")
+"""Columns of `PointRaster.stats` before the last (``top``): Σ1, Σx, Σy, Σx², Σy², Σxy, Σz, Σxz, Σyz, Σz²."""
+
+
 @dataclass(frozen=True, eq=False)
 class PointRaster:
     """Per-cell point statistics of a cloud on a regular xy grid (built once per cloud, cached).
@@ -61,16 +64,19 @@ class PointRaster:
     Attributes
     ----------
     lo : (2,) float64
-        xy [m] of the raster's lower-left corner.
+        xy [m] of the raster's lower-left corner; the moments' x, y are relative to it.
     cell : float
         Raster cell size [m] (``CELL / sub``).
     sub : int
         Raster cells per grid cell side.
     shape : (int, int)
         (nx, ny) cells; cell (ix, iy) has flat index ``iy * nx + ix``.
-    stats : (nx * ny + 1, 4) float64
-        Per cell: point count, mean height [m] relative to ``centre_z``, Σ(z − mean)² [m²], highest point [m]
-        relative to ``centre_z`` (−inf when empty). The last row is an empty cell, read for samples off the raster.
+    index : (nx * ny + 1,) int32
+        Row of ``stats`` for each cell (the last entry, read for samples off the raster, and every empty cell point
+        to the empty row 0), so only occupied cells are stored.
+    stats : (m + 1, 11) float64
+        Per occupied cell (row 0: empty): the point moments of `_MOMENTS` (x, y relative to ``lo``, z relative to
+        ``centre_z`` [m, m²]) and the highest point [m] relative to ``centre_z`` (−inf for row 0).
     centre_z : float
         Mean height [m] of the cloud.
     """
@@ -79,12 +85,13 @@ class PointRaster:
     cell: float
     sub: int
     shape: tuple[int, int]
+    index: np.ndarray
     stats: np.ndarray
     centre_z: float
 
     @property
     def empty_index(self) -> int:
-        """Flat index of the empty row of ``stats``."""
+        """Flat cell index that reads the empty row (for samples off the raster)."""
         return self.shape[0] * self.shape[1]
 
 
@@ -97,22 +104,26 @@ def build_raster(points: np.ndarray, sub: int = RASTER_SUB) -> PointRaster:
         raise ValueError("cloud holds non-finite coordinates")
     cell = CELL / int(sub)
     lo = points[:, :2].min(axis=0) - cell
-    ij = np.floor((points[:, :2] - lo) / cell).astype(np.int64)
+    xy = points[:, :2] - lo
+    ij = np.floor(xy / cell).astype(np.int64)
     nx, ny = (int(v) for v in ij.max(axis=0) + 2)
-    flat = ij[:, 1] * nx + ij[:, 0]
     centre_z = float(points[:, 2].mean())
-    z = points[:, 2] - centre_z
-    size = nx * ny
-    count = np.bincount(flat, minlength=size).astype(np.float64)
-    mean = np.bincount(flat, z, minlength=size) / np.maximum(count, 1.0)
-    dev = z - mean[flat]
-    m2 = np.bincount(flat, dev * dev, minlength=size)
-    top = np.full(size, -np.inf)
-    np.maximum.at(top, flat, z)
-    stats = np.empty((size + 1, 4))
-    stats[:size] = np.stack([count, mean, m2, top], axis=1)
-    stats[size] = (0.0, 0.0, 0.0, -np.inf)
-    return PointRaster(lo=lo, cell=cell, sub=int(sub), shape=(nx, ny), stats=stats, centre_z=centre_z)
+    cells, row = np.unique(ij[:, 1] * nx + ij[:, 0], return_inverse=True)
+    row += 1  # row 0 is the empty cell
+    x, y, z = xy[:, 0], xy[:, 1], points[:, 2] - centre_z
+    m = cells.size + 1
+    cols = (None, x, y, x * x, y * y, x * y, z, x * z, y * z, z * z)
+    stats = np.empty((m, len(_MOMENTS) + 1))
+    for j, w in enumerate(cols):
+        stats[:, j] = np.bincount(row, w, minlength=m)
+    top = np.full(m, -np.inf)
+    np.maximum.at(top, row, z)
+    stats[:, -1] = top
+    stats[0] = 0.0
+    stats[0, -1] = -np.inf
+    index = np.zeros(nx * ny + 1, dtype=np.int32)
+    index[cells] = np.arange(1, m, dtype=np.int32)
+    return PointRaster(lo=lo, cell=cell, sub=int(sub), shape=(nx, ny), index=index, stats=stats, centre_z=centre_z)
 
 
 _CACHE: dict[tuple[int, int], PointRaster] = {}
@@ -139,11 +150,8 @@ class _Template:
     ----------
     curvatures : (p,) float
         [1/m] per primitive id.
-    moments : (S, p · 6) float
-        Per primitive the columns 1, u, v, u², v², uv [m, m²] of its samples: ``counts @ moments`` gives every
-        edge's point moments against every primitive in one matrix product (the edge's own block is kept).
-    linear : (S, p · 3) float
-        Per primitive the columns 1, u, v.
+    ones : (S,) float
+        Ones (to sum over the samples with a matrix product).
     central : (p, 2, S_c) float
         (u, v) [m] of the central-band samples (the last S_c = 4 · 32 · sub² samples).
     w : (p, S) complex
@@ -154,8 +162,7 @@ class _Template:
     """
 
     curvatures: np.ndarray
-    moments: np.ndarray
-    linear: np.ndarray
+    ones: np.ndarray
     central: np.ndarray
     w: np.ndarray
 
@@ -183,15 +190,11 @@ def _template(lattice: Lattice, s_start: float, sub: int) -> _Template:
     shape = (curv.size, N_LATERAL, sub, GRID_ROWS, sub)
     u = u.reshape(shape)[:, _LATERAL_ORDER].transpose(0, 1, 3, 2, 4).reshape(curv.size, -1)
     v = v.reshape(shape)[:, _LATERAL_ORDER].transpose(0, 1, 3, 2, 4).reshape(curv.size, -1)
-    one = np.ones_like(u)
-    moments = np.stack([one, u, v, u * u, v * v, u * v], axis=2).transpose(1, 0, 2).reshape(u.shape[1], -1)
-    linear = np.stack([one, u, v], axis=2).transpose(1, 0, 2).reshape(u.shape[1], -1)
     nb = 2 * N_CENTRAL * GRID_ROWS * sub * sub
     central = np.ascontiguousarray(np.stack([u[:, nb:], v[:, nb:]], axis=1))
     out = _TEMPLATES[key] = _Template(
         curvatures=curv,
-        moments=np.ascontiguousarray(moments),
-        linear=np.ascontiguousarray(linear),
+        ones=np.ones(u.shape[1]),
         central=central,
         w=u + 1j * v,
     )
@@ -274,35 +277,37 @@ def _raster_chunk(
     if not np.all(safe_x & (origin.imag >= margin) & (origin.imag < ny - margin)):  # some samples may lie off it
         inside = (ij[..., 0].view(np.uint64) < nx) & (ij[..., 1].view(np.uint64) < ny)
         flat = np.where(inside, flat, raster.empty_index)
-    st = raster.stats[flat]  # (n, S, 4): count, mean, m2, top
-    cnt = st[..., 0]
-    wz = cnt * st[..., 1]
+    st = np.take(raster.stats, np.take(raster.index, flat), axis=0)  # (n, S, 11): moments of the cells' points, top
 
-    # Plane: point moments with each raster cell's points at its sample position. One matrix product against
-    # every primitive's columns; each edge keeps its own primitive's block.
-    p = tmpl.curvatures.size
-    rows = np.arange(n)
-    mw = (cnt @ tmpl.moments).reshape(n, p, 6)[rows, primitives]  # Σw, Σwu, Σwv, Σwu², Σwv², Σwuv
-    mz = (wz @ tmpl.linear).reshape(n, p, 3)[rows, primitives]  # Σwz, Σwuz, Σwvz
-    szz = np.einsum("ns,ns->n", wz, st[..., 1]) + st[..., 2].sum(axis=1)
-    count = mw[:, 0]
-    gu, gv, ref, residual, ok = fit_plane(
-        count, mw[:, 1], mw[:, 2], mz[:, 0], mw[:, 3], mw[:, 4], mw[:, 5], mz[:, 1], mz[:, 2], szz
-    )
-    reference_z = np.where(count > 0, ref + raster.centre_z, np.nan)
+    # Plane: the exact least-squares fit over the points of the sampled raster cells, from their moments summed per
+    # edge (in world axes relative to the pivot; the slopes are then rotated into the start frame).
+    mom = tmpl.ones @ st  # (n, 11): a matrix product is the fastest sum over the samples
+    n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
+    px, py = poses[:, 0] - raster.lo[0], poses[:, 1] - raster.lo[1]
+    sxx = sxx - 2.0 * px * sx + px * px * n1
+    syy = syy - 2.0 * py * sy + py * py * n1
+    sxy = sxy - px * sy - py * sx + px * py * n1
+    sxz = sxz - px * sz
+    syz = syz - py * sz
+    sx = sx - px * n1
+    sy = sy - py * n1
+    gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    gu, gv = c * gx + s * gy, c * gy - s * gx
+    reference_z = np.where(n1 > 0, ref + raster.centre_z, np.nan)
     pitch, roll = plane_angles(gu, gv, tmpl.curvatures[primitives], arc_length)
 
     # Belly: highest raster-cell maximum of the central band above the plane (at the sample position).
     nb = 2 * N_CENTRAL * GRID_ROWS * k  # samples of the two wheel bands (they come first)
     uvc = tmpl.central[primitives]
-    above = st[:, nb:, 3] - ref[:, None]
+    above = st[:, nb:, -1] - ref[:, None]
     above -= gu[:, None] * uvc[:, 0]
     above -= gv[:, None] * uvc[:, 1]
     max_belly = above.max(axis=1)
 
     per_cell = (n, 2 * N_CENTRAL, GRID_ROWS, k)
-    bcount = cnt[:, :nb].reshape(per_cell).sum(axis=3)
-    bsum = wz[:, :nb].reshape(per_cell).sum(axis=3)
+    bcount = st[:, :nb, 0].reshape(per_cell).sum(axis=3)
+    bsum = st[:, :nb, 6].reshape(per_cell).sum(axis=3)
     return assemble_features(
-        bcount, bsum, ref, pitch, roll, residual, count, ok, reference_z, max_belly, spec, max_step, gap_rows
+        bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows
     )
