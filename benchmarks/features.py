@@ -135,19 +135,23 @@ def family_stats(lattice: Lattice, spec, n: int = 3000) -> dict:
 REAL_SURVEY = Path("/work/shared/data/real/Blanca_in_Pozo_USGS_UTM11_NAD83_all_color_cl2_SC12.laz")
 
 
-def accuracy_terrains() -> dict[str, PointCloud]:
+def accuracy_terrains() -> dict[str, tuple[PointCloud, PointCloud | None]]:
     """The clouds the raster path is checked on: four procedural families (40 m, seed 1, 256 pts/m², the training
-    sampling) and a 40 m × 40 m window at the centre of the real Pozo lidar survey (≈ 11 pts/m², UTM, recentred)."""
+    sampling) and a 40 m × 40 m window at the centre of the real Pozo lidar survey (≈ 11 pts/m², UTM, recentred);
+    each with a second cloud sampled from the same map with another seed (None for the survey)."""
     from joulepath.terrain import Terrain, io
     from joulepath.terrain.families import generate
 
-    out = {f: Terrain.from_heightmap(generate(f, size=SIZE, seed=1), density=DENSITY, seed=1).cloud
-           for f in ("met", "utias", "quarry", "gravelpit")}
+    out: dict[str, tuple[PointCloud, PointCloud | None]] = {}
+    for f in ("met", "utias", "quarry", "gravelpit"):
+        hm = generate(f, size=SIZE, seed=1)
+        out[f] = (Terrain.from_heightmap(hm, density=DENSITY, seed=1).cloud,
+                  Terrain.from_heightmap(hm, density=DENSITY, seed=2).cloud)
     if REAL_SURVEY.is_file():
         pts = io.read(REAL_SURVEY).points
         mid = 0.5 * (pts[:, :2].min(axis=0) + pts[:, :2].max(axis=0))
         win = pts[np.all(np.abs(pts[:, :2] - mid) < SIZE / 2, axis=1)]
-        out["pozo_real"] = PointCloud(win - np.r_[mid - SIZE / 2, 0.0])
+        out["pozo_real"] = (PointCloud(win - np.r_[mid - SIZE / 2, 0.0]), None)
     return out
 
 
@@ -166,7 +170,7 @@ def raster_accuracy(lattice: Lattice, spec, n: int = 3000, subs: tuple[int, ...]
     curv = lattice.curvature(prims)
     out: dict = {}
     print(f"\nraster path vs exact path, {n} random edges per terrain (conv1d ΔE = |net_raster − net_exact|)")
-    for name, cloud in accuracy_terrains().items():
+    for name, (cloud, resampled) in accuracy_terrains().items():
         ex = edge_features(cloud, poses, prims, lattice, spec)
         e_ex = None
         if model is not None:
@@ -174,6 +178,19 @@ def raster_accuracy(lattice: Lattice, spec, n: int = 3000, subs: tuple[int, ...]
             e_ex = pe.energy_consumed - pe.energy_recovered
         row: dict = {"points": len(cloud), "density_pts_per_m2": len(cloud) / SIZE**2,
                      "exact_traversable": int(ex.traversable.sum()), "exact_coverage": float(ex.coverage.mean())}
+        if resampled is not None:  # the noise floor: the exact path on another sampling of the same map
+            ex2 = edge_features(resampled, poses, prims, lattice, spec)
+            d = (ex2.grids.astype(np.float64) - ex.grids).reshape(n, -1)
+            r = {"grid_rms_m": float(np.sqrt(np.mean(d**2))), "grid_max_m": float(np.abs(d).max()),
+                 "flipped_verdicts": int((ex2.traversable != ex.traversable).sum())}
+            if e_ex is not None:
+                p2 = model.predict_grids(ex2.grids, curvature=curv, speed=spec.control.speed)
+                de = np.abs(p2.energy_consumed - p2.energy_recovered - e_ex)[ex.traversable]
+                r.update(conv1d_dnet_mean_j=float(de.mean()), conv1d_dnet_p99_j=float(np.quantile(de, 0.99)))
+            row["exact_resampled_cloud"] = r
+            print(f"  {name:10s} exact, resampled cloud (seed 2): grid rms {r['grid_rms_m']:.4f} m; conv1d ΔE mean "
+                  f"{r.get('conv1d_dnet_mean_j', float('nan')):.2f} p99 {r.get('conv1d_dnet_p99_j', float('nan')):.2f}"
+                  f" J; flipped {r['flipped_verdicts']}/{n}")
         for sub in subs:
             ra = raster_features(cloud, poses, prims, lattice, spec, sub=sub)
             d = (ra.grids.astype(np.float64) - ex.grids).reshape(n, -1)

@@ -60,11 +60,10 @@ def test_raster_plane_gives_the_ramps_analytic_pitch_and_roll(prim):
     f = fast(cloud, np.c_[np.zeros((12, 2)), yaws], np.full(12, prim))
     chord = yaws + LAT.curvatures[prim] * LAT.length / 2
     fwd, left = g * np.cos(beta - chord), g * np.sin(beta - chord)
-    # Each raster cell's points are placed at the sample position that reads it: measured ≤ 0.09° pitch, ≤ 0.23° roll.
-    np.testing.assert_allclose(f.pitch, np.arctan(fwd), atol=np.radians(0.3))
-    np.testing.assert_allclose(f.roll, np.arctan2(left, np.sqrt(1 + fwd**2)), atol=np.radians(0.3))
-    # For the same reason the residual is not 0 on a plane but ≈ slope × offset (measured 5.7 mm at 12°).
-    assert np.all(f.residual < 0.6 * g * 0.0625) and np.all(f.traversable)
+    # The plane is fitted to the moments of the sampled cells' own points: exact on a plane (float32 cloud storage).
+    np.testing.assert_allclose(f.pitch, np.arctan(fwd), atol=1e-6)
+    np.testing.assert_allclose(f.roll, np.arctan2(left, np.sqrt(1 + fwd**2)), atol=1e-6)
+    assert np.all(f.residual < 1e-6) and np.all(f.traversable)
 
 
 def test_raster_flags_steep_ramps_side_slopes_steps_rocks_and_missing_data():

@@ -71,6 +71,8 @@ _N_SUB = 4
 """Pieces per swath along s for the candidate query (each covered by a grown quadrilateral)."""
 _CHUNK = 256
 """Edges processed per internal chunk: small enough that the per-candidate arrays stay in the CPU cache."""
+_FLAG_BITS = np.array([FLAG_PITCH, FLAG_ROLL, FLAG_RESIDUAL, FLAG_BELLY, FLAG_STEP, FLAG_NO_DATA], dtype=np.int64)
+"""The flags in the order `assemble_features` tests them."""
 _BAND = np.r_[0:N_CENTRAL, N_LATERAL - N_CENTRAL : N_LATERAL]
 """Lateral cells of the two wheel bands, in grid-column order."""
 
@@ -696,14 +698,12 @@ def assemble_features(
     step = np.abs(profile[:, :, 2:] - profile[:, :, :-2]).max(axis=(1, 2)).astype(np.float64)
 
     lim = spec.limits
-    flags = (
-        np.where(np.abs(pitch) > lim.max_pitch, FLAG_PITCH, 0)
-        | np.where(np.abs(roll) > lim.max_roll, FLAG_ROLL, 0)
-        | np.where(residual > lim.max_residual, FLAG_RESIDUAL, 0)
-        | np.where(max_belly > spec.geometry.belly_clearance, FLAG_BELLY, 0)
-        | np.where(step > max_step, FLAG_STEP, 0)
-        | np.where((gap > gap_rows) | ~fit_ok, FLAG_NO_DATA, 0)
-    ).astype(np.int64)
+    values = np.stack([np.abs(pitch), np.abs(roll), residual, max_belly, step, gap])  # (6, n), in _FLAG_BITS order
+    belly = spec.geometry.belly_clearance
+    limits = np.array([lim.max_pitch, lim.max_roll, lim.max_residual, belly, max_step, gap_rows], dtype=np.float64)
+    failed = values > limits[:, None]
+    failed[5] |= ~fit_ok
+    flags = _FLAG_BITS @ failed
     return EdgeFeatures(
         grids=np.ascontiguousarray(grid.transpose(0, 2, 1), dtype=f32),
         pitch=pitch,

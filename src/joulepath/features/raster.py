@@ -280,18 +280,13 @@ def _raster_chunk(
     st = np.take(raster.stats, np.take(raster.index, flat), axis=0)  # (n, S, 11): moments of the cells' points, top
 
     # Plane: the exact least-squares fit over the points of the sampled raster cells, from their moments summed per
-    # edge (in world axes relative to the pivot; the slopes are then rotated into the start frame).
+    # edge, in the raster's axes (x, y relative to its corner; fit_plane centres the moments, so that loses nothing
+    # on maps up to kilometres); then moved to the pivot and the slopes rotated into the start frame.
     mom = tmpl.ones @ st  # (n, 11): a matrix product is the fastest sum over the samples
     n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
-    px, py = poses[:, 0] - raster.lo[0], poses[:, 1] - raster.lo[1]
-    sxx = sxx - 2.0 * px * sx + px * px * n1
-    syy = syy - 2.0 * py * sy + py * py * n1
-    sxy = sxy - px * sy - py * sx + px * py * n1
-    sxz = sxz - px * sz
-    syz = syz - py * sz
-    sx = sx - px * n1
-    sy = sy - py * n1
     gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
+    ref += gx * (poses[:, 0] - raster.lo[0])
+    ref += gy * (poses[:, 1] - raster.lo[1])
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     gu, gv = c * gx + s * gy, c * gy - s * gx
     reference_z = np.where(n1 > 0, ref + raster.centre_z, np.nan)
