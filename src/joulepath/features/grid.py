@@ -176,23 +176,31 @@ def edge_features(
     -------
     EdgeFeatures
     """
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
-    if poses.shape[0] != primitives.shape[0]:
-        raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+    poses, primitives, step, gap_rows = edge_arguments(poses, primitives, spec, max_step, max_gap)
     n = poses.shape[0]
     if n == 0:
         return _empty_features()
     data = cloud_data(cloud)
     curvature = lattice.curvature(primitives)
-    step = spec.geometry.wheel_radius if max_step is None else float(max_step)
-    gap_rows = int(np.floor(max_gap / CELL + 1e-9))
     chunk = max(int(chunk), 1)
     parts = [
         _features_chunk(data, poses[i : i + chunk], curvature[i : i + chunk], lattice.length, spec, step, gap_rows)
         for i in range(0, n, chunk)
     ]
     return parts[0] if len(parts) == 1 else EdgeFeatures.concatenate(parts)
+
+
+def edge_arguments(
+    poses: np.ndarray, primitives: np.ndarray, spec: RoverSpec, max_step: float | None, max_gap: float
+) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """Checked ``poses`` (n, 3) float64 and ``primitives`` (n,) int64, the step limit [m] (default the wheel radius)
+    and the longest allowed gap in rows, for :func:`edge_features` and the raster path."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
+    if poses.shape[0] != primitives.shape[0]:
+        raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+    step = spec.geometry.wheel_radius if max_step is None else float(max_step)
+    return poses, primitives, step, int(np.floor(max_gap / CELL + 1e-9))
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from joulepath.features.grid import (
     EdgeFeatures,
     _empty_features,
     assemble_features,
+    edge_arguments,
     fit_plane,
     plane_angles,
 )
@@ -229,17 +230,12 @@ def raster_features(
     EdgeFeatures
         ``n_points`` is the sum of the sampled raster cells' counts (approximately the swath's point count).
     """
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
-    if poses.shape[0] != primitives.shape[0]:
-        raise ValueError(f"{poses.shape[0]} poses but {primitives.shape[0]} primitives")
+    poses, primitives, step, gap_rows = edge_arguments(poses, primitives, spec, max_step, max_gap)
     n = poses.shape[0]
     if n == 0:
         return _empty_features()
     raster = cloud if isinstance(cloud, PointRaster) else cloud_raster(cloud, sub)
     tmpl = _template(lattice, -spec.geometry.wheelbase / 2.0, raster.sub)
-    step = spec.geometry.wheel_radius if max_step is None else float(max_step)
-    gap_rows = int(np.floor(max_gap / CELL + 1e-9))
     chunk = max(int(chunk), 1)
     parts = [
         _raster_chunk(
