@@ -32,14 +32,14 @@ def smooth_terrain(seed: int):
     )
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_raster_grids_match_the_exact_path_on_random_smooth_terrains(seed):
+@pytest.mark.parametrize(("seed", "sub"), [(0, 1), (1, 1), (2, 1), (0, 2)])
+def test_raster_grids_match_the_exact_path_on_random_smooth_terrains(seed, sub):
     cloud = surface_cloud(smooth_terrain(seed), lo=(-6, -6), hi=(6, 6), seed=seed)
     rng = np.random.default_rng(seed)
     poses = np.c_[rng.uniform(-3, 3, (300, 2)), rng.uniform(-np.pi, np.pi, 300)]
     prims = rng.integers(0, 9, 300)
     ex = edge_features(cloud, poses, prims, LAT, SPEC)
-    ra = fast(cloud, poses, prims)
+    ra = fast(cloud, poses, prims, sub=sub)
     d = ra.grids.astype(np.float64) - ex.grids
     # docs/features.md: on smooth ground at 256 pts/m² grid RMS < 5 mm, every cell within 6 cm (measured 2.3–4.1 mm,
     # ≤ 4.4 cm); plane angles within 1° (measured ≤ 0.35° pitch, ≤ 0.77° roll); same verdicts.
@@ -51,13 +51,13 @@ def test_raster_grids_match_the_exact_path_on_random_smooth_terrains(seed):
     assert np.array_equal(ra.traversable, ex.traversable)
 
 
-@pytest.mark.parametrize("prim", [0, 4, 7])
-def test_raster_plane_gives_the_ramps_analytic_pitch_and_roll(prim):
+@pytest.mark.parametrize(("prim", "sub"), [(0, 1), (4, 1), (7, 1), (7, 2)])
+def test_raster_plane_gives_the_ramps_analytic_pitch_and_roll(prim, sub):
     alpha, beta = np.radians(12.0), 0.4  # 12° steepest slope rising towards azimuth beta
     g = np.tan(alpha)
     cloud = surface_cloud(lambda x, y: g * (np.cos(beta) * x + np.sin(beta) * y), seed=2)
     yaws = np.linspace(-np.pi, np.pi, 12, endpoint=False)
-    f = fast(cloud, np.c_[np.zeros((12, 2)), yaws], np.full(12, prim))
+    f = fast(cloud, np.c_[np.zeros((12, 2)), yaws], np.full(12, prim), sub=sub)
     chord = yaws + LAT.curvatures[prim] * LAT.length / 2
     fwd, left = g * np.cos(beta - chord), g * np.sin(beta - chord)
     # The plane is fitted to the moments of the sampled cells' own points: exact on a plane (float32 cloud storage).
