@@ -265,7 +265,9 @@ def _raster_chunk(
     origin = (poses[:, 0] - raster.lo[0]) * inv + 1j * ((poses[:, 1] - raster.lo[1]) * inv)
     f = tmpl.w[primitives] * rot[:, None]
     f += origin[:, None]
-    ij = np.floor(f.view(np.float64)).astype(np.int64).reshape(n, -1, 2)
+    # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
+    # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
+    ij = f.view(np.float64).astype(np.int64).reshape(n, -1, 2)
     flat = ij[..., 1] * nx
     flat += ij[..., 0]
     margin = _REACH * inv
