@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from joulepath.features.grid import SWATH_HALF_WIDTH as HALF_WIDTH  # the 0.75 m wheel-trace swath
 from joulepath.lattice import Lattice
 from joulepath.terrain import PointCloud, rasterise, sample_cloud
 from joulepath.terrain.families import generate
 from joulepath.terrain.pointcloud import arc_coordinates
 
-HALF_WIDTH = 0.375  # the 0.75 m wheel-trace swath
 START, LENGTH = -0.3125, 2.0  # rear axle at the start to front axle at the end of a 1.375 m primitive
 
 
