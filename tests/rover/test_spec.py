@@ -15,6 +15,22 @@ def test_default_spec_values_and_hash_stable():
     assert RoverSpec.from_dict(changed).hash != spec.hash
 
 
+def test_hash_covers_what_wheel_energies_depend_on_only():
+    spec = default_spec()
+    # Pinned: the shipped models and datasets were made for this hash (before the steering motor was metered).
+    assert spec.hash == "5d8e31e2adc0816b"
+    changed = spec.to_dict()
+    changed["steering_motor"]["gear_ratio"] = 300.0
+    assert RoverSpec.from_dict(changed).hash == spec.hash
+    changed["motor"]["gear_ratio"] = 70.0
+    assert RoverSpec.from_dict(changed).hash != spec.hash
+    # The steering motor is a required section like every other.
+    d = spec.to_dict()
+    del d["steering_motor"]
+    with pytest.raises(ValueError, match="steering_motor"):
+        RoverSpec.from_dict(d)
+
+
 def test_spec_rejects_missing_keys():
     d = default_spec().to_dict()
     del d["motor"]["gear_ratio"]

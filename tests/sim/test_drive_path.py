@@ -1,24 +1,121 @@
-"""Driving a whole chain continuously agrees with per-edge drives where the curvature does not change."""
+"""Closed-loop drives of whole paths (`Simulator.drive_path`): tracking, metering, steering motor, faults."""
+
+import json
 
 import numpy as np
+import pytest
 
 from joulepath.lattice import Lattice
+from joulepath.rover import default_spec
+from joulepath.sim import Simulator
+from joulepath.sim.analytic import plane_heightmap
+
+LAT = Lattice()
+SPEC = default_spec()
+DRIVEN_KEYS = {"status", "energy", "energy_consumed", "energy_recovered", "per_edge", "goal_miss_m",
+               "cross_track_rms_m", "cross_track_max_m", "duration_s"}
 
 
-def test_chain_on_flat_ground(flat_sim):
-    lat = Lattice()
-    prims = np.array([4, 4, 6, 6])
-    poses = [np.array([-2.5, 0.0, 0.0])]
-    for p in prims[:-1]:
-        poses.append(lat.end_poses(poses[-1][None], np.array([p]))[0])
-    poses = np.array(poses)
-    chain = flat_sim.drive_path(poses, prims)
-    single = flat_sim.drive(poses, prims)
-    assert (chain.status == "ok").all() and (single.status == "ok").all()
-    # Edges that continue the previous curvature cost what a fresh drive costs (within 3 %) ...
-    np.testing.assert_allclose(chain.energy_net[[0, 1, 3]], single.energy_net[[0, 1, 3]], rtol=0.03)
-    # ... a curvature change pays for its transient (steering swing, set-point step).
-    assert chain.energy_net[2] > single.energy_net[2] + 1.0
-    # Edge j+1 is metered from where edge j ended; the chain stays on the lattice path.
-    np.testing.assert_allclose(chain.start_poses[1:, :2], chain.end_poses[:-1, :2], atol=0.01)
-    assert np.linalg.norm(chain.end_poses[:, :2] - lat.end_poses(poses, prims)[:, :2], axis=1).max() < 0.1
+def chain(start, prims) -> np.ndarray:
+    """(k+1, 3) lattice path poses of primitives ``prims`` from ``start`` (as a `PlanResult` holds them)."""
+    poses = [np.asarray(start, dtype=np.float64)]
+    for p in prims:
+        poses.append(LAT.end_poses(poses[-1][None], np.array([p]))[0])
+    return np.array(poses)
+
+
+@pytest.fixture(scope="module")
+def flat6():
+    with Simulator(plane_heightmap(0.0, half=6.0)) as sim:
+        yield sim
+
+
+@pytest.mark.parametrize("prim", [4, 6, 0])
+def test_straight_and_constant_curvature_tracked_within_1cm(flat6, prim):
+    prims = np.array([prim, prim])
+    poses = chain([-1.5, -1.0, 0.0] if prim != 4 else [-4.5, 0.0, 0.3], prims)
+    r = flat6.drive_path(poses, prims)
+    assert r.complete and r.status == "ok"
+    assert r.cross_track_max_m < 0.01 and r.cross_track_rms_m < 0.01
+    assert r.goal_miss_m < 0.01
+    # Metered over exactly the planned length at the nominal speed.
+    assert r.duration_s == pytest.approx(2 * LAT.length / SPEC.control.speed, rel=0.01)
+    # A constant-curvature chain costs what fresh per-edge drives cost (within 3 %), the steering motor ~nothing.
+    single = flat6.drive(poses[:-1], prims)
+    np.testing.assert_allclose(r.per_edge, single.energy_net, rtol=0.03)
+    assert abs(r.steering_energy) < 0.05
+    assert r.energy == pytest.approx(float(np.sum(r.per_edge)), rel=1e-12)
+
+
+def test_curvature_steps_are_tracked_and_paid_for(flat6):
+    prims = np.array([4, 6, 2, 4])
+    poses = chain([-4.5, 0.0, 0.0], prims)
+    r = flat6.drive_path(poses, prims)
+    single = flat6.drive(poses[:-1], prims)
+    assert r.complete
+    # The curvature feed-forward (two-sided kernel of length a) keeps the pivot on the chain through the steps.
+    assert r.cross_track_max_m < 0.01 and r.goal_miss_m < 0.01
+    np.testing.assert_allclose(r.edge_end_poses[:, :2], poses[1:, :2], atol=0.01)
+    # The steps cost more than fresh drives (the steering starts swinging ≈ a = 0.31 m before a step, so part of
+    # the cost falls on the edge before it); the steering motor does work on them.
+    assert (r.per_edge > 0.97 * single.energy_net).all()
+    assert r.per_edge.sum() > single.energy_net.sum() + 3.0
+    assert float(np.sum(r.steering_consumed)) > 0.1
+
+
+def test_steering_motor_on_ramps_is_metered_and_bounded_by_physics():
+    prims = np.array([4, 7])
+    poses = chain([-1.5, 0.0, 0.0], prims)
+    out = {}
+    for name, pitch, roll in (("uphill", np.deg2rad(10.0), 0.0), ("cross", 0.0, np.deg2rad(10.0))):
+        with Simulator(plane_heightmap(pitch, roll, half=4.0)) as sim:
+            out[name] = sim.drive_path(poses[:2], prims[:1]), sim.drive_path(poses, prims)
+    m = SPEC.steering_motor
+    i_max = SPEC.motor.max_steer_torque / (m.torque_constant * m.gear_ratio * m.efficiency_forward)
+    for name, (straight, turning) in out.items():
+        assert straight.complete and turning.complete, name
+        for r in (straight, turning):
+            # Never more than the copper loss at the torque clamp for the whole drive plus a full swing's work
+            # at the clamp; recovery never exceeds consumption (the swing's work is dissipated in the joints).
+            bound = i_max**2 * m.armature_resistance * r.duration_s + SPEC.motor.max_steer_torque * 1.0 / 0.83
+            assert 0.0 <= r.steering_consumed.sum() < bound
+            assert r.steering_recovered.sum() <= r.steering_consumed.sum()
+    # Straight up a slope the load is symmetric: no holding torque. Across it the articulation holds the slope's
+    # yaw moment: a holding current, metered (copper loss), while the path is still tracked within 1 cm.
+    assert out["uphill"][0].steering_consumed.sum() < 0.01
+    assert out["cross"][0].steering_consumed.sum() > 0.1
+    assert out["cross"][0].cross_track_max_m < 0.01
+    # Turning on the slope swings the articulation: more steering energy than going straight.
+    assert out["uphill"][1].steering_consumed.sum() > out["uphill"][0].steering_consumed.sum() + 0.5
+
+
+def test_faulted_drive_reports_status_and_energy_up_to_the_fault():
+    prims = np.array([4, 4, 4, 4])
+    poses = chain([0.5, 0.0, 0.0], prims)  # the map ends at x = 3: off the map during edge 2
+    with Simulator(plane_heightmap(0.0, half=3.0)) as sim:
+        r = sim.drive_path(poses, prims)
+    assert r.status == "off_map" and r.complete is False
+    assert r.edges_completed == 1
+    assert r.per_edge[0] == pytest.approx(8.24, rel=0.03)  # edge 0 as on flat ground
+    assert 0.0 < r.per_edge[1] < r.per_edge[0]  # part of edge 1, up to the fault
+    assert (r.per_edge[2:] == 0.0).all()
+    record = r.to_json()
+    assert set(record) == DRIVEN_KEYS
+    assert record["status"] == "off_map" and len(record["per_edge"]) == 4
+    assert record["energy"] == pytest.approx(sum(record["per_edge"]), rel=1e-12)
+    assert record["energy"] == pytest.approx(record["energy_consumed"] - record["energy_recovered"], rel=1e-12)
+    assert all(isinstance(v, float) and np.isfinite(v) for k, v in record.items() if k not in ("status", "per_edge"))
+    json.dumps(record, allow_nan=False)
+    # goal_miss_m: horizontal distance from where the drive stopped to the goal.
+    assert record["goal_miss_m"] == pytest.approx(np.hypot(*(r.end_pose[:2] - poses[-1, :2])), rel=1e-9)
+
+
+def test_plan_poses_with_or_without_the_goal_pose(flat6):
+    prims = np.array([5])
+    poses = chain([-4.5, 0.0, 0.0], prims)
+    a = flat6.drive_path(poses, prims, goal=np.array([-3.0, 0.3]))
+    b = flat6.drive_path(poses[:-1], prims, goal=np.array([-3.0, 0.3]))
+    assert a.to_json() == b.to_json()
+    assert a.goal_miss_m == pytest.approx(np.hypot(*(a.end_pose[:2] - [-3.0, 0.3])))
+    with pytest.raises(ValueError):
+        flat6.drive_path(poses[:0], prims[:0])

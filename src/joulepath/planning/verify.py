@@ -105,18 +105,13 @@ def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, 
 
 def _continuous(drive_path: Any, result: PlanResult) -> dict[str, Any]:
     """Summarise ``Simulator.drive_path(poses (k, 3), primitives (k,)) -> DriveResult`` (per edge, one drive)."""
-    r = drive_path(result.poses[:-1], result.primitives)
-    ec = np.asarray(r.energy_consumed, dtype=np.float64).reshape(-1)
-    er = np.asarray(r.energy_recovered, dtype=np.float64).reshape(-1)
-    status = [str(s) for s in np.asarray(r.status, dtype=object).reshape(-1)]
-    end = np.asarray(r.end_poses, dtype=np.float64).reshape(-1, 3)[-1]
-    ok = status[-1] == "ok"
+    r = drive_path(result.poses, result.primitives, goal=result.goal)  # -> PathDriveResult (closed loop)
     return {
-        "energy_consumed": float(ec.sum()),
-        "energy_recovered": float(er.sum()),
-        "real_energy": float(ec.sum() - er.sum()),
-        "status": next((s for s in status if s != "ok"), "ok"),
-        "edge_energy": [float(v) for v in ec - er],
-        "end_pose": [float(v) for v in end] if ok else None,
-        "goal_error_m": float(np.hypot(end[0] - result.goal[0], end[1] - result.goal[1])) if ok else None,
+        "energy_consumed": r.energy_consumed,
+        "energy_recovered": r.energy_recovered,
+        "real_energy": r.energy,
+        "status": r.status,
+        "edge_energy": [float(v) for v in r.per_edge],
+        "end_pose": [float(v) for v in r.end_pose] if r.complete else None,
+        "goal_error_m": r.goal_miss_m if r.complete else None,
     }

@@ -52,6 +52,8 @@ SENSORS = (
     ("rear_quat", 4),  # orientation of the rear axle frame
     ("wheel_pos", 12),  # world positions of the four wheel centres [m]
     ("steer", 1),  # articulation angle φ [rad]
+    ("steer_omega", 1),  # articulation rate dφ/dt [rad/s]
+    ("steer_tau", 1),  # steering actuator torque on the pivot joint [N·m] (after its clamp)
 )
 """Sensor layout: (name, width) in ``sensordata`` order."""
 
@@ -186,7 +188,7 @@ def rover_mjcf(spec: RoverSpec, hfield: HField | None = None, timestep: float | 
            '<framequat objtype="site" objname="front_frame"/>',
            '<framequat objtype="site" objname="rear_frame"/>']
         + [f'<framepos objtype="site" objname="wheel_{w}"/>' for w in WHEELS]
-        + ['<jointpos joint="steer"/>']
+        + ['<jointpos joint="steer"/>', '<jointvel joint="steer"/>', '<jointactuatorfrc joint="steer"/>']
     )
     return f"""<mujoco model="{spec.name}">
   <compiler angle="radian" autolimits="true"/>

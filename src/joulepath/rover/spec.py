@@ -52,6 +52,17 @@ class Motor:
 
 
 @dataclass(frozen=True)
+class SteeringMotor:
+    """DC motor of the steering pivot, metered with the wheels' model (paper eq. 3); see ``rover/marcel.toml``."""
+
+    efficiency_forward: float
+    efficiency_reverse: float
+    armature_resistance: float
+    torque_constant: float
+    gear_ratio: float
+
+
+@dataclass(frozen=True)
 class Control:
     speed: float
     wheel_kp: float
@@ -69,6 +80,10 @@ class Limits:
     max_residual: float
 
 
+UNHASHED = ("steering_motor",)
+"""Spec sections `RoverSpec.hash` leaves out: they change no wheel energy (the only thing models are trained on)."""
+
+
 @dataclass(frozen=True)
 class RoverSpec:
     """Frozen description of a rover, loaded from TOML (see ``rover/marcel.toml``)."""
@@ -80,6 +95,7 @@ class RoverSpec:
     motor: Motor
     control: Control
     limits: Limits
+    steering_motor: SteeringMotor
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RoverSpec:
@@ -91,7 +107,7 @@ class RoverSpec:
         parts = {f.name: f.type for f in fields(cls)}
         kwargs: dict = {"name": str(data["name"])}
         sections = {"geometry": Geometry, "mass": Mass, "contact": Contact, "motor": Motor,
-                    "control": Control, "limits": Limits}
+                    "control": Control, "limits": Limits, "steering_motor": SteeringMotor}
         for key, typ in sections.items():
             section = data.get(key)
             if section is None:
@@ -110,8 +126,15 @@ class RoverSpec:
 
     @property
     def hash(self) -> str:
-        """Stable short hash of every number in the spec (checkpoints record it)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        """Stable short hash of what the wheel-energy models depend on (checkpoints and datasets record it).
+
+        It covers every section except `UNHASHED` (``steering_motor``): the collected wheel energies (and so the
+        trained models) do not depend on how the steering motor is metered, which `Simulator.drive_path` reports
+        separately and adds to the driven total. Any change to geometry, masses, contact, the wheel motors,
+        control or limits changes the hash.
+        """
+        d = {k: v for k, v in self.to_dict().items() if k not in UNHASHED}
+        blob = json.dumps(d, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
 

@@ -6,7 +6,8 @@ Per wheel motor, with ``ω`` the wheel joint's angular speed [rad/s] and ``τ`` 
     P = ω·τ/η + (τ / (K_T·g_r·η))² · R_a,   η = η_forward if ω·τ ≥ 0 else η_reverse
 
 ``E_c`` is the sum of the positive ``P·dt``, ``E_r`` the magnitude of the sum of the negative ones, over all
-wheel motors and samples (the steering motor is excluded: it holds a fixed angle and does next to no work).
+wheel motors and samples. The steering motor is metered with the same model and its own constants
+(``spec.steering_motor``, ``motor=`` argument); `Simulator.drive_path` reports it separately.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from joulepath.rover.spec import RoverSpec
+from joulepath.rover.spec import Motor, RoverSpec, SteeringMotor
 
 
 class Energy(NamedTuple):
@@ -29,22 +30,25 @@ class Energy(NamedTuple):
         return self.consumed - self.recovered
 
 
-def motor_power(omega: np.ndarray, tau: np.ndarray, spec: RoverSpec) -> np.ndarray:
+def motor_power(omega: np.ndarray, tau: np.ndarray, spec: RoverSpec,
+                motor: Motor | SteeringMotor | None = None) -> np.ndarray:
     """Electrical power [W] of each motor sample (paper eq. 3).
 
     Parameters
     ----------
     omega : (...) float
-        Wheel angular speed [rad/s].
+        Joint (wheel or pivot) angular speed [rad/s].
     tau : (...) float
-        Wheel-side actuator torque [N·m], same shape as ``omega``.
+        Joint-side actuator torque [N·m], same shape as ``omega``.
+    motor : Motor or SteeringMotor, optional
+        Motor constants; default ``spec.motor`` (the wheel motors).
 
     Returns
     -------
     (...) float
         Power drawn (> 0) or fed back (< 0) [W].
     """
-    m = spec.motor
+    m = spec.motor if motor is None else motor
     omega = np.asarray(omega, dtype=np.float64)
     tau = np.asarray(tau, dtype=np.float64)
     mech = omega * tau

@@ -120,3 +120,45 @@ def classify(
                        (diverged, DIVERGED)):
         status[flag] = name
     return status
+
+
+def classify_rows(
+    *,
+    sens: np.ndarray,
+    qstate: np.ndarray,
+    slices: dict[str, slice],
+    heightmap: HeightMap,
+    cross_track: np.ndarray,
+    heading_error: np.ndarray,
+    overdue: bool,
+) -> str:
+    """Status of a stretch of one closed-loop drive (`Simulator.drive_path`): the first fault in the order above.
+
+    Parameters
+    ----------
+    sens : (steps, nsensordata) float
+        Sensor rows of the stretch.
+    qstate : (n,) float
+        The physics state at its end (qpos, qvel, act: any non-finite value is ``diverged``).
+    cross_track, heading_error : (m,) float
+        Distance [m] and heading error [rad] from the reference path of the rows that count (run-in on): beyond
+        `PATH_TOLERANCE` or `YAW_TOLERANCE` is ``off_path``, the tracker has lost the path.
+    overdue : bool
+        The current edge's time is up (``Protocol.time_margin`` × nominal): ``stall``.
+    """
+    with np.errstate(invalid="ignore"):
+        if (not np.isfinite(sens).all() or not np.isfinite(qstate).all()
+                or (np.abs(sens[:, slices["omega"]]) > MAX_SPEED).any()):
+            return DIVERGED
+        wp = sens[::MAP_CHECK_STRIDE, slices["wheel_pos"]].reshape(-1, 4, 3)
+        wp = np.concatenate([wp, sens[-1:, slices["wheel_pos"]].reshape(1, 4, 3)])
+        if not on_map(heightmap, wp[..., 0], wp[..., 1]).all():
+            return OFF_MAP
+        cos = np.minimum(_tilt_cos(sens[:, slices["front_quat"]]), _tilt_cos(sens[:, slices["rear_quat"]]))
+        if (cos < np.cos(MAX_TILT)).any():
+            return TIPOVER
+        if overdue:
+            return STALL
+        if (np.abs(cross_track) > PATH_TOLERANCE).any() or (np.abs(heading_error) > YAW_TOLERANCE).any():
+            return OFF_PATH
+    return OK

@@ -20,11 +20,12 @@ from mujoco import rollout as mj_rollout
 
 from joulepath.lattice import Lattice, wrap_angle
 from joulepath.rover import RoverSpec, default_spec
-from joulepath.rover.kinematics import articulation_angle, wheel_speeds
+from joulepath.rover.kinematics import articulating_wheel_speeds, articulation_angle, wheel_speeds
 from joulepath.rover.mjcf import CTRL_I, CTRL_P, CTRL_STEER, NU, rover_mjcf, sensor_slices
-from joulepath.sim import faults
+from joulepath.sim import faults, tracking
 from joulepath.sim.energy import motor_power
 from joulepath.sim.terrain import fill_nans, height, hfield_for
+from joulepath.sim.tracking import PreviewTracker, PurePursuit
 from joulepath.terrain.heightmap import HeightMap
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -32,6 +33,8 @@ FIRST_STRETCH = 1.04
 """Arc time [× nominal] every drive is simulated for before only the unfinished ones are carried on."""
 DROP_CLEARANCE = 0.003
 """Gap [m] left under the lowest wheel when the rover is placed; it drops onto the ground while settling."""
+CONTROL_PERIOD = 0.02
+"""Period [s] of the path tracker in `Simulator.drive_path` (50 Hz; the servo loops run at every physics step)."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,91 @@ class DriveResult:
     def ok(self) -> np.ndarray:
         """(n,) bool: samples without a fault."""
         return self.status == faults.OK
+
+
+@dataclass
+class PathDriveResult:
+    """One closed-loop drive of a whole planned path (`Simulator.drive_path`).
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"`` when the pivot crossed the last edge's end line, else the first fault's name.
+    wheel_consumed, wheel_recovered : (k,) float
+        E_c, E_r [J] (≥ 0) of the four wheel motors per planned edge, up to where the drive got (0 beyond).
+    steering_consumed, steering_recovered : (k,) float
+        The same for the steering motor (``spec.steering_motor``, paper eq. 3).
+    goal_miss_m : float
+        Horizontal distance [m] from the pivot at the end of the drive (or at the fault) to the goal point.
+    cross_track_rms_m, cross_track_max_m : float
+        RMS and largest distance [m] of the pivot from the planned chain, sampled every physics step over the
+        metered drive (edge 0's start line to the last end line or the fault).
+    duration_s : float
+        Metered time [s].
+    edges_completed : int
+        Edges whose end line the pivot crossed.
+    edge_end_poses : (k, 3) float
+        Pivot pose at each edge's end-line crossing (NaN for edges not completed).
+    end_pose : (3,) float
+        Pivot pose at the end of the drive.
+    """
+
+    status: str
+    wheel_consumed: np.ndarray
+    wheel_recovered: np.ndarray
+    steering_consumed: np.ndarray
+    steering_recovered: np.ndarray
+    goal_miss_m: float
+    cross_track_rms_m: float
+    cross_track_max_m: float
+    duration_s: float
+    edges_completed: int
+    edge_end_poses: np.ndarray
+    end_pose: np.ndarray
+
+    @property
+    def complete(self) -> bool:
+        """Whether the whole path was driven without a fault (only then may its energy be totalled as a path's)."""
+        return self.status == faults.OK
+
+    @property
+    def per_edge(self) -> np.ndarray:
+        """(k,) net energy [J] of each edge, wheels and steering, up to where it was driven."""
+        return (self.wheel_consumed + self.steering_consumed) - (self.wheel_recovered + self.steering_recovered)
+
+    @property
+    def energy_consumed(self) -> float:
+        """E_c [J] over the drive, wheels and steering motor."""
+        return float(np.sum(self.wheel_consumed) + np.sum(self.steering_consumed))
+
+    @property
+    def energy_recovered(self) -> float:
+        """E_r [J] (magnitude) over the drive, wheels and steering motor."""
+        return float(np.sum(self.wheel_recovered) + np.sum(self.steering_recovered))
+
+    @property
+    def energy(self) -> float:
+        """Net energy [J] over the drive, steering included (up to the fault for a faulted drive)."""
+        return self.energy_consumed - self.energy_recovered
+
+    @property
+    def steering_energy(self) -> float:
+        """Net energy [J] of the steering motor over the drive (part of `energy`)."""
+        return float(np.sum(self.steering_consumed) - np.sum(self.steering_recovered))
+
+    def to_json(self) -> dict[str, object]:
+        """plan.json's ``"driven"`` record: plain floats (never null), ``per_edge`` a list of floats [J]."""
+        return {
+            "status": self.status,
+            "energy": self.energy,
+            "energy_consumed": self.energy_consumed,
+            "energy_recovered": self.energy_recovered,
+            "per_edge": [float(v) for v in self.per_edge],
+            "goal_miss_m": float(self.goal_miss_m),
+            "cross_track_rms_m": float(self.cross_track_rms_m),
+            "cross_track_max_m": float(self.cross_track_max_m),
+            "duration_s": float(self.duration_s),
+        }
 
 
 def _footprint() -> np.ndarray:
@@ -408,54 +496,156 @@ class Simulator:
         yaw = _yaw_of_quat(q[:, 3:7]) - 0.5 * q[:, self._qadr("steer")]
         return np.stack([q[:, 0], q[:, 1], wrap_angle(yaw)], axis=1)
 
-    def drive_path(self, poses: np.ndarray, primitives: np.ndarray) -> DriveResult:
-        """Drive a chain of primitives without stopping and meter each edge.
+    def drive_path(self, poses: np.ndarray, primitives: np.ndarray, goal: np.ndarray | None = None,
+                   tracker: PreviewTracker | PurePursuit | None = None,
+                   control_period: float = CONTROL_PERIOD) -> PathDriveResult:
+        """Drive a planned chain of arcs in one closed-loop drive and meter it, wheels and steering motor.
 
         Parameters
         ----------
-        poses : (k, 3) float
-            Nominal start pose of each edge (a lattice path: edge j+1 starts where edge j ends).
+        poses : (k, 3) or (k+1, 3) float
+            Nominal start pose of each edge (a lattice path: edge j+1 starts where edge j ends); a `PlanResult`'s
+            (k+1, 3) poses (start, then every edge end) are accepted as they are.
         primitives : (k,) int
+        goal : (2,) float, optional
+            Goal point (x, y) [m] for ``goal_miss_m``; default the nominal end of the last edge.
+        tracker : PreviewTracker or PurePursuit, optional
+            Steering law (default ``PreviewTracker()``: curvature feed-forward + feedback, `joulepath.sim.tracking`).
+        control_period : float
+            The tracker runs every this many seconds [s] (rounded to physics steps); wheel speed and steering
+            servo loops run inside MuJoCo at every step.
 
         Returns
         -------
-        DriveResult
-            Per edge. The rover is placed and run in before edge 0 as in `drive`; each later edge continues from
-            the simulated state at the moment the pivot crossed the previous edge's end line, with that edge's
-            set-points switched in at once (the lattice's curvature steps), so transients are charged to the edge
-            that causes them. A faulty edge ends the drive: it and every later edge carry its status.
+        PathDriveResult
+            The rover is placed and run in before edge 0 as in `drive`, then tracks the chain: every control
+            period the pivot is projected on the dense reference (`joulepath.sim.tracking`), the tracker sets the
+            articulation set-point, and the wheel set-points are the no-skid
+            speeds of the *measured* articulation (so a steering swing never makes the wheels fight). Edge j is
+            metered from the step the pivot crosses its start line to the step it crosses its end line (as in
+            `drive`). The drive stops at the first fault (`faults.classify_rows`) and reports it, with the energy
+            up to the fault; the edges never reached carry 0 J.
         """
-        poses, primitives = self._check(poses, primitives)
-        if poses.shape[0] == 0:
-            raise ValueError("drive_path needs at least one edge")
+        poses = np.asarray(poses, dtype=np.float64)
+        prims_raw = np.asarray(primitives).reshape(-1)
+        if poses.ndim == 2 and poses.shape[0] == prims_raw.shape[0] + 1:
+            poses = poses[:-1]
+        poses, prims = self._check(poses, prims_raw)
         kk = poses.shape[0]
-        k = self.lattice.curvature(primitives)
+        if kk == 0:
+            raise ValueError("drive_path needs at least one edge")
+        tracker = PreviewTracker() if tracker is None else tracker
+        lat, spec, dt, ss = self.lattice, self.spec, self.timestep, self._sens
+        length = lat.length
+        k = lat.curvature(prims)
+        nominal_end = lat.end_poses(poses[-1:], prims[-1:])[0]
+        goal_xy = nominal_end[:2] if goal is None else np.asarray(goal, dtype=np.float64).reshape(-1)[:2]
         run_in = self.protocol.run_in_distance(self.speed)
-        place = self.lattice.sample(poses[:1], primitives[:1], np.array([-run_in]))[:, 0, :]
-        x = self.initial_states(place, k[:1])
-        ss = self._sens
-        out = {
-            "ec": np.zeros(kk), "er": np.zeros(kk), "status": np.full(kk, faults.OK, dtype=object),
-            "end": np.zeros((kk, 3)), "start": np.zeros((kk, 3)), "wheel": np.zeros((kk, 4)),
-            "duration": np.zeros(kk),
-        }
-        for j in range(kk):
-            u = self.controls(k[j:j + 1])
-            if j:
-                u = u[:, -self._n_arc:]  # constant set-points of edge j, no settle / run-in
-            state, sens = self._rollout_steps(x, u)
-            sl = slice(j, j + 1)
-            self._evaluate(state, sens, np.array([u.shape[1]]), poses[sl], primitives[sl], out, sl,
-                           settle=self._n_settle if j == 0 else 0)
-            if out["status"][j] != faults.OK:
-                out["status"][j + 1:] = out["status"][j]
-                break
+        ref = tracking.reference(poses, prims, lat, before=run_in + 0.05, after=0.5,
+                                 smoothing=0.5 * spec.geometry.wheelbase)
+        place = lat.sample(poses[:1], prims[:1], np.array([-run_in]))[:, 0, :]
+        x0 = self.initial_states(place, k[:1])[0]
+        m, d = self.model, mujoco.MjData(self.model)
+        mujoco.mj_setState(m, d, x0, STATE_SPEC)
+        mujoco.mj_forward(m, d)
+        half_wb = 0.5 * spec.geometry.wheelbase
+        phi0 = float(articulation_angle(k[0], spec))
+        profile = self._speed_profile()[: self._n_pre]
+        n_edge = self.protocol.time_margin * self._n_nominal  # steps allowed per edge
+        nc = max(1, int(round(control_period / dt)))
+        max_steps = self._n_pre + int(np.ceil(kk * n_edge)) + nc
+        wheel = np.zeros((2, kk))  # E_c, E_r of the wheel motors per edge [J]
+        steer = np.zeros((2, kk))  # the same for the steering motor
+        edge_end = np.full((kk, 3), np.nan)
+        errors: list[np.ndarray] = []
+        j, t0, t_edge, t_end = -1, 0, 0, 0  # current edge (−1 = run-in), steps at start / edge start / end
+        hint, status, step = 0, faults.OK, 0
+        buf = np.empty((nc, m.nsensordata))
+        last = d.sensordata.copy()
+        while True:
+            pose = self._pose_at(last[None])[0]
+            idx, s_now, cr = tracking.project(ref, last[None, ss["pivot"]][:, :2], hint)
+            hint = int(idx[0])
+            phi_meas = float(last[ss["steer"]][0])
+            phi = (tracker.steer(ref, pose, float(s_now[0]), float(cr[0]), phi_meas, half_wb)
+                   if step >= self._n_settle else phi0)
+            w = articulating_wheel_speeds(phi_meas, float(last[ss["steer_omega"]][0]), self.speed, spec)[0]
+            f = profile[step:step + nc] if step < self._n_pre else np.ones(0)
+            f = np.concatenate([f, np.ones(nc - f.shape[0])])
+            for t in range(nc):
+                d.ctrl[CTRL_P] = f[t] * w
+                d.ctrl[CTRL_I] = f[t] * w.mean()
+                d.ctrl[CTRL_STEER] = phi
+                mujoco.mj_step(m, d)
+                buf[t] = d.sensordata
+            rows = buf
+            last = rows[-1].copy()
+            # Split the stretch's rows between edges at the start / end line crossings.
+            metered = np.zeros(nc, dtype=bool)
+            edge_of = np.full(nc, -1)
+            r0, finished = 0, False
             with np.errstate(invalid="ignore"):
-                s_end = arc_progress(poses[sl], k[sl], sens[:, :, ss["pivot"]][..., :2])[0]
-            i1 = int(np.argmax(s_end >= self.lattice.length))
-            x = state[:, max(i1 - 1, 0)]  # the state whose sensors first crossed the end line
-        return DriveResult(out["ec"], out["er"], out["status"], out["end"], out["start"], out["wheel"],
-                           out["duration"])
+                while r0 < nc:
+                    jj = max(j, 0)
+                    sj = arc_progress(poses[jj:jj + 1], k[jj:jj + 1], rows[None, r0:, ss["pivot"]][..., :2])[0]
+                    if j < 0:
+                        ok_rows = np.arange(r0, nc) + step >= self._n_settle
+                        hit = np.flatnonzero((sj >= 0.0) & ok_rows)
+                        if not hit.size:
+                            break
+                        r0 += int(hit[0])
+                        j, t0, t_edge = 0, step + r0, step + r0
+                        continue
+                    hit = np.flatnonzero(sj >= length)
+                    r1 = r0 + int(hit[0]) if hit.size else nc
+                    metered[r0:r1], edge_of[r0:r1] = True, j
+                    if not hit.size:
+                        break
+                    edge_end[j] = self._pose_at(rows[r1:r1 + 1])[0]
+                    j, t_edge, r0 = j + 1, step + r1, r1
+                    if j == kk:
+                        finished, t_end = True, step + r1
+                        break
+            if metered.any():
+                for motor, tot, om, tau in ((None, wheel, "omega", "tau"),
+                                            (spec.steering_motor, steer, "steer_omega", "steer_tau")):
+                    e = motor_power(rows[metered, ss[om]], rows[metered, ss[tau]], spec, motor) * dt
+                    e = np.where(np.isfinite(e), e, 0.0)
+                    np.add.at(tot[0], edge_of[metered], np.where(e > 0.0, e, 0.0).sum(axis=1))
+                    np.add.at(tot[1], edge_of[metered], -np.where(e < 0.0, e, 0.0).sum(axis=1))
+            counted = (np.arange(nc) + step) >= self._n_settle
+            with np.errstate(invalid="ignore"):
+                ridx, _, cross = tracking.project(ref, rows[counted, ss["pivot"]][:, :2], hint)
+                yaw = self._pose_at(rows[counted])[:, 2]
+                dyaw = tracking.heading_error(ref, ridx, yaw)
+            if metered.any():
+                errors.append(cross[metered[counted]])
+            step += nc
+            overdue = (j < 0 and step > self._n_pre + n_edge) or (0 <= j < kk and step - t_edge > n_edge)
+            qstate = np.concatenate([d.qpos, d.qvel, d.act])
+            status = faults.classify_rows(sens=rows, qstate=qstate, slices=ss, heightmap=self.heightmap,
+                                          cross_track=cross, heading_error=dyaw, overdue=overdue and not finished)
+            if status != faults.OK or finished or step >= max_steps:
+                if status == faults.OK and not finished:
+                    status = faults.STALL
+                if not finished:
+                    t_end = step
+                break
+        end_row = rows[min(max(t_end - (step - nc), 0), nc - 1)] if finished else last
+        end_pose = self._pose_at(end_row[None])[0]
+        err = np.concatenate(errors) if errors else np.zeros(1)
+        err = err[np.isfinite(err)] if np.isfinite(err).any() else np.zeros(1)
+        miss = float(np.hypot(*(end_pose[:2] - goal_xy))) if np.isfinite(end_pose[:2]).all() else float("inf")
+        return PathDriveResult(
+            status=str(status),
+            wheel_consumed=wheel[0], wheel_recovered=wheel[1],
+            steering_consumed=steer[0], steering_recovered=steer[1],
+            goal_miss_m=miss,
+            cross_track_rms_m=float(np.sqrt(np.mean(err**2))), cross_track_max_m=float(np.abs(err).max()),
+            duration_s=float((t_end - t0) * dt) if j >= 0 else 0.0,
+            edges_completed=int(max(j, 0)) if not finished else kk,
+            edge_end_poses=edge_end, end_pose=end_pose,
+        )
 
     def close(self) -> None:
         """Stop the rollout thread pool."""
