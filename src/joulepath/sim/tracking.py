@@ -149,7 +149,7 @@ class PreviewTracker:
         Clamp on the commanded pivot curvature [1/m].
     """
 
-    convergence: float = 0.4
+    convergence: float = 1.0
     damping: float = 1.0
     max_curvature: float = 1.5
 
