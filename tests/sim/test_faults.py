@@ -5,6 +5,7 @@ import pytest
 
 from joulepath.rover.mjcf import sensor_slices
 from joulepath.sim import Simulator, faults
+from joulepath.sim.analytic import plane_heightmap
 from joulepath.terrain.heightmap import HeightMap
 
 RES = 0.0625
@@ -126,3 +127,28 @@ def test_rows_after_the_end_line_do_not_count():
               nominal_start=start, nominal_end=np.array([[1.0, 0.0, 0.0]]), completed=np.array([True]))
     assert faults.classify(**kw, until=np.array([30]))[0] == faults.OK
     assert faults.classify(**kw)[0] == faults.OFF_MAP
+
+
+def test_path_drive_rows_classifier():
+    from joulepath.sim.faults import classify_rows
+
+    sl = sensor_slices()
+    rows = np.zeros((20, sum(s.stop - s.start for s in sl.values())))
+    rows[:, sl["front_quat"]] = rows[:, sl["rear_quat"]] = [1.0, 0.0, 0.0, 0.0]
+    rows[:, sl["wheel_pos"]] = np.tile([1.0, 1.0, 0.1], 4)
+    hm = plane_heightmap(0.0)
+    kw = dict(qstate=np.zeros(5), slices=sl, heightmap=hm, cross_track=np.zeros(20), heading_error=np.zeros(20))
+    assert classify_rows(sens=rows, overdue=False, **kw) == "ok"
+    assert classify_rows(sens=rows, overdue=True, **kw) == "stall"
+    far = dict(kw, cross_track=np.r_[np.zeros(19), 0.26])
+    assert classify_rows(sens=rows, overdue=False, **far) == "off_path"
+    turned = dict(kw, heading_error=np.r_[np.zeros(19), np.deg2rad(26.0)])
+    assert classify_rows(sens=rows, overdue=False, **turned) == "off_path"
+    tilted = rows.copy()
+    tilted[5, sl["rear_quat"]] = [np.cos(0.4), np.sin(0.4), 0.0, 0.0]  # 46° roll
+    assert classify_rows(sens=tilted, overdue=True, **far) == "tipover"
+    off = rows.copy()
+    off[-1, sl["wheel_pos"]] = np.tile([9.0, 1.0, 0.1], 4)
+    assert classify_rows(sens=off, overdue=True, **kw) == "off_map"
+    bad = dict(kw, qstate=np.r_[np.zeros(4), np.nan])
+    assert classify_rows(sens=off, overdue=True, **bad) == "diverged"

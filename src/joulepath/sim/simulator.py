@@ -562,6 +562,7 @@ class Simulator:
         hint, status, step = 0, faults.OK, 0
         buf = np.empty((nc, m.nsensordata))
         last = d.sensordata.copy()
+        last_finite = last
         while True:
             pose = self._pose_at(last[None])[0]
             idx, s_now, cr = tracking.project(ref, last[None, ss["pivot"]][:, :2], hint)
@@ -580,6 +581,8 @@ class Simulator:
                 buf[t] = d.sensordata
             rows = buf
             last = rows[-1].copy()
+            if np.isfinite(last).all():
+                last_finite = last
             # Split the stretch's rows between edges at the start / end line crossings.
             metered = np.zeros(nc, dtype=bool)
             edge_of = np.full(nc, -1)
@@ -631,11 +634,11 @@ class Simulator:
                 if not finished:
                     t_end = step
                 break
-        end_row = rows[min(max(t_end - (step - nc), 0), nc - 1)] if finished else last
-        end_pose = self._pose_at(end_row[None])[0]
+        end_row = rows[min(max(t_end - (step - nc), 0), nc - 1)] if finished else last_finite
+        end_pose = self._pose_at(end_row[None])[0]  # a diverged drive: where it last had a finite state
         err = np.concatenate(errors) if errors else np.zeros(1)
         err = err[np.isfinite(err)] if np.isfinite(err).any() else np.zeros(1)
-        miss = float(np.hypot(*(end_pose[:2] - goal_xy))) if np.isfinite(end_pose[:2]).all() else float("inf")
+        miss = float(np.hypot(*(end_pose[:2] - goal_xy)))
         return PathDriveResult(
             status=str(status),
             wheel_consumed=wheel[0], wheel_recovered=wheel[1],
