@@ -37,6 +37,8 @@ def test_flat_straight_matches_rolling_resistance(flat_result):
     np.testing.assert_allclose(straight, expected, rtol=0.04)
     # Independent of heading.
     assert straight.max() / straight.min() - 1.0 < 0.02
+    # The steering motor (reported apart, not in E_c / E_r) holds its angle on flat ground at no cost.
+    assert np.abs(res.steering_energy).max() < 0.01
 
 
 def test_left_and_right_turns_agree(flat_result):

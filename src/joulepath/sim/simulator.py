@@ -71,6 +71,9 @@ class DriveResult:
         Net energy per wheel motor [J] (fl, fr, rl, rr).
     duration : (n,) float64
         Metered time [s], from crossing the arc's start line to crossing its end line.
+    steering_energy : (n,) float64 or None
+        Net energy of the steering motor over the arc [J] (``spec.steering_motor``, paper eq. 3), reported apart:
+        ``energy_consumed`` / ``energy_recovered`` (what datasets and models hold) are the wheel motors' only.
     """
 
     energy_consumed: np.ndarray
@@ -80,6 +83,7 @@ class DriveResult:
     start_poses: np.ndarray
     wheel_energy: np.ndarray
     duration: np.ndarray
+    steering_energy: np.ndarray | None = None
 
     @property
     def energy_net(self) -> np.ndarray:
@@ -379,13 +383,13 @@ class Simulator:
         out = {
             "ec": np.zeros(n), "er": np.zeros(n), "status": np.empty(n, dtype=object),
             "end": np.zeros((n, 3)), "start": np.zeros((n, 3)), "wheel": np.zeros((n, 4)),
-            "duration": np.zeros(n),
+            "duration": np.zeros(n), "steer": np.zeros(n),
         }
         for lo in range(0, n, self.batch_size):
             hi = min(n, lo + self.batch_size)
             self._drive_batch(poses[lo:hi], primitives[lo:hi], out, slice(lo, hi))
         return DriveResult(out["ec"], out["er"], out["status"], out["end"], out["start"], out["wheel"],
-                           out["duration"])
+                           out["duration"], out["steer"])
 
     def _check(self, poses: np.ndarray, primitives: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Validated (n, 3) float poses and (n,) int primitive ids (ValueError otherwise)."""
@@ -469,6 +473,9 @@ class Simulator:
         p = np.where(window[..., None] & np.isfinite(p), p, 0.0)  # (b, steps, 4)
         consumed = np.where(p > 0.0, p, 0.0).sum(axis=(1, 2))
         recovered = -np.where(p < 0.0, p, 0.0).sum(axis=(1, 2))
+        ps = motor_power(sens[:, :, ss["steer_omega"]], sens[:, :, ss["steer_tau"]], self.spec,
+                         self.spec.steering_motor) * self.timestep
+        steer = np.where(window[..., None] & np.isfinite(ps), ps, 0.0).sum(axis=(1, 2))
         rows = np.arange(b)
         start = self._pose_at(sens[rows, i0])
         end = self._pose_at(sens[rows, i1])
@@ -482,6 +489,7 @@ class Simulator:
         out["status"][sl] = status
         out["end"][sl], out["start"][sl], out["wheel"][sl] = end, start, p.sum(axis=1)
         out["duration"][sl] = (i1 - i0) * self.timestep
+        out["steer"][sl] = steer
 
     def _pose_at(self, s: np.ndarray) -> np.ndarray:
         """(b, 3) pivot pose from a sensor row (b, nsensor)."""
