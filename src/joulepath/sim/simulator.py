@@ -8,6 +8,10 @@ holds it for ``hold`` s (so it reaches the nominal start pose at speed, transien
 the step the pivot crosses the arc's start line to the step it crosses the end line (`arc_progress`), within at
 most ``time_margin × length / speed`` s. All control runs inside MuJoCo; Python only writes the per-step
 set-points before a batch is rolled out with `mujoco.rollout` (see docs/sim.md).
+
+`Simulator.drive_path` is the closed-loop counterpart for a whole planned path: one drive, a path tracker
+(`joulepath.sim.tracking`) updating the set-points every `CONTROL_PERIOD`, the wheels and the steering motor
+metered per planned edge, one `PathDriveResult`.
 """
 
 from __future__ import annotations
