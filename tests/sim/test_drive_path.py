@@ -119,3 +119,22 @@ def test_plan_poses_with_or_without_the_goal_pose(flat6):
     assert a.goal_miss_m == pytest.approx(np.hypot(*(a.end_pose[:2] - [-3.0, 0.3])))
     with pytest.raises(ValueError):
         flat6.drive_path(poses[:0], prims[:0])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prims", [[4, 4, 4, 3, 7, 1, 7, 4], [4, 4, 7, 0, 8, 1, 4, 2]])
+def test_planned_met_paths_meet_the_tracking_target(prims):
+    """Two paths planned by conv1d and ramp on met (20 m, seed 11) from (4, 4, 0.5) towards (12, 10) (docs/sim.md)."""
+    from joulepath.terrain.families import generate
+
+    prims = np.array(prims)
+    poses = chain([4.0, 4.0, 0.5], prims)
+    with Simulator(generate("met", size=20.0, seed=11)) as sim:
+        r = sim.drive_path(poses, prims, goal=np.array([12.0, 10.0]))
+        single = sim.drive(poses[:-1], prims)
+    assert r.complete and (single.status == "ok").all()
+    assert r.cross_track_rms_m <= 0.05 and r.cross_track_max_m <= 0.15
+    assert np.hypot(*(r.end_pose[:2] - poses[-1, :2])) < 0.05
+    # Curvature changes and the steering motor are paid for in the drive, never in per-edge drives.
+    assert r.energy > single.energy_net.sum()
+    assert r.steering_energy > 0.0
