@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from joulepath.sim.collect import PoseSampler, sample_starts
 
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
 from joulepath.rover.bounds import BOUND_RISE_FACTOR, BOUND_SLACK_J, EnergyBound, wheel_height
+from joulepath.sim.collection.sampling import PoseSampler, sample_starts
 from joulepath.sim.simulator import Protocol, Simulator
 from joulepath.terrain.families import generate
 

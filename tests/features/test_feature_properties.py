@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from joulepath.features.grid import edge_features
@@ -33,8 +33,7 @@ def test_inside_map_gives_finite_grid(rows):
     p, prim = arr[:, :3], arr[:, 3].astype(np.int64)
     inside = BOUNDS.poses_inside(p, prim)
     p, prim = p[inside], prim[inside]
-    if len(prim) == 0:
-        return
+    assume(len(prim) > 0)
     f = edge_features(TERRAIN.cloud, p, prim, LATTICE, SPEC)
     assert f.grids.shape == (len(prim), 32, 8) and f.grids.dtype == np.float32
     assert np.isfinite(f.grids).all()

@@ -6,9 +6,9 @@ from collections import deque
 
 import numpy as np
 import pytest
-from conftest import ConstantModel, SlopeModel, grid_map, make_terrain, smooth_random_map
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from planning_support import ConstantModel, SlopeModel, grid_map, make_terrain, smooth_random_map
 
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyPrediction

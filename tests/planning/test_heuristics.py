@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import grid_map
+from planning_support import grid_map
 
 from joulepath.errors import ModelFileError
 from joulepath.planning import BetaHeuristic, PaperHeuristic, ZeroHeuristic, heuristic_constants, make_heuristic

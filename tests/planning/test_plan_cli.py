@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import grid_map
+from planning_support import grid_map
 
 from joulepath.cli import _register, run
 from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel

@@ -7,7 +7,7 @@ from collections import deque
 
 import numpy as np
 import pytest
-from conftest import (
+from planning_support import (
     ETA_R,
     LEGACY,
     MASS,

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from joulepath.features.edges import EdgeBatch
@@ -59,8 +59,7 @@ def test_found_path_is_a_chain_whose_cost_is_the_sum_of_its_edges(prob, mode):
     sx, sy, dyaw0, dist, ang = prob
     yaw = float(np.angle(np.exp(1j * (ang + dyaw0))))
     gx, gy = sx + dist * np.cos(ang), sy + dist * np.sin(ang)
-    if not (1.0 <= gx <= SIZE - 1.0 and 1.0 <= gy <= SIZE - 1.0):
-        return
+    assume(1.0 <= gx <= SIZE - 1.0 and 1.0 <= gy <= SIZE - 1.0)
     planner = PLANNERS[mode]
     res = planner.plan((sx, sy, yaw), (gx, gy))
     if not res.found:

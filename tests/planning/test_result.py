@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import ConstantModel, grid_map, make_terrain
+from planning_support import ConstantModel, grid_map, make_terrain
 
 from joulepath.planning import NoSafetyCheck, Planner
 from joulepath.planning.result import PlanResult, PlanVerification

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import LEGACY, grid_map
+from planning_support import LEGACY, grid_map
 
 from joulepath.lattice import StateGrid
 from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel

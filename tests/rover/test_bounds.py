@@ -70,8 +70,7 @@ def test_bound_of_a_straight_climb_uses_the_plane_rise():
 
 def test_simulated_edges_respect_the_bound():
     # A small seeded sample driven by the simulator (the full validation: benchmarks/bounds.py, 622 edges).
-    from joulepath.sim.collect import PoseSampler, sample_starts
-
+    from joulepath.sim.collection.sampling import PoseSampler, sample_starts
     from joulepath.sim.simulator import Protocol, Simulator
     from joulepath.terrain.families import generate
 
