@@ -14,6 +14,7 @@ EXPECTED = {
     ".ply": ("ply", "cloud"), ".las": ("las", "cloud"), ".laz": ("las", "cloud"), ".xyz": ("text", "cloud"),
     ".csv": ("text", "cloud"), ".txt": ("text", "cloud"), ".pcd": ("pcd", "cloud"), ".tif": ("geotiff", "map"),
     ".tiff": ("geotiff", "map"), ".npy": ("npy", "either"), ".npz": ("npy", "either"),
+    ".bag": ("rosbag", "cloud"), ".mcap": ("rosbag", "cloud"), ".db3": ("rosbag", "cloud"),
 }
 # Coordinate quantum [m] of each writer: LAS/LAZ store int32 millimetres, the rest are exact.
 QUANTUM = {".las": 5e-4, ".laz": 5e-4}

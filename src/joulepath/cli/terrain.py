@@ -34,12 +34,15 @@ def _parse_params(items: list[str]) -> dict:
     return out
 
 
-def _load_map(path: Path):
+TOPIC_HELP = "PointCloud2 topic of a ROS bag (default: its only one)."
+
+
+def _load_map(path: Path, topic: str | None = None):
     """(object read, height map for statistics/plots): clouds are rasterised at their automatic resolution."""
     from joulepath.terrain import io
     from joulepath.terrain.stats import stats_map
 
-    obj = io.read(path)
+    obj = io.read(path, topic=topic)
     try:
         return obj, stats_map(obj)
     except JoulepathError as exc:
@@ -76,23 +79,40 @@ def generate(
 def info(
     file: Annotated[Path, typer.Argument(help="Terrain file.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    topic: Annotated[str | None, typer.Option("--topic", help=TOPIC_HELP)] = None,
 ) -> None:
     """Extent, resolution or density, slope and roughness statistics of a terrain file."""
+    import json
+
     from rich.table import Table
 
+    from joulepath.terrain import io
+    from joulepath.terrain.formats.rosbag import is_bag, read_bag_cloud
     from joulepath.terrain.stats import terrain_info
 
-    summary = terrain_info(file)
-    if as_json:
-        print(summary.to_json())
-        return
+    ros = None
+    if is_bag(file) and file.exists():
+        bag = read_bag_cloud(file, topic)
+        ros = {"topic": bag.topic, "frame_id": bag.frame_id, "messages": bag.n_messages,
+               "dropped_points": bag.n_dropped}
+        summary = terrain_info(bag.cloud, file=str(file))
+    else:
+        summary = terrain_info(io.read(file, topic=topic), file=str(file))
     data = summary.to_dict()
+    if ros is not None:
+        data["ros"] = ros
+    if as_json:
+        print(json.dumps(data, indent=2))
+        return
     table = Table(title=str(file), show_header=False)
     table.add_column("quantity")
     table.add_column("value", justify="right")
     e = data["extent"]
     table.add_row("kind", data["kind"])
     table.add_row("crs", str(data["crs"]))
+    if ros is not None:
+        table.add_row("ROS topic / frame", f"{ros['topic']} / {ros['frame_id']}")
+        table.add_row("messages merged / NaN points dropped", f"{ros['messages']} / {ros['dropped_points']:,}")
     table.add_row("extent x", f"{e['xmin']:.3f} … {e['xmax']:.3f} m ({e['width']:.2f} m)")
     table.add_row("extent y", f"{e['ymin']:.3f} … {e['ymax']:.3f} m ({e['height']:.2f} m)")
     table.add_row("z", f"{data['zmin']:.3f} … {data['zmax']:.3f} m")
@@ -115,9 +135,10 @@ def info(
 def show(
     file: Annotated[Path, typer.Argument(help="Terrain file.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.")],
+    topic: Annotated[str | None, typer.Option("--topic", help=TOPIC_HELP)] = None,
 ) -> None:
     """Draw a terrain: hillshade with a slope overlay and colour bar."""
-    obj, hm = _load_map(file)
+    obj, hm = _load_map(file, topic)
     st = hm.stats()
     title = (f"{file.name}: {hm.shape[1]}×{hm.shape[0]} cells at {hm.resolution:g} m\nslope mean "
              f"{np.degrees(st.slope_mean):.1f}°, p95 {np.degrees(st.slope_p95):.1f}°, roughness "

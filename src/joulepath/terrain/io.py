@@ -11,6 +11,7 @@ Each format lives in its own module under `joulepath.terrain.formats` and regist
 | ``.npy`` | (n, 3) array = cloud; any other 2-D array = height map (resolution 1 m unless given) | numpy |
 | ``.npz`` | joulepath's own format: a height map or a cloud with resolution, origin, crs and offset | numpy |
 | ``.pcd`` | cloud (fields x y z; DATA ascii, binary or binary_compressed) | own, PCD v0.7 |
+| ``.bag`` ``.mcap`` ``.db3``, ROS 2 bag directory | cloud: one ``sensor_msgs/PointCloud2`` topic merged | rosbags |
 
 Files always hold world coordinates (a re-centred object is written restored); ``.npz`` also records the offset so
 reading gives the re-centred object back. Every problem with a file raises `TerrainFileError` with one line that
@@ -36,7 +37,7 @@ MAX_SAMPLED_POINTS = 20_000_000
 
 
 # ====================================================================== public API
-def read(path: str | Path, *, resolution: float | None = None) -> HeightMap | PointCloud:
+def read(path: str | Path, *, resolution: float | None = None, topic: str | None = None) -> HeightMap | PointCloud:
     """Read a terrain file; the format follows the extension (see the module docstring).
 
     Parameters
@@ -44,6 +45,8 @@ def read(path: str | Path, *, resolution: float | None = None) -> HeightMap | Po
     path : str or Path
     resolution : float or None
         Cell size [m] for a bare 2-D ``.npy`` array (default 1 m); ignored for other formats.
+    topic : str or None
+        The PointCloud2 topic of a ROS bag (default: its only one); `TerrainFileError` for other formats.
 
     Returns
     -------
@@ -58,12 +61,14 @@ def read(path: str | Path, *, resolution: float | None = None) -> HeightMap | Po
     fmt = lookup(path)
     if not path.exists():
         raise fail(path, "no such file")
-    if path.is_dir():
+    if path.is_dir() and fmt.extension != "/":  # "/": a directory format (a ROS 2 bag)
         raise fail(path, "is a directory, not a terrain file")
-    if path.stat().st_size == 0:
+    if path.is_file() and path.stat().st_size == 0:
         raise fail(path, "empty file")
+    if topic is not None and not fmt.takes_topic:
+        raise fail(path, f"a topic ({topic!r}) selects data in ROS bags only, not in {fmt.name} files")
     try:
-        obj = fmt.read(path, resolution)
+        obj = fmt.read(path, resolution) if topic is None else fmt.read(path, resolution, topic=topic)
     except TerrainFileError:
         raise
     except MemoryError:
@@ -111,6 +116,7 @@ def load_terrain(
     fill: str | None = None,
     recentre: bool = False,
     max_points: int = MAX_SAMPLED_POINTS,
+    topic: str | None = None,
 ) -> Terrain:
     """Read any supported file as a `Terrain` (cloud + height map).
 
@@ -121,10 +127,11 @@ def load_terrain(
     ``fill`` names a policy ("linear", "nearest", "raise"). ``recentre`` moves both into local coordinates (see
     `PointCloud.recentred`).
     A map whose sampled cloud would exceed ``max_points`` raises `TerrainFileError` (pass a lower ``density``).
+    ``topic`` picks the PointCloud2 topic of a ROS bag (see `read`).
     """
     path = Path(path)
     bare = path.suffix.lower() == ".npy"
-    obj = read(path, resolution=resolution if bare else None)
+    obj = read(path, resolution=resolution if bare else None, topic=topic)
     try:
         if isinstance(obj, PointCloud):
             if recentre:

@@ -8,6 +8,7 @@
 | ``.pcd`` | `pcd` | cloud (fields x y z; DATA ascii, binary or binary_compressed) | own, PCD v0.7 |
 | ``.tif`` ``.tiff`` | `geotiff` | height map (band 1), georeferencing, CRS, nodata → NaN | rasterio |
 | ``.npy`` ``.npz`` | `npy` | (n, 3) array = cloud, other 2-D = map; ``.npz``: joulepath's own map or cloud | numpy |
+| ``.bag`` ``.mcap`` ``.db3``, ROS 2 bag directory | `rosbag` | cloud: one PointCloud2 topic merged | rosbags |
 
 Importing this package registers them all (in this order, which is the order error messages list them); read and
 write files through `joulepath.terrain.io`.
@@ -16,6 +17,7 @@ write files through `joulepath.terrain.io`.
 # Registration order is the order error messages list the extensions in.
 # isort: off
 from joulepath.terrain.formats import ply, las, text, pcd, geotiff, npy  # noqa: F401  (each registers itself)
+from joulepath.terrain.formats import rosbag  # noqa: F401
 # isort: on
 from joulepath.terrain.formats.registry import Format, extensions, lookup, register
 

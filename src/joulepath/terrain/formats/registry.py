@@ -44,6 +44,8 @@ class Format:
         What the file stores, which decides what `write` hands the writer (see the module docstring).
     read : Reader
     write : Writer
+    takes_topic : bool
+        The reader takes a ``topic=`` keyword (ROS bags: which recorded topic holds the terrain).
     """
 
     extension: str
@@ -51,9 +53,11 @@ class Format:
     holds: Holds
     read: Reader
     write: Writer
+    takes_topic: bool = False
 
 
 _FORMATS: dict[str, Format] = {}
+_DIRECTORIES: dict[str, Format] = {}  # marker file name → format of a directory holding it (ROS 2 bags)
 
 
 def register(fmt: Format) -> Format:
@@ -65,6 +69,12 @@ def register(fmt: Format) -> Format:
     return fmt
 
 
+def register_directory(marker: str, fmt: Format) -> Format:
+    """Make a directory holding a file named ``marker`` read as ``fmt`` (a ROS 2 bag: ``metadata.yaml``)."""
+    _DIRECTORIES[marker] = fmt
+    return fmt
+
+
 def extensions() -> tuple[str, ...]:
     """Registered extensions, in registration order."""
     return tuple(_FORMATS)
@@ -72,6 +82,10 @@ def extensions() -> tuple[str, ...]:
 
 def lookup(path: Path | str) -> Format:
     """The format of ``path`` by its (case-insensitive) extension; `TerrainFileError` naming the file if unknown."""
+    if Path(path).is_dir():
+        for marker, dir_fmt in _DIRECTORIES.items():
+            if (Path(path) / marker).is_file():
+                return dir_fmt
     ext = Path(path).suffix.lower()
     fmt = _FORMATS.get(ext)
     if fmt is None:
