@@ -93,6 +93,8 @@ RANGES: dict[str, Range] = {
     "weight": Range(1.0, 100.0),  # heuristic inflation ε ≥ 1
     "min_distance": POSITIVE,  # m
     "max_distance": POSITIVE,  # m
+    "min_speed": Range(0.0, 5.0, lo_open=True),  # m/s, ingest: speed a free drive's first segment starts at
+    "spacing": Range(0.001, 1.375),  # m, pose spacing of exported paths (at most one arc)
     # learning
     "fraction": Range(0.0, 1.0, lo_open=True),
     "learning_rate": Range(0.0, 1.0, lo_open=True),
@@ -109,7 +111,8 @@ OUTPUTS: dict[str, dict[str, str]] = {
     "fit-ramp": {"out": "file"},
     "evaluate": {"json_out": "file", "markdown": "file", "plots": "dir"},
     "export-onnx": {"out": "file"},
-    "plan": {"out": "file", "plot": "file"},
+    "plan": {"out": "file", "plot": "file", "geojson": "file"},
+    "ingest": {"out": "dir"},
     "benchmark-planner": {"out": "dir"},
     "reproduce": {"out": "dir"},
     "terrain generate": {"out": "file"},
