@@ -117,3 +117,59 @@ def test_local_frames_stay_in_metres_and_say_so():
     np.testing.assert_allclose(got[:, :2], path_samples(plan)[0][:, :2], atol=1e-4)
     with pytest.raises(ExportError, match="CRS"):
         geojson_paths([plan], crs="EPSG:not-a-crs")
+
+
+def _ramp_model(path: Path) -> Path:
+    from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel
+
+    model = RampModel()
+    model.coef_ = RampCoefficients(a_g=245.25, a_rr=4.905, a_k=0.5, s=2.0)
+    model.heuristic_ = Heuristic(G_up=6.13, G_down=1.18, beta=1.90)
+    return model.save(path)
+
+
+def test_plan_on_a_rosbags_cloud_bag_writes_a_path_that_reaches_the_goal(tmp_path):
+    """Done means (issue 14): a ROS 2 bag of PointCloud2 written by rosbags plans; the Path read back ends within
+    the goal tolerance, in the cloud's frame; the GeoJSON of a frame without CRS says it is in local metres."""
+    import json
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from joulepath.cli import run
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    rng = np.random.default_rng(0)
+    pts = np.c_[rng.uniform(0, 10, size=(40_000, 2)), np.zeros(40_000)]
+    pts[:, 2] = 0.03 * pts[:, 0]
+    field = ts.types["sensor_msgs/msg/PointField"]
+    bag = tmp_path / "lidar_bag"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/velodyne_points", "sensor_msgs/msg/PointCloud2", typestore=ts)
+        for i, chunk in enumerate(np.array_split(pts.astype("<f4"), 4)):  # four scans of one map, float32
+            hdr = ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](sec=i, nanosec=0),
+                                                  frame_id="odom")
+            msg = ts.types["sensor_msgs/msg/PointCloud2"](
+                header=hdr, height=1, width=len(chunk), is_bigendian=False, point_step=12, row_step=12 * len(chunk),
+                fields=[field(name=c, offset=4 * k, datatype=7, count=1) for k, c in enumerate("xyz")],
+                data=np.ascontiguousarray(chunk).view(np.uint8).reshape(-1), is_dense=True)
+            w.write(conn, i * 10**9, ts.serialize_cdr(msg, "sensor_msgs/msg/PointCloud2"))
+    ramp = _ramp_model(tmp_path / "ramp.json")
+    goal = np.array([7.0, 6.0])
+    rc = run(["plan", "--terrain", str(bag), "--start", "2,4,0", "--goal", "7,6", "--model", str(ramp),
+              "--heuristic-constants", str(ramp), "--tolerance", "0.5", "--ros-out", str(tmp_path / "out_bag"),
+              "--geojson", str(tmp_path / "paths.geojson")])
+    assert rc == 0
+    msgs = read_paths(tmp_path / "out_bag")
+    (path,) = msgs.values()
+    assert list(msgs) == [topic_name("ramp")] and path.header.frame_id == "odom"
+    end = np.array([path.poses[-1].pose.position.x, path.poses[-1].pose.position.y])
+    start = np.array([path.poses[0].pose.position.x, path.poses[0].pose.position.y])
+    assert np.hypot(*(end - goal)) <= 0.5 and np.hypot(*(start - [2.0, 4.0])) < 1e-9
+    z = np.array([p.pose.position.z for p in path.poses])
+    xs = np.array([p.pose.position.x for p in path.poses])
+    np.testing.assert_allclose(z, 0.03 * xs, atol=0.01)  # poses on the recorded ground
+    doc = json.loads((tmp_path / "paths.geojson").read_text())
+    assert doc["crs"]["properties"] == {"name": "local", "units": "m", "frame_id": "odom",
+                                        "note": "a local metric frame without a CRS: x, y in metres"}
+    assert doc["features"][0]["geometry"]["coordinates"][-1][:2] == pytest.approx(end, abs=1e-4)

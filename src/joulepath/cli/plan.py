@@ -108,10 +108,23 @@ def plan(
     verify: Annotated[bool, typer.Option("--verify", help="Simulate each plan's edges (real energy).")] = False,
     out: Annotated[Path | None, typer.Option("--out", help="Write plan.json here.")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the paths on the hillshade (PNG).")] = None,
+    topic: Annotated[str | None, typer.Option(
+        "--topic", help="PointCloud2 topic when --terrain is a ROS bag (default: its only one).")] = None,
+    ros_out: Annotated[Path | None, typer.Option(
+        "--ros-out", help="Write a ROS 2 bag directory (MCAP) with one nav_msgs/Path per model.")] = None,
+    geojson: Annotated[Path | None, typer.Option(
+        "--geojson", help="Write the paths as GeoJSON LineStrings with per-edge energies.")] = None,
+    geojson_crs: Annotated[str, typer.Option(
+        "--geojson-crs", help="wgs84 (longitude/latitude, reprojected) or native (the terrain's CRS).")] = "wgs84",
+    frame_id: Annotated[str | None, typer.Option(
+        "--frame-id", help="header.frame_id of --ros-out (default: the bag's cloud frame, else map).")] = None,
+    spacing: Annotated[float, typer.Option(
+        "--spacing", help="Pose spacing along the arcs in --ros-out and --geojson [m].")] = 0.1,
 ) -> None:
     """Plan an energy-optimal path with one or more energy models (A* over the 9-arc lattice)."""
     from joulepath.planning.verify import make_simulator, verify_plan
     from joulepath.terrain import load_terrain
+    from joulepath.terrain.formats.rosbag import DEFAULT_FRAME, bag_frame_id, is_bag
 
     start_pose = _floats(start, 3, "--start")
     goal_xy = _floats(goal, 2, "--goal")
@@ -120,7 +133,11 @@ def plan(
     if max_nodes < 1:
         raise PlanningError(f"--max-nodes {max_nodes}: must be at least 1")
     grid = _grid(cell, heading_bins, mode)
-    terr = load_terrain(terrain)
+    _choice(geojson_crs, ("wgs84", "native"), "--geojson-crs")
+    if ros_out is not None and ros_out.exists():
+        raise PlanningError(f"--ros-out {ros_out} exists; a ROS 2 bag is written to a new directory")
+    terr = load_terrain(terrain, topic=topic)
+    frame = frame_id or (bag_frame_id(terrain, topic) if is_bag(terrain) else DEFAULT_FRAME)
     models = _load_models(model)
     sim = None
     results = []
@@ -141,12 +158,33 @@ def plan(
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(doc, indent=1) + "\n")
         console.print(f"wrote {out}")
+    if ros_out is not None or geojson is not None:
+        _export(results, terr, ros_out, geojson, geojson_crs, frame, spacing)
     if plot is not None:
         from joulepath.evaluation.figures import plot_paths
 
         plot.parent.mkdir(parents=True, exist_ok=True)
         plot_paths(terr.heightmap, results, plot, layout="overlay", title=f"{terrain.name}: {start} → {goal}")
         console.print(f"wrote {plot}")
+
+
+def _export(results: list[Any], terr: Any, ros_out: Path | None, geojson: Path | None, crs_mode: str, frame: str,
+            spacing: float) -> None:
+    """``--ros-out`` and ``--geojson``: the found plans, in world coordinates of the terrain."""
+    from joulepath.evaluation.export import geojson_paths, write_geojson, write_ros_paths
+
+    hm = terr.heightmap
+    if ros_out is not None:
+        topics = write_ros_paths(results, ros_out, frame_id=frame, heightmap=hm, offset=hm.offset, spacing=spacing)
+        console.print(f"wrote {ros_out}: {', '.join(topics.values()) or 'no path found'} (frame {frame})",
+                      highlight=False)
+    if geojson is not None:
+        doc = geojson_paths(results, crs=hm.crs, target=crs_mode, frame_id=frame if hm.crs is None else None,
+                            heightmap=hm, offset=hm.offset, spacing=spacing)
+        write_geojson(doc, geojson)
+        where = doc["crs"]["properties"]["name"]
+        console.print(f"wrote {geojson} ({where if hm.crs else 'local frame ' + frame + ', metres'})",
+                      highlight=False)
 
 
 @app.command("benchmark-planner")
