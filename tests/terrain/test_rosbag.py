@@ -170,3 +170,26 @@ def test_terrain_info_reads_a_bag_topic(tmp_path, capsys):
                                                        "dropped_points": 5}
     assert run(["terrain", "info", str(path)]) == 2
     assert "--topic" in capsys.readouterr().err
+
+
+def test_collect_and_show_take_a_bag_directory_and_topic(tmp_path):
+    from joulepath.dataset import dataset_terrain, read_dataset
+
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(0.0, 6.0, size=(12_000, 2))
+    pts = np.c_[xy, 0.05 * xy[:, 0]]
+    noise = np.c_[xy + 50.0, np.zeros(len(xy))]  # another topic, elsewhere
+    bag = write_ros2(tmp_path / "ros2_bag", {"/ground": [cloud_msg(pts, kind="f8")], "/other": [cloud_msg(noise)]})
+    png = tmp_path / "show.png"
+    assert run(["terrain", "show", str(bag), "--topic", "/ground", "--out", str(png)]) == 0
+    assert png.stat().st_size > 5_000
+    out = tmp_path / "ds"
+    assert run(["collect", "--terrain", str(bag), "--topic", "/ground", "-n", "2", "-s", "0", "--out", str(out)]) == 0
+    table = read_dataset(out, include_faults=True)
+    assert table.num_rows == 2 and set(table.column("terrain").to_pylist()) == {"ros2_bag.npz"}
+    hm = dataset_terrain(out).heightmap  # the copy is the /ground cloud: the 0.05 slope, inside 0..6 m
+    xmin, ymin, xmax, ymax = hm.bounds
+    assert -0.5 < xmin and xmax < 6.5
+    z = hm.height(np.array([1.0, 5.0]), np.array([3.0, 3.0]))
+    assert z[1] - z[0] == pytest.approx(0.2, abs=0.02)
+    assert run(["collect", "--terrain", str(bag), "-n", "2", "-s", "0", "--out", str(tmp_path / "ds2")]) == 2

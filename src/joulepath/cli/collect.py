@@ -63,9 +63,11 @@ def collect(
     ray_address: Annotated[
         str | None, typer.Option("--ray-address", help="Ray cluster to join (default: $RAY_ADDRESS, else local).")
     ] = None,
+    topic: Annotated[str | None, typer.Option("--topic", help="PointCloud2 topic of a ROS bag terrain.")] = None,
 ) -> None:
     """Drive random primitives over a terrain in the simulator and write them as a Parquet dataset."""
     from joulepath.sim.collection import collect as run_collect
+    from joulepath.terrain.formats.rosbag import as_cloud_file
 
     columns = (
         TextColumn("[bold]collect"),
@@ -90,7 +92,7 @@ def collect(
 
     try:
         summary = run_collect(
-            terrain,
+            terrain if terrain is None else as_cloud_file(terrain, topic),
             out,
             trajectories,
             seed,

@@ -44,6 +44,8 @@ def demo(
     sim_problems: Annotated[int, typer.Option(
         "--sim-problems", help="How many (shortest) problems the simulator planner solves.")] = 1,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Node budget of the other models.")] = 20_000,
+    topic: Annotated[str | None, typer.Option(
+        "--topic", help="PointCloud2 topic when --terrain is a ROS bag (default: its only one).")] = None,
 ) -> None:
     """Plan a few problems with conv1d, ramp and the simulator, verify them in the simulator, write a report."""
     from joulepath.evaluation.demo import run_demo
@@ -57,6 +59,12 @@ def demo(
         raise JoulepathError("--sim-nodes and --max-nodes must be ≥ 1")
     if terrain is not None and not terrain.exists():
         raise JoulepathError(f"--terrain {terrain}: no such file")
+    if terrain is not None:
+        from joulepath.terrain.formats.rosbag import as_cloud_file
+
+        terrain = as_cloud_file(terrain, topic, out / "terrain")  # a bag's cloud, as the report's terrain file
+    elif topic is not None:
+        raise JoulepathError("--topic needs --terrain (a ROS bag)")
 
     with console.status("[cyan]demo[/] starting…") as status:
 

@@ -207,6 +207,31 @@ def bag_frame_id(path: str | Path, topic: str | None = None) -> str:
     raise fail(path, f"topic {name!r} holds no messages")
 
 
+def as_cloud_file(path: str | Path, topic: str | None = None, directory: str | Path | None = None) -> Path:
+    """A terrain file for commands that hash, copy or re-read their terrain file (``collect``, ``demo``).
+
+    A ROS bag directory, or any bag given a ``topic``, is read with `read_bag_cloud` and written as joulepath's
+    ``.npz`` cloud (identical bytes for an identical cloud, so ``collect --resume`` recognises it) named after the
+    bag, in ``directory`` (default: a new temporary directory); a bag file without ``topic`` and any other file
+    are returned as given. ``topic`` with a file that is no bag raises `TerrainFileError`.
+    """
+    path = Path(path)
+    if not is_bag(path):
+        if topic is not None:
+            raise fail(path, f"a topic ({topic!r}) selects data in ROS bags only")
+        return path
+    if topic is None and not path.is_dir():
+        return path
+    from joulepath.terrain.formats.npy import write_npz
+
+    cloud = read_bag_cloud(path, topic).cloud
+    folder = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="joulepath-bag-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / f"{path.name if path.is_dir() else path.stem}.npz"
+    write_npz(cloud, out)
+    return out
+
+
 def read_bag(path: Path, resolution: float | None = None, *, topic: str | None = None) -> PointCloud:
     """The registry reader: `read_bag_cloud` ``.cloud``; ``resolution`` is ignored."""
     return read_bag_cloud(path, topic).cloud
