@@ -70,7 +70,10 @@ def register(fmt: Format) -> Format:
 
 
 def register_directory(marker: str, fmt: Format) -> Format:
-    """Make a directory holding a file named ``marker`` read as ``fmt`` (a ROS 2 bag: ``metadata.yaml``)."""
+    """Make a directory holding a file named ``marker`` read as ``fmt`` (a ROS 2 bag: ``metadata.yaml``).
+
+    By convention such a format's ``extension`` is ``"/"``, which is how `joulepath.terrain.io.read` tells it
+    accepts a directory."""
     _DIRECTORIES[marker] = fmt
     return fmt
 
