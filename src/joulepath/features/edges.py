@@ -38,10 +38,14 @@ class EdgeBatch:
     poses : (n, 3) float64
     primitives : (n,) int64
     terrain, lattice, spec
+    feature_path : "exact" or "raster"
+        How ``features`` are computed: `edge_features` (the definition; datasets, training, evaluation) or
+        `raster_features` (fast, approximate; for planning, docs/features.md).
     """
 
     def __init__(self, poses: np.ndarray, primitives: np.ndarray, terrain: Terrain, lattice: Lattice | None = None,
-                 spec: RoverSpec | None = None, *, features: EdgeFeatures | None = None) -> None:
+                 spec: RoverSpec | None = None, *, features: EdgeFeatures | None = None,
+                 feature_path: str = "exact") -> None:
         self.poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         self.primitives = np.asarray(primitives, dtype=np.int64).reshape(-1)
         if self.poses.shape[0] != self.primitives.shape[0]:
@@ -51,6 +55,9 @@ class EdgeBatch:
         self.spec = default_spec() if spec is None else spec
         if features is not None and len(features) != self.poses.shape[0]:
             raise ValueError(f"{self.poses.shape[0]} edges but features of {len(features)}")
+        if feature_path not in ("exact", "raster"):
+            raise ValueError(f"feature_path must be 'exact' or 'raster', got {feature_path!r}")
+        self.feature_path = feature_path
         self._features = features
 
     def __len__(self) -> int:
@@ -75,8 +82,10 @@ class EdgeBatch:
         """Wheel-trace grids and safety-check results, computed once for all n edges."""
         if self._features is None:
             from joulepath.features.grid import edge_features
+            from joulepath.features.raster import raster_features
 
-            self._features = edge_features(self.terrain.cloud, self.poses, self.primitives, self.lattice, self.spec)
+            compute = raster_features if self.feature_path == "raster" else edge_features
+            self._features = compute(self.terrain.cloud, self.poses, self.primitives, self.lattice, self.spec)
         return self._features
 
     @property
@@ -98,4 +107,4 @@ class EdgeBatch:
         idx = np.atleast_1d(np.arange(len(self))[index])
         feats = None if self._features is None else self._features.take(idx)
         return EdgeBatch(self.poses[idx], self.primitives[idx], self.terrain, self.lattice, self.spec,
-                         features=feats)
+                         features=feats, feature_path=self.feature_path)

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from joulepath.errors import ModelFileError
+from joulepath.features.grid import GRID_COLS, GRID_ROWS
 from joulepath.metrics import energy_metrics
 from joulepath.models.base import EnergyPrediction
 from joulepath.models.checkpoint import check_spec, read_checkpoint, write_checkpoint
@@ -43,8 +44,6 @@ if TYPE_CHECKING:
 
     from joulepath.features.edges import EdgeBatch
 
-GRID_ROWS = 32
-GRID_COLS = 8
 VARIANTS = ("conv1d", "conv1d+")
 SMALL_BATCH = 64
 """Batches of at most this many edges take the small-batch runtime (see ``Conv1DEnergyModel.runtime``)."""

@@ -19,11 +19,12 @@ from joulepath.features.edges import EdgeBatch
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyModel
 from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds
-from joulepath.planning.heuristics import Heuristic, make_heuristic
+from joulepath.planning.heuristics import BoundHeuristic, Heuristic, make_heuristic
 from joulepath.planning.result import PlanResult
 from joulepath.planning.search import Successors, astar
 from joulepath.planning.terrain_query import height_at
 from joulepath.rover import RoverSpec, default_spec
+from joulepath.rover.bounds import EnergyBound, wheel_height
 from joulepath.terrain.bundle import Terrain
 
 HYBRID_GRID = StateGrid(cell=0.25, heading_bins=32)
@@ -34,7 +35,19 @@ LATTICE_GRID = StateGrid(cell=0.125, heading_bins=32)
 exactly on cell centres) and 32 heading bins of 11.25° (each primitive turns 0, ±2, ±4, ±6 or ±8 bins within
 0.05°), which keeps the snapping error of a successor within 0.088 m and 5.6°."""
 
-DEFAULT_GRID = HYBRID_GRID
+DEFAULT_MODE = "lattice"
+"""Default search mode: the snapped lattice, whose graph is fixed, so the reported guarantee is exact on it."""
+
+DEFAULT_GRID = LATTICE_GRID
+
+DEFAULT_HEURISTIC = "bound"
+"""Default heuristic: the physics lower bound with Johnson's potential (`BoundHeuristic`), consistent for
+costs clamped to the bound."""
+
+DEFAULT_WEIGHT = 12.0
+"""Default ε on the reduced (non-negative) cost: weighted A* with the "bound" heuristic, so ε·b ≈ 32 J/m, above
+the 15–25 J/m the learned model predicts on rough ground (below that the search floods: docs/planning.md). The
+plan reports the ε it certifies (this one, or the tighter one its lower bound proves) and its gap in joules."""
 
 DEFAULT_TOLERANCE = 0.5
 """Goal radius [m]: the goal is reached when the pivot is within this horizontal distance of the goal (x, y)."""
@@ -52,21 +65,22 @@ class Planner:
         Supplies edge costs: ``predict(EdgeBatch).net`` [J].
     terrain : Terrain
     heuristic : str or Heuristic
-        "zero", "beta", "paper" (default) or any callable ``h(poses (n,3), goal (2,), tolerance) -> (n,)``.
+        "bound" (default, `BoundHeuristic`), "zero", "beta", "paper" or any callable
+        ``h(poses (n,3), goal (2,), tolerance) -> (n,)``.
     heuristic_constants : dict, path, model or None
         Source of G_up, G_down, beta (see `heuristics.heuristic_constants`); None: the shipped ramp model.
     lattice, spec : Lattice, RoverSpec
     grid : StateGrid or None
         Closed-set discretisation; None: `HYBRID_GRID` in hybrid mode, `LATTICE_GRID` in lattice mode.
-    mode : "hybrid" or "lattice"
-        "hybrid" (default, like Hybrid-A*): poses stay continuous, so the path is an exact chain of arcs; the grid
-        only detects duplicates, and cached costs of a re-expanded state come from the first pose expanded in it
-        (the path's energies are re-predicted exactly from its own poses at the end). "lattice": successor poses
-        are snapped to their cell centre and heading-bin centre, so the search graph is fixed and edge costs are
-        exact functions of the discretised state — the mode the optimality statements of docs/planning.md are
-        about.
+    mode : "lattice" or "hybrid"
+        "lattice" (default): successor poses are snapped to their cell centre and heading-bin centre, so the
+        search graph is fixed and edge costs are exact functions of the discretised state — the mode the
+        optimality statements of docs/planning.md are about. "hybrid" (like Hybrid-A*): poses stay continuous,
+        so the path is an exact chain of arcs; the grid only detects duplicates (a cheaper arrival in a cell
+        replaces its node), edge costs are cached per exact pose, and no guarantee is reported.
     weight : float
-        Heuristic weight ε ≥ 1 (weighted A*: P = g + ε·H); 1 is plain A*.
+        Heuristic weight ε ≥ 1; default `DEFAULT_WEIGHT`. With the "bound" heuristic it multiplies only the
+        non-negative part of H (ε on the reduced cost); otherwise P = g + ε·H. 1 is plain A*.
     tolerance : float
         Goal radius [m].
     max_nodes : int
@@ -79,6 +93,15 @@ class Planner:
     batched : bool
         True: one ``predict`` (and one safety check) per node for all in-bounds successors. False: one call per
         edge (the benchmark's baseline).
+    anytime_s : float or None
+        Anytime mode (restarting ARA*-style): after the first search at ``weight``, search again with ε lowered
+        towards 1 (ε ← 1 + 0.8·(ε − 1): 12 → 9.8 → 8.0 → 6.6 → … → 1), reusing every cached edge cost, until
+        this many seconds of the query have passed or a pass proves its path optimal; the plan is the cheapest
+        found and the certified lower bound the best of all passes. None (default): one search.
+    clamp : bool or None
+        Raise every edge cost to the physics lower bound (`joulepath.rover.bounds`), which makes the "bound"
+        heuristic consistent and the certified gap valid. None (default): clamp every model except the simulator
+        (`SimulatorModel`, the ground truth the bound was validated on).
     """
 
     def __init__(
@@ -86,18 +109,20 @@ class Planner:
         model: EnergyModel,
         terrain: Terrain,
         *,
-        heuristic: str | Heuristic = "paper",
+        heuristic: str | Heuristic = DEFAULT_HEURISTIC,
         heuristic_constants: Any = None,
         lattice: Lattice | None = None,
         spec: RoverSpec | None = None,
         grid: StateGrid | None = None,
-        mode: str = "hybrid",
-        weight: float = 1.0,
+        mode: str = DEFAULT_MODE,
+        weight: float = DEFAULT_WEIGHT,
         tolerance: float = DEFAULT_TOLERANCE,
         max_nodes: int = 50_000,
         max_reopen: int | None = 2,
         safety: SafetyCheck | None = None,
         batched: bool = True,
+        clamp: bool | None = None,
+        anytime_s: float | None = None,
     ) -> None:
         if mode not in ("lattice", "hybrid"):
             raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
@@ -113,10 +138,25 @@ class Planner:
         self.max_reopen = max_reopen
         self.safety: SafetyCheck = safety if safety is not None else FeatureSafetyCheck()
         self.batched = batched
+        # the most an edge moves the pivot towards the goal: the arc (chord ≤ arc) plus the snapping offset
+        step = self.lattice.length + (self.grid.cell / np.sqrt(2.0) if mode == "lattice" else 0.0)
         if isinstance(heuristic, str):
-            self.heuristic, self.heuristic_origin = make_heuristic(heuristic, terrain.heightmap, heuristic_constants)
+            self.heuristic, self.heuristic_origin = make_heuristic(
+                heuristic, terrain.heightmap, heuristic_constants, spec=self.spec, step=step
+            )
         else:
             self.heuristic, self.heuristic_origin = heuristic, "given"
+        self.energy_bound = EnergyBound.from_spec(self.spec)
+        self.lower_bound = BoundHeuristic(
+            terrain.heightmap, self.energy_bound, self.spec, step=step, length=self.lattice.length
+        )
+        """The certificate: admissible for costs ≥ the bound, whatever heuristic orders the search."""
+        if clamp is None:
+            from joulepath.models.sim import SimulatorModel
+
+            clamp = not isinstance(model, SimulatorModel)
+        self.clamp = bool(clamp)
+        self.anytime_s = None if anytime_s is None else float(anytime_s)
         self.bounds = SwathBounds(terrain.heightmap, self.lattice, self.spec)
         self._local_ends = self.lattice.end_poses(np.zeros((self.lattice.n, 3)), np.arange(self.lattice.n))
         self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -130,18 +170,28 @@ class Planner:
 
     def _reset_counters(self) -> None:
         self.counters = dict.fromkeys(
-            ("edges_evaluated", "pruned_off_map", "pruned_unsafe", "pruned_nonfinite", "model_calls", "cache_hits"), 0
+            ("edges_evaluated", "pruned_off_map", "pruned_unsafe", "pruned_nonfinite", "model_calls", "cache_hits",
+             "edges_clamped", "edges_below_bound"),
+            0,
         )
         self.counters.update(model_time_s=0.0, safety_time_s=0.0)
 
     # --- injected pieces -------------------------------------------------------------------------------------
 
+    def _cache_key(self, pose: np.ndarray, key: Hashable) -> Hashable:
+        """Edge-cost cache key: the state in lattice mode (its pose is the cell centre, a function of the key), the
+        exact pose in hybrid mode, so a cached cost is only ever served for the pose it was computed from."""
+        if self.mode == "lattice" or key == START_KEY:
+            return key
+        return (key, tuple(float(v) for v in pose))
+
     def edge_energies(self, pose: np.ndarray, key: Hashable) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Predicted (E_c (9,), E_r (9,), valid (9,) bool) of all primitives from ``pose``, cached by ``key``.
+        """Predicted (E_c (9,), E_r (9,), valid (9,) bool) of all primitives from ``pose``, cached per pose.
 
         An edge is invalid (pruned) when its swath leaves the map, it fails the safety check, or the model's
         prediction is not finite.
         """
+        key = self._cache_key(pose, key)
         hit = self._cache.get(key)
         if hit is not None:
             self.counters["cache_hits"] += 1
@@ -191,7 +241,11 @@ class Planner:
         return ec, er, ok
 
     def expand(self, pose: np.ndarray, key: Hashable) -> Successors:
-        """Successors of a state (the valid primitives from ``pose``) with their net-energy costs [J]."""
+        """Successors of a state (the valid primitives from ``pose``) with their net-energy costs [J].
+
+        With ``clamp`` the cost is max(net, bound), the bound taken between ``pose`` and the successor pose the
+        search sees (snapped in lattice mode), so the reduced costs of the searched graph are non-negative.
+        """
         if self.mode == "lattice":
             hit = self._succ_cache.get(key)
             if hit is not None:
@@ -201,7 +255,16 @@ class Planner:
         ends = self._ends(pose, idx)
         keys_arr = self.grid.key(ends)
         poses = self.grid.center(keys_arr) if self.mode == "lattice" else ends
-        succ = Successors(poses, [tuple(k) for k in keys_arr.tolist()], idx, (ec - er)[idx])
+        cost = (ec - er)[idx]
+        if idx.size:
+            z = wheel_height(self.terrain.heightmap, np.vstack([pose.reshape(1, 3), poses]), self.spec)
+            floor = self.energy_bound.net(z[1:] - z[0], self.lattice.length)
+            below = cost < floor  # NaN heights (no-data) give a NaN floor: neither counted nor clamped
+            self.counters["edges_below_bound"] += int(below.sum())
+            if self.clamp:
+                self.counters["edges_clamped"] += int(below.sum())
+                cost = np.where(below, floor, cost)
+        succ = Successors(poses, [tuple(k) for k in keys_arr.tolist()], idx, cost)
         if self.mode == "lattice":
             self._succ_cache[key] = succ
         return succ
@@ -279,42 +342,66 @@ class Planner:
         def is_goal(p: np.ndarray) -> bool:
             return (p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2 <= tol2
 
-        weight = self.weight
-        prepare = getattr(self.heuristic, "prepare", None)
-        if callable(prepare):
-            base = prepare(goal, self.tolerance)
-        else:
-            def base(p: np.ndarray) -> np.ndarray:
-                return self.heuristic(p, goal, self.tolerance)
-
-        def heuristic(p: np.ndarray) -> np.ndarray:
-            h = base(p)
-            return h if weight == 1.0 else weight * h
-
-        out = astar(
-            start, START_KEY, self.expand, heuristic, is_goal, max_nodes=self.max_nodes, max_reopen=self.max_reopen
-        )
+        lower = self.lower_bound.prepare(goal, self.tolerance)
+        weights = [self.weight]
+        if self.anytime_s is not None:
+            while weights[-1] > 1.0:
+                weights.append(1.0 + 0.8 * (weights[-1] - 1.0) if weights[-1] > 1.1 else 1.0)
+        deadline = None if self.anytime_s is None else t0 + self.anytime_s
+        out, best_w, lb_best, passes = None, self.weight, -np.inf, []
+        expanded = generated = reopened = skipped = 0
+        expand_time = 0.0
+        for i, w in enumerate(weights):
+            run = astar(
+                start, START_KEY, self.expand, self._priority_heuristic(goal, w), is_goal, max_nodes=self.max_nodes,
+                max_reopen=self.max_reopen, lower_bound=lower, deadline=deadline if i else None,
+            )
+            passes.append({"weight": w, "reason": run.reason, "nodes_expanded": run.nodes_expanded,
+                           "cost_j": float(run.cost) if run.reason == "found" else None})
+            expanded += run.nodes_expanded
+            generated += run.nodes_generated
+            reopened += run.reopened
+            skipped += run.reopen_skipped
+            expand_time += run.expand_time_s
+            if np.isfinite(run.lower_bound) or run.lower_bound == np.inf:
+                lb_best = max(lb_best, run.lower_bound)
+            if out is None or (run.reason == "found" and (out.reason != "found" or run.cost < out.cost - 1e-9)):
+                out, best_w = run, w
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            if run.reason == "found" and lb_best >= run.cost - 1e-9:
+                break  # proven optimal
+        out.lower_bound = lb_best if np.isfinite(lb_best) or lb_best == np.inf else out.lower_bound
+        if out.reason == "found":
+            out.lower_bound = min(out.lower_bound, out.cost)
+        out.nodes_expanded, out.nodes_generated = expanded, generated
+        out.reopened, out.reopen_skipped, out.expand_time_s = reopened, skipped, expand_time
         found = out.reason == "found"
         chain = out.node_chain
         poses = np.array([out.poses[i] for i in chain]).reshape(-1, 3)
         prims = np.array([out.primitives[i] for i in chain[1:]], dtype=np.int64)
-        if found and prims.size and self.mode == "hybrid":
-            pred = self.model.predict(EdgeBatch(poses[:-1], prims, self.terrain, self.lattice, self.spec))
-            ec = np.asarray(pred.energy_consumed, dtype=np.float64)
-            er = np.asarray(pred.energy_recovered, dtype=np.float64)
-        else:
-            keys = [START_KEY] + [tuple(k) for k in self.grid.key(poses[1:-1]).tolist()] if prims.size else []
-            ec = np.array([self._cache[k][0][p] for k, p in zip(keys, prims, strict=True)], dtype=np.float64)
-            er = np.array([self._cache[k][1][p] for k, p in zip(keys, prims, strict=True)], dtype=np.float64)
+        keys = [START_KEY] + [tuple(k) for k in self.grid.key(poses[1:-1]).tolist()] if prims.size else []
+        ckeys = [self._cache_key(p, k) for p, k in zip(poses[:-1], keys, strict=True)]
+        ec = np.array([self._cache[k][0][p] for k, p in zip(ckeys, prims, strict=True)], dtype=np.float64)
+        er = np.array([self._cache[k][1][p] for k, p in zip(ckeys, prims, strict=True)], dtype=np.float64)
+        # the guarantee (docs/planning.md): exact on the fixed lattice graph for costs ≥ the bound
+        certified = found and self.mode == "lattice" and (self.clamp or self.counters["edges_below_bound"] == 0)
+        gap = max(out.cost - out.lower_bound, 0.0) if certified else float("nan")
+        eps = self._epsilon(start, goal, out.cost, out.lower_bound, best_w) if certified else float("nan")
         stats = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.counters.items()}
         stats.update(
             mode=self.mode,
             weight=self.weight,
+            weight_used=best_w,
             max_expansions_per_state=out.max_expansions_per_state,
             heuristic_constants=self.heuristic_origin,
             cell_m=self.grid.cell,
             heading_bins=self.grid.heading_bins,
+            clamp=self.clamp,
+            lower_bound_j=float(out.lower_bound) if np.isfinite(out.lower_bound) else None,
         )
+        if self.anytime_s is not None:
+            stats["anytime_passes"] = passes
         return PlanResult(
             model=self.model_name,
             found=found,
@@ -335,7 +422,42 @@ class Planner:
             expand_time_s=out.expand_time_s,
             heuristic=getattr(self.heuristic, "name", type(self.heuristic).__name__),
             stats=stats,
+            suboptimality_bound=eps,
+            gap_j=gap,
         )
+
+    def _epsilon(self, start: np.ndarray, goal: np.ndarray, cost: float, lower: float, weight: float) -> float:
+        """Certified factor ε on the reduced cost: the least of the weight (a priori, for the "bound" heuristic)
+        and (C + Δ) / (L + Δ) with L the certified lower bound and Δ = φ(start) − min φ over goal states
+        (a posteriori, for any heuristic); NaN when neither applies."""
+        lb = self.lower_bound
+        delta = float(lb.potential(start.reshape(1, 3))[0]) - lb.potential_factor * lb.bound.weight * lb.goal_height(
+            goal, self.tolerance
+        )
+        post = (cost + delta) / (lower + delta) if lower + delta > 0 else float("inf")
+        heur = self.heuristic
+        prior = weight * heur.weight if isinstance(heur, BoundHeuristic) else np.inf
+        eps = max(min(prior, post), 1.0)
+        return eps if np.isfinite(eps) else float("nan")
+
+    def _priority_heuristic(self, goal: np.ndarray, weight: float):  # noqa: ANN202 - returns a closure
+        """``h(poses (m, 3)) -> (m,)`` that orders the search: ε = ``weight`` on the reduced part for
+        `BoundHeuristic`, ε·H for any other heuristic."""
+        heur = self.heuristic
+        if isinstance(heur, BoundHeuristic):
+            return heur.with_weight(weight * heur.weight).prepare(goal, self.tolerance)
+        prepare = getattr(heur, "prepare", None)
+        if callable(prepare):
+            base = prepare(goal, self.tolerance)
+        else:
+            def base(p: np.ndarray) -> np.ndarray:
+                return heur(p, goal, self.tolerance)
+
+        def h(p: np.ndarray) -> np.ndarray:
+            v = base(p)
+            return v if weight == 1.0 else weight * v
+
+        return h
 
 
 def _fmt(p: np.ndarray) -> str:

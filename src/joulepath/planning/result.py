@@ -117,6 +117,11 @@ class PlanResult:
     meta: dict[str, Any] = field(default_factory=dict)
     """JSON-ready facts about the run that produced the plan, written after the plan's own keys (Table II:
     ``terrain``, ``distance``, ``settings``)."""
+    suboptimality_bound: float = float("nan")
+    """ε: the found path's *reduced* cost (net energy + φ(start) − φ(goal state), φ the `BoundHeuristic` potential,
+    non-negative for costs ≥ the bound) is ≤ ε × the optimum's, on the lattice graph; NaN: no such guarantee."""
+    gap_j: float = float("nan")
+    """Found cost minus the certified lower bound on the optimum [J] (raw, clamped costs); NaN: not certified."""
 
     @property
     def energy_net(self) -> np.ndarray:
@@ -173,6 +178,8 @@ class PlanResult:
             "search_cost": _num(self.search_cost),
         }
         d.update(self.stats)
+        d["suboptimality_bound"] = _num(self.suboptimality_bound)
+        d["gap_j"] = _num(self.gap_j)
         return d
 
     def to_json(self) -> dict[str, Any]:
@@ -244,9 +251,11 @@ class PlanResult:
             )
         for k in real_keys:
             d.pop(k, None)
-        own = {f.name for f in fields(cls)} - set(kw) - {"stats", "meta", "verification"}
+        defaults = {f.name: f.default for f in fields(cls)}
+        own = set(defaults) - set(kw) - {"stats", "meta", "verification"}
         for k in own & set(d):
-            kw[k] = d.pop(k)
+            v = d.pop(k)
+            kw[k] = _float(v) if isinstance(defaults[k], float) else v  # NaN was written as null
         kw["meta"] = {k: d.pop(k) for k in META_KEYS if k in d}
         kw["stats"] = d
         return cls(**kw)
