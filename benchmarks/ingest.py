@@ -1,8 +1,8 @@
 """Ingest error against the simulator's own meter, by telemetry rate and cut mode (docs/ros.md, section 3).
 
-Two lattice drives (``seeker`` seed 3: 4 edges; ``utias`` seed 2: 5 edges, the last off path so 4 are kept) are
+Two lattice drives (``seeker`` seed 3: 4 edges; ``utias`` seed 2: 5 edges) are
 recorded with `record_drive`, written as bags at 1000 … 20 Hz with and without the ``/plan`` topic, ingested, and
-each segment's E_c and E_r compared with `Simulator.drive_path`'s, relative to the segment's E_c + E_r.
+each segment's E_c and E_r compared with `Simulator.drive_path`'s wheel meter, relative to the segment's E_c + E_r.
 
     .venv/bin/python benchmarks/ingest.py
 
@@ -38,7 +38,8 @@ def main() -> None:
         with Simulator(hm) as sim:
             log, res = record_drive(sim, plan[:-1], np.array(prims))
         cloud = sample_cloud(hm, density=64.0, seed=0).points
-        kept = int(np.sum(res.status == "ok"))
+        kept = res.edges_completed
+        e_c, e_r = res.wheel_consumed, res.wheel_recovered
         with tempfile.TemporaryDirectory() as tmp:
             d = Path(tmp)
             for every in EVERY:
@@ -48,9 +49,9 @@ def main() -> None:
                                           plan=plan if with_plan else None)
                     s = ingest(bag, d / f"ds{name}")
                     m = s.n_segments
-                    throughput = res.energy_consumed[:m] + res.energy_recovered[:m]
-                    dc = np.abs(s.energy_consumed - res.energy_consumed[:m])
-                    dr = np.abs(s.energy_recovered - res.energy_recovered[:m])
+                    throughput = e_c[:m] + e_r[:m]
+                    dc = np.abs(s.energy_consumed - e_c[:m])
+                    dr = np.abs(s.energy_recovered - e_r[:m])
                     rows.setdefault((not with_plan, every), []).append(
                         (m, kept, (dc / throughput).max(), (dc / throughput).mean(), (dr / throughput).max(),
                          dc.max(), dr.max()))

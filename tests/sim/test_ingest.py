@@ -36,14 +36,14 @@ def drive():
     plan = np.array(poses)
     with Simulator(hm) as sim:
         log, res = record_drive(sim, plan[:-1], PRIMS)
-    assert list(res.status) == ["ok"] * 4
+    assert res.status == "ok" and res.edges_completed == 4
     cloud = sample_cloud(hm, density=64.0, seed=0).points
     return hm, plan, log, res, cloud
 
 
 def test_log_holds_the_simulators_metered_windows(drive):
     _, _, log, res, _ = drive
-    assert len(log.t) == int(round(res.duration.sum() / 1e-3)) + 1  # every metered step, plus the last crossing
+    assert len(log.t) == int(round(res.duration_s / 1e-3)) + 1  # every metered step, plus the last crossing
     np.testing.assert_allclose(np.diff(log.t), 1e-3, atol=1e-12)
 
 
@@ -55,12 +55,12 @@ def test_ingested_segments_match_the_simulators_energy_within_1_percent(drive, t
     table = read_dataset(tmp_path / "ds").to_pydict()
     assert table["primitive"] == list(PRIMS)
     ec, er = np.array(table["energy_consumed"]), np.array(table["energy_recovered"])
-    np.testing.assert_allclose(ec, res.energy_consumed, rtol=0.01)
-    np.testing.assert_allclose(ec - er, res.energy_net, rtol=0.01)
-    np.testing.assert_allclose(er, res.energy_recovered, rtol=0.05, atol=0.05)  # E_r ≈ 1 J of ~50 J
+    np.testing.assert_allclose(ec, res.wheel_consumed, rtol=0.01)
+    np.testing.assert_allclose(ec - er, res.wheel_consumed - res.wheel_recovered, rtol=0.01)
+    np.testing.assert_allclose(er, res.wheel_recovered, rtol=0.05, atol=0.05)  # E_r ≈ 1 J of ~50 J
     # the rows are the plan's edges, as collect records them: nominal start poses, achieved ends
     np.testing.assert_allclose(np.c_[table["x"], table["y"], table["yaw"]], plan[:-1], atol=1e-9)
-    np.testing.assert_allclose(np.c_[table["end_x"], table["end_y"]], res.end_poses[:, :2], atol=0.01)
+    np.testing.assert_allclose(np.c_[table["end_x"], table["end_y"]], res.edge_end_poses[:, :2], atol=0.01)
     np.testing.assert_allclose(table["speed"], 0.2, rtol=0.1)
     manifest = read_manifest(tmp_path / "ds")
     assert manifest["config"]["source"] == "log" and manifest["log"]["cut_on"] == "plan"
@@ -76,10 +76,10 @@ def test_free_drive_and_low_rate_telemetry_stay_close(drive, tmp_path):
     free = ingest(write_drive_bag(log, tmp_path / "free", cloud=cloud), tmp_path / "ds_free")
     assert free.n_segments >= 3
     m = free.n_segments
-    rel = np.abs(free.energy_consumed - res.energy_consumed[:m]) / res.energy_consumed[:m]
+    rel = np.abs(free.energy_consumed - res.wheel_consumed[:m]) / res.wheel_consumed[:m]
     assert rel.max() < 0.03
     slow = ingest(write_drive_bag(log, tmp_path / "slow", cloud=cloud, plan=plan, every=10), tmp_path / "ds_slow")
-    rel = np.abs(slow.energy_consumed - res.energy_consumed[:slow.n_segments]) / res.energy_consumed[:slow.n_segments]
+    rel = np.abs(slow.energy_consumed - res.wheel_consumed[:slow.n_segments]) / res.wheel_consumed[:slow.n_segments]
     assert slow.n_segments == 4 and rel.max() < 0.03
 
 

@@ -34,7 +34,7 @@ from joulepath.rover import RoverSpec, default_spec
 from joulepath.rover.mjcf import WHEELS
 from joulepath.sim.energy import motor_power
 from joulepath.sim.faults import OFF_PATH, OK, PATH_TOLERANCE
-from joulepath.sim.simulator import DriveResult, Simulator, arc_progress
+from joulepath.sim.simulator import PathDriveResult, Simulator, arc_progress
 from joulepath.terrain.formats.rosbag import (
     POINTCLOUD2,
     header,
@@ -83,9 +83,9 @@ class DriveLog:
 
 
 # ================================================================================ simulator → bag
-def record_drive(sim: Simulator, poses: np.ndarray, primitives: np.ndarray) -> tuple[DriveLog, DriveResult]:
-    """Drive a lattice path as `Simulator.drive_path` does and keep every physics step of each edge's metered
-    window (from crossing its start line to crossing its end line), concatenated.
+def record_drive(sim: Simulator, poses: np.ndarray, primitives: np.ndarray) -> tuple[DriveLog, PathDriveResult]:
+    """Drive a lattice path with `Simulator.drive_path` and keep every physics step of its metered stretch (from
+    crossing edge 0's start line to crossing the last end line reached).
 
     Parameters
     ----------
@@ -98,39 +98,24 @@ def record_drive(sim: Simulator, poses: np.ndarray, primitives: np.ndarray) -> t
     -------
     log : DriveLog
         One sample per physics step, ``t`` from 0 in steps of ``sim.timestep``; the last sample is the first one
-        past the last edge's end line.
-    result : DriveResult
-        `Simulator.drive_path` of the same path (the simulator's own meter, per edge).
+        past the last end line.
+    result : PathDriveResult
+        The simulator's own meter of the same drive (``wheel_consumed``, ``wheel_recovered`` per edge).
     """
-    result = sim.drive_path(poses, primitives)
-    poses, primitives = sim._check(poses, primitives)
-    k = sim.lattice.curvature(primitives)
+    chunks: list[np.ndarray] = []
+    result = sim.drive_path(poses, primitives, record=chunks)
+    sens = np.concatenate(chunks)
     ss = sim._sens
-    run_in = sim.protocol.run_in_distance(sim.speed)
-    place = sim.lattice.sample(poses[:1], primitives[:1], np.array([-run_in]))[:, 0, :]
-    x = sim.initial_states(place, k[:1])
-    rows = []
-    for j in range(len(primitives)):
-        if result.status[j] != OK:
-            break
-        u = sim.controls(k[j:j + 1])
-        if j:
-            u = u[:, -sim._n_arc:]
-        state, sens = sim._rollout_steps(x, u)
-        with np.errstate(invalid="ignore"):
-            s = arc_progress(poses[j:j + 1], k[j:j + 1], sens[:, :, ss["pivot"]][..., :2])[0]
-        s = np.where(np.isfinite(s), s, -np.inf)
-        if j == 0:
-            s[: sim._n_settle] = -np.inf
-        i0 = int(np.argmax(s >= 0.0))
-        i1 = int(np.argmax(s >= sim.lattice.length))
-        last = j == len(primitives) - 1 or result.status[j + 1] != OK
-        rows.append(sens[0, i0:i1 + 1 if last else i1])  # the drive's last row: past its end line
-        x = state[:, max(i1 - 1, 0)]
-    sens = np.concatenate(rows) if rows else np.empty((0, sim.model.nsensordata))
-    pose = sim._pose_at(sens) if len(sens) else np.empty((0, 3))
-    log = DriveLog(np.arange(len(sens)) * sim.timestep, pose, sens[:, ss["pivot"]][:, 2], sens[:, ss["omega"]],
-                   sens[:, ss["tau"]])
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    k = sim.lattice.curvature(np.asarray(primitives).reshape(-1)[:1])
+    with np.errstate(invalid="ignore"):
+        s = arc_progress(poses[:1], k, sens[None, :, ss["pivot"]][..., :2])[0]
+    s[: sim._n_settle] = -np.inf
+    t0 = int(np.argmax(s >= 0.0))
+    t_end = min(t0 + int(round(result.duration_s / sim.timestep)), len(sens) - 1)
+    rows = sens[t0:t_end + 1]
+    log = DriveLog(np.arange(len(rows)) * sim.timestep, sim._pose_at(rows), rows[:, ss["pivot"]][:, 2],
+                   rows[:, ss["omega"]], rows[:, ss["tau"]])
     return log, result
 
 

@@ -510,7 +510,7 @@ class Simulator:
 
     def drive_path(self, poses: np.ndarray, primitives: np.ndarray, goal: np.ndarray | None = None,
                    tracker: PreviewTracker | PurePursuit | None = None,
-                   control_period: float = CONTROL_PERIOD) -> PathDriveResult:
+                   control_period: float = CONTROL_PERIOD, record: list | None = None) -> PathDriveResult:
         """Drive a planned chain of arcs in one closed-loop drive and meter it, wheels and steering motor.
 
         Parameters
@@ -526,6 +526,9 @@ class Simulator:
         control_period : float
             The tracker runs every this many seconds [s] (rounded to physics steps); wheel speed and steering
             servo loops run inside MuJoCo at every step.
+        record : list, optional
+            Receives the sensor rows (nc, nsensordata) of every control period, from the first step on
+            (`joulepath.sim.ingest.record_drive` makes drive logs of them).
 
         Returns
         -------
@@ -592,6 +595,8 @@ class Simulator:
                 mujoco.mj_step(m, d)
                 buf[t] = d.sensordata
             rows = buf
+            if record is not None:
+                record.append(rows.copy())
             last = rows[-1].copy()
             if np.isfinite(last).all():
                 last_finite = last
