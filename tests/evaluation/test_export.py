@@ -173,3 +173,30 @@ def test_plan_on_a_rosbags_cloud_bag_writes_a_path_that_reaches_the_goal(tmp_pat
     assert doc["crs"]["properties"] == {"name": "local", "units": "m", "frame_id": "odom",
                                         "note": "a local metric frame without a CRS: x, y in metres"}
     assert doc["features"][0]["geometry"]["coordinates"][-1][:2] == pytest.approx(end, abs=1e-4)
+
+
+def test_plan_geojson_on_a_geotiff_survey_window_is_in_wgs84(tmp_path):
+    """`plan --geojson` on a 16 m window of the Pozo survey (UTM 11N, resampled to 0.25 m, written with its CRS):
+    the path's vertices are pyproj's longitude/latitude of the plan's UTM poses; ``native`` keeps the UTM metres."""
+    import json
+
+    from joulepath.cli import run
+
+    x0, y0 = 236671.5, 3763769.5  # a fully covered, gentle window of the survey
+    window = io.read(SURVEY).crop(x0, y0, x0 + 16, y0 + 16).resample(0.25)
+    tif = io.write(window, tmp_path / "pozo_window.tif")
+    ramp = _ramp_model(tmp_path / "ramp.json")
+    args = ["plan", "--terrain", str(tif), "--start", f"{x0 + 4},{y0 + 4},0", "--goal", f"{x0 + 9},{y0 + 6}",
+            "--model", str(ramp), "--heuristic-constants", str(ramp), "--out", str(tmp_path / "plan.json")]
+    assert run([*args, "--geojson", str(tmp_path / "wgs84.geojson")]) == 0
+    assert run([*args, "--geojson", str(tmp_path / "utm.geojson"), "--geojson-crs", "native"]) == 0
+    plan = PlanResult.from_json(json.loads((tmp_path / "plan.json").read_text())["plans"][0])
+    poses, _ = path_samples(plan)
+    lon, lat = Transformer.from_crs("EPSG:26911", "EPSG:4326", always_xy=True).transform(poses[:, 0], poses[:, 1])
+    wgs = np.array(json.loads((tmp_path / "wgs84.geojson").read_text())["features"][0]["geometry"]["coordinates"])
+    np.testing.assert_allclose(wgs[:, 0], lon, atol=2e-8)
+    np.testing.assert_allclose(wgs[:, 1], lat, atol=2e-8)
+    utm = json.loads((tmp_path / "utm.geojson").read_text())
+    assert utm["crs"]["properties"]["name"] == "EPSG:26911"
+    np.testing.assert_allclose(np.array(utm["features"][0]["geometry"]["coordinates"])[:, :2], poses[:, :2],
+                               atol=2e-4)

@@ -64,6 +64,8 @@ def test_ingested_segments_match_the_simulators_energy_within_1_percent(drive, t
     np.testing.assert_allclose(table["speed"], 0.2, rtol=0.1)
     manifest = read_manifest(tmp_path / "ds")
     assert manifest["config"]["source"] == "log" and manifest["log"]["cut_on"] == "plan"
+    assert run(["ingest", str(bag), "--out", str(tmp_path / "ds_cli")]) == 0  # the command writes the same rows
+    assert read_dataset(tmp_path / "ds_cli").to_pydict()["energy_consumed"] == table["energy_consumed"]
     terr = dataset_terrain(tmp_path / "ds")  # the merged cloud is the dataset's terrain
     xy = plan[:, :2]
     np.testing.assert_allclose(terr.heightmap.height(xy[:, 0], xy[:, 1]), hm.height(xy[:, 0], xy[:, 1]), atol=0.03)
