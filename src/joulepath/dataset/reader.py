@@ -9,9 +9,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from joulepath.dataset.manifest import file_sha256, read_manifest
+from joulepath.dataset.manifest import file_sha256, read_manifest, require_config
 from joulepath.dataset.schema import shard_path
-from joulepath.dataset.shards import is_well_formed, plan_shards, read_shard
+from joulepath.dataset.shards import is_well_formed, plan_shards, read_shard_bytes
 from joulepath.errors import DatasetError
 from joulepath.terrain import Terrain, load_terrain
 
@@ -27,10 +27,13 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
     Raises
     ------
     DatasetError
-        Missing manifest, missing or unreadable shards, or shards that do not add up to the manifest's samples.
+        Missing or malformed manifest, missing or unreadable shards, a shard whose SHA-256 differs from the one
+        the manifest recorded when it was written, or shards that do not add up to the manifest's samples.
     """
     path = Path(path)
-    cfg = read_manifest(path)["config"]
+    manifest = read_manifest(path)
+    cfg = require_config(manifest, ("n_trajectories", "shard_size"), path)
+    recorded = manifest.get("shards", {})
     n, size = int(cfg["n_trajectories"]), int(cfg["shard_size"])
     ranges = plan_shards(n, size)
     tables = []
@@ -38,11 +41,17 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
     damaged: list[int] = []
     for k, (start, stop) in enumerate(ranges):
         f = shard_path(path, k)
-        if not f.is_file():
+        got = read_shard_bytes(f) if f.is_file() else None
+        if got is None:
             missing.append(k)
             continue
-        t = read_shard(f)
-        if t is None or not is_well_formed(t, stop - start):
+        digest, t = got
+        if t is None:
+            damaged.append(k)
+            continue
+        if f.name in recorded and digest != recorded[f.name]:
+            raise DatasetError(f"shard {f} changed after it was written (its sha256 differs from the manifest's)")
+        if not is_well_formed(t, stop - start):
             damaged.append(k)
             continue
         tables.append(t)
@@ -72,7 +81,7 @@ def dataset_terrain(path: str | os.PathLike, density: float = 256.0) -> Terrain:
         No manifest, no terrain copy, or a copy whose SHA-256 differs from the manifest's.
     """
     path = Path(path)
-    cfg = read_manifest(path)["config"]
+    cfg = require_config(read_manifest(path), ("terrain", "terrain_sha256", "resolution", "seed"), path)
     f = path / cfg["terrain"]
     if not f.is_file():
         raise DatasetError(f"dataset {path} lacks its terrain file {cfg['terrain']}")

@@ -1,11 +1,14 @@
 """One shard file: its table, its atomic write, and the checks a shard must pass to be read or kept.
 
 Shard files carry no timestamps, so the same samples give the same bytes. A shard is written to a temporary
-file and renamed into place, so a file under ``shards/`` is either complete or absent.
+file, fsynced and renamed into place (`joulepath.fileio.atomic_path`), so a file under ``shards/`` is either complete
+or absent. A shard's Parquet metadata holds the fingerprint of the settings it was collected with
+(`FINGERPRINT_KEY`, `joulepath.dataset.config_fingerprint`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -17,6 +20,10 @@ import pyarrow.parquet as pq
 
 from joulepath.dataset.schema import SCHEMA, STATUSES
 from joulepath.errors import DatasetError
+from joulepath.fileio import atomic_path
+
+FINGERPRINT_KEY = b"joulepath.config_sha256"
+"""Key of the shard file's schema metadata that holds `config_fingerprint` of the collection's config."""
 
 
 def plan_shards(n_trajectories: int, shard_size: int) -> list[tuple[int, int]]:
@@ -88,14 +95,26 @@ def shard_table(
 
 
 def write_shard(table: pa.Table, path: str | os.PathLike) -> None:
-    """Write ``table`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
+    """Write ``table`` to ``path`` atomically (temporary file in the same folder, fsync, rename).
+
+    A write that fails part-way leaves ``path`` as it was (absent or the previous file) and no temporary file;
+    OSError (full disk, permissions) becomes `joulepath.fileio.OutputError`, one line naming ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp, compression="zstd")
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+
+
+def with_fingerprint(table: pa.Table, fingerprint: str) -> pa.Table:
+    """``table`` with `FINGERPRINT_KEY` = ``fingerprint`` in its schema metadata (written into the shard file)."""
+    return table.replace_schema_metadata({FINGERPRINT_KEY: fingerprint.encode()})
+
+
+def fingerprint_of(table: pa.Table) -> str | None:
+    """The config fingerprint stored in a shard's table (`with_fingerprint`), or None (older shards)."""
+    value = (table.schema.metadata or {}).get(FINGERPRINT_KEY)
+    return None if value is None else value.decode(errors="replace")
 
 
 def read_shard(path: str | os.PathLike) -> pa.Table | None:
@@ -104,6 +123,20 @@ def read_shard(path: str | os.PathLike) -> pa.Table | None:
         return pq.read_table(path)
     except (OSError, pa.ArrowException):
         return None
+
+
+def read_shard_bytes(path: str | os.PathLike) -> tuple[str, pa.Table | None] | None:
+    """``(sha256, table)`` of shard file ``path`` from one read of its bytes (table None where the bytes are not
+    readable Parquet), or None where the file is absent or cannot be opened."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    digest = hashlib.sha256(data).hexdigest()
+    try:
+        return digest, pq.read_table(pa.BufferReader(data))
+    except (OSError, pa.ArrowException):
+        return digest, None
 
 
 def is_well_formed(table: pa.Table, n_rows: int) -> bool:
@@ -116,7 +149,7 @@ def is_consistent(table: pa.Table, start: int, stop: int, *, seed: int, terrain:
 
     Well formed (`is_well_formed`), sample ids ``start … stop-1`` in order, one seed and one terrain name
     throughout, and E_c, E_r ≥ 0 on every "ok" row. The start poses are not checked here: only the sampler
-    that drew them can redraw them (`joulepath.sim.collection.shard_is_valid` does).
+    that drew them can redraw them (`joulepath.sim.collection.check_shard` does).
     """
     if not is_well_formed(table, stop - start):
         return False

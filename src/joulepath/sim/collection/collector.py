@@ -1,14 +1,19 @@
 """`collect`: one terrain, N seeded samples, driven in the simulator and written as a resumable Parquet dataset.
 
 Orchestration only: options and the manifest are checked here, start poses come from `sampling`, shards are
-driven by an executor (`executors`), and the files are written with `joulepath.dataset`. Resumability: a shard is
-written to a temporary file and renamed into place, so a file under ``shards/`` is either complete or absent;
-``resume=True`` keeps every shard that re-validates (schema, row count, sample ids, poses re-drawn from the
-seed) and redoes the others.
+driven by an executor (`executors`), and the files are written with `joulepath.dataset`.
+
+Nothing lost: shards and manifest are written atomically (`joulepath.fileio`: temporary file, fsync, rename), so
+a file under ``shards/`` is either complete or absent, and the manifest records each shard's SHA-256 as it
+completes. The dataset directory is locked (`joulepath.fileio.DirectoryLock`) for the whole collection.
+Nothing silently wrong: ``resume=True`` first checks, reading only, that every shard present is the manifest's
+(`resume_plan`); it keeps those, redoes absent and unreadable ones, and refuses — one line, nothing touched — to
+overwrite a shard that disagrees with the manifest.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import time
@@ -26,18 +31,23 @@ from joulepath.dataset import (
     MANIFEST,
     SHARD_DIR,
     config_diff,
+    config_fingerprint,
     file_sha256,
     plan_shards,
     read_manifest,
+    read_shard_bytes,
+    require_config,
     status_counts,
+    with_fingerprint,
     write_manifest,
     write_shard,
 )
 from joulepath.errors import DatasetError
+from joulepath.fileio import DirectoryLock, OutputError, atomic_path
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.sim.collection.executors import check_backend, run_shards
-from joulepath.sim.collection.job import CollectJob, job_config, shard_is_valid
+from joulepath.sim.collection.job import SHORT, CollectJob, check_shard, job_config
 from joulepath.sim.collection.sampling import PoseSampler, default_run_in
 from joulepath.terrain import load_terrain
 from joulepath.terrain.heightmap import HeightMap
@@ -145,10 +155,13 @@ def collect(
         raise DatasetError(f"--workers must be at least 1, got {workers}")
     if timestep is not None and not (0 < timestep <= 0.01):
         raise DatasetError(f"--timestep must be in (0, 0.01] s, got {timestep}")
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"--out {out} exists and is not a directory")
+    _probe_lock(out)
 
     old = read_manifest(out) if (out / MANIFEST).exists() else None
     if resume and old is not None:
-        oc = old["config"]
+        oc = require_config(old, RESUME_KEYS, out)
         terrain = terrain if terrain is not None else out / oc["terrain"]
         n_trajectories = n_trajectories if n_trajectories is not None else oc["n_trajectories"]
         seed = seed if seed is not None else oc["seed"]
@@ -176,53 +189,125 @@ def collect(
         sampler=PoseSampler.for_rover(spec, lattice, default_run_in(spec), margin),
     )
     config = job_config(job, file_sha256(terrain), resolution)
+    fingerprint = config_fingerprint(config)
     _check_out(out, old, config, resume)
+    # Everything above only reads; so does the resume plan, which refuses to overwrite a shard it cannot vouch for.
+    kept = resume_plan(job, hm, out, old, fingerprint) if (resume and old is not None) else {}
 
-    out.mkdir(parents=True, exist_ok=True)
-    (out / SHARD_DIR).mkdir(exist_ok=True)
-    copy = out / job.terrain
-    if not (copy.exists() and copy.resolve() == terrain.resolve()):
-        if not copy.exists() or file_sha256(copy) != config["terrain_sha256"]:
-            shutil.copyfile(terrain, copy)
-    for stale in (out / SHARD_DIR).glob(".*.tmp"):
-        stale.unlink()
-    info = manifest_info(hm)
-    write_manifest(out, config, complete=False, **info)
+    with DirectoryLock(out):
+        if (read_manifest(out) if (out / MANIFEST).exists() else None) != old:
+            raise DatasetError(f"{out / MANIFEST} changed while this run checked it (another run?); run it again")
+        shard_dir = out / SHARD_DIR
+        shard_dir.mkdir(exist_ok=True)
+        copy = out / job.terrain
+        if not (copy.exists() and copy.resolve() == terrain.resolve()):
+            if not copy.exists() or file_sha256(copy) != config["terrain_sha256"]:
+                with atomic_path(copy) as tmp:
+                    shutil.copyfile(terrain, tmp)
+        for stale in shard_dir.glob(".*.tmp"):
+            stale.unlink()
+        info = manifest_info(hm)
+        recorded = {job.shard_path(out, k).name: h for k, h in sorted(kept.items())}
+        write_manifest(out, config, complete=False, shards=recorded, **info)
 
-    shards = list(range(job.n_shards))
-    kept = [k for k in shards if resume and job.shard_path(out, k).exists() and shard_is_valid(
-        job, hm, job.shard_path(out, k), k)]
-    todo = [k for k in shards if k not in set(kept)]
-    done = sum(job.shard_range(k)[1] - job.shard_range(k)[0] for k in kept)
-    total = job.n_trajectories
-    if progress is not None:
-        progress(done, total)
-
-    state = {"done": done}
-
-    def on_samples(n: int) -> None:
-        state["done"] += n
+        shards = list(range(job.n_shards))
+        todo = [k for k in shards if k not in kept]
+        done = sum(job.shard_range(k)[1] - job.shard_range(k)[0] for k in kept)
+        total = job.n_trajectories
         if progress is not None:
-            progress(state["done"], total)
+            progress(done, total)
 
-    for k, table in run_shards(job, hm, todo, on_samples, backend=backend, workers=workers,
-                               ray_address=ray_address):
-        write_shard(table, job.shard_path(out, k))
+        state = {"done": done}
 
-    counts = status_counts(job.shard_path(out, k) for k in shards)
-    write_manifest(out, config, complete=True, n_shards=job.n_shards, status_counts=counts, **info)
+        def on_samples(n: int) -> None:
+            state["done"] += n
+            if progress is not None:
+                progress(state["done"], total)
+
+        for k, table in run_shards(job, hm, todo, on_samples, backend=backend, workers=workers,
+                                   ray_address=ray_address):
+            path = job.shard_path(out, k)
+            write_shard(with_fingerprint(table, fingerprint), path)
+            recorded[path.name] = file_sha256(path)
+            write_manifest(out, config, complete=False, shards=dict(sorted(recorded.items())), **info)
+
+        counts = status_counts(job.shard_path(out, k) for k in shards)
+        write_manifest(out, config, complete=True, n_shards=job.n_shards, status_counts=counts,
+                       shards=dict(sorted(recorded.items())), **info)
     run = sum(job.shard_range(k)[1] - job.shard_range(k)[0] for k in todo)
     return CollectSummary(out=out, n_trajectories=total, n_shards=job.n_shards, shards_run=len(todo),
                           shards_kept=len(kept), status_counts=counts,
                           elapsed_s=time.perf_counter() - t0, samples_run=run)
 
 
+RESUME_KEYS = ("terrain", "terrain_sha256", "resolution", "n_trajectories", "seed", "shard_size", "timestep")
+"""Manifest config keys `collect` reads on ``resume`` (the rest of the config is compared, not read)."""
+
+
+def _probe_lock(out: Path) -> None:
+    """OutputError if another run holds ``out``'s `DirectoryLock`; creates and changes nothing (the lock is taken,
+    for the whole collection, only once the read-only checks have passed)."""
+    lock = out / DirectoryLock.NAME
+    if not lock.is_file():
+        return
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return  # DirectoryLock will say what is wrong
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        raise OutputError(f"{out}: in use by another joulepath run (pid {holder})") from None
+    finally:
+        os.close(fd)  # closing drops the probe's own lock
+
+
+def resume_plan(
+    job: CollectJob, hm: HeightMap, out: Path, manifest: dict[str, Any], fingerprint: str
+) -> dict[int, str]:
+    """The shards of ``out`` a resumed collection keeps (shard → sha256); reads only.
+
+    A shard file is kept when its content is shard k of ``job`` (`check_shard`: seed, terrain, settings
+    fingerprint, sample ids, start poses) and, where ``manifest`` recorded its SHA-256, when its bytes still have
+    that hash. It is redone when absent, when it is not readable Parquet (a damaged file), or when it is the
+    shorter last shard of a smaller collection being grown. Anything else — a readable shard whose bytes changed
+    since they were recorded, or one that disagrees with the manifest's config (a hand edit of seed, timestep, …)
+    — would be overwritten by valid data only at the cost of data the user may want, so it is refused.
+
+    Raises
+    ------
+    DatasetError
+        One line naming the first such shard and why; nothing has been written.
+    """
+    recorded = manifest.get("shards", {})
+    kept: dict[int, str] = {}
+    for k in range(job.n_shards):
+        path = job.shard_path(out, k)
+        got = read_shard_bytes(path) if path.is_file() else None
+        if got is None or got[1] is None:
+            continue  # absent or damaged: redone
+        digest, table = got
+        if path.name in recorded and digest != recorded[path.name]:
+            why = "its bytes changed after it was written (sha256 differs from the one recorded in manifest.json)"
+        else:
+            why = check_shard(job, hm, table, k, fingerprint)
+            if why is None:
+                kept[k] = digest
+                continue
+            if why == SHORT:
+                continue
+        raise DatasetError(
+            f"--resume would overwrite {SHARD_DIR}/{path.name} but {why}; nothing was changed: restore "
+            f"{MANIFEST}, or move the shard away to have it collected again"
+        )
+    return kept
+
+
 def _check_out(out: Path, old: dict[str, Any] | None, config: dict[str, Any], resume: bool) -> None:
     """DatasetError unless ``out`` may receive the collection ``config``: absent, empty, or (with ``resume``)
     holding a manifest of the same collection, possibly of fewer samples."""
-    if out.exists() and not out.is_dir():
-        raise DatasetError(f"--out {out} exists and is not a directory")
-    if not (out.exists() and any(out.iterdir())):
+    if not (out.exists() and any(p.name != DirectoryLock.NAME for p in out.iterdir())):
         return
     if old is None:
         raise DatasetError(f"--out {out} is not empty and holds no joulepath manifest; choose another directory")

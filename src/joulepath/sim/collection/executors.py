@@ -3,10 +3,20 @@
 Each executor takes the job, the physics map and the shard numbers to run, yields ``(shard, table)`` as shards
 finish (in any order) and reports driven samples through ``on_samples(n)``; none writes files. Every worker
 builds its own `Simulator` once and reuses it for all the shards it is given.
+
+Local worker processes end with the process that started them, however it ends (a SIGKILL included): on Linux
+each asks the kernel for SIGKILL when its parent dies (``prctl(PR_SET_PDEATHSIG)``), and everywhere a watchdog
+thread polls the parent pid (`die_with_parent`).
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -66,11 +76,39 @@ def run_inline(
 
 
 _WORKER: dict[str, Any] = {}
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
-def _worker_init(hm: HeightMap, job: CollectJob, nthread: int | None, queue: Any) -> None:
-    import signal
+def die_with_parent(parent: int, *, pdeathsig: bool = True, poll_s: float = 0.5) -> bool:
+    """Make this process end when process ``parent`` (its parent's pid) does; returns whether the kernel will do it.
 
+    With ``pdeathsig`` on Linux, ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` has the kernel kill this process the moment
+    the thread that started it ends (the collector starts its workers from its main thread). In any case a daemon
+    thread checks ``os.getppid()`` every ``poll_s`` seconds and exits at once (``os._exit``) when this process has
+    been re-parented: the fallback where prctl is unavailable. A parent already gone on entry exits at once.
+    """
+    armed = False
+    if pdeathsig and sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:  # it died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="joulepath-parent-watchdog", daemon=True).start()
+    return armed
+
+
+def _worker_init(hm: HeightMap, job: CollectJob, nthread: int | None, queue: Any, parent: int) -> None:
+    die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops the workers
     _WORKER.update(hm=hm, job=job, sim=_simulator(hm, job, nthread), queue=queue)
 
@@ -86,7 +124,8 @@ def run_pool(
     job: CollectJob, hm: HeightMap, shards: Sequence[int], workers: int, on_samples: Callable[[int], None]
 ) -> Iterator[tuple[int, pa.Table]]:
     """Shards on ``workers`` spawned processes of one single-threaded Simulator each; progress comes back
-    through a queue, drained every 0.25 s. On an error or interrupt the workers are stopped at once."""
+    through a queue, drained every 0.25 s. On an error or interrupt the workers are stopped at once; if this
+    process is killed, they end with it (`die_with_parent`)."""
     import multiprocessing as mp
     import queue as queue_mod
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -101,7 +140,8 @@ def run_pool(
             except queue_mod.Empty:
                 return
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(hm, job, 1, q))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                               initargs=(hm, job, 1, q, os.getpid()))
     ok = False
     try:
         pending = {pool.submit(_worker_shard, k) for k in shards}

@@ -14,7 +14,7 @@ from typing import Any, Protocol
 import numpy as np
 import pyarrow as pa
 
-from joulepath.dataset import is_consistent, read_shard, shard_path, shard_table
+from joulepath.dataset import SCHEMA, fingerprint_of, read_shard, shard_path, shard_table
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec
 from joulepath.sim import simulator
@@ -163,18 +163,53 @@ def collect_shard(
     return job.table(shard, ids, poses, prims, e_c, e_r, status, end)
 
 
+SHORT = "short"
+"""`check_shard`'s verdict for the shorter last shard of a smaller collection of the same settings (to redo)."""
+
+
+def check_shard(
+    job: CollectJob, hm: HeightMap, table: pa.Table, shard: int, fingerprint: str | None = None
+) -> str | None:
+    """Whether ``table`` is shard ``shard`` of ``job`` exactly: None if it is, `SHORT` if it is the last shard of
+    a smaller collection of the same settings (its samples are a prefix of this shard's), else why it is not.
+
+    Checked: the schema, one seed and one terrain name throughout (``job``'s), ``fingerprint`` (the collection's
+    `joulepath.dataset.config_fingerprint`, where given and where the file holds one), sample ids ``start …
+    stop-1`` in order, E_c, E_r ≥ 0 on every "ok" row, and start poses and primitives equal to the ones ``job``'s
+    sampler draws again on ``hm``.
+    """
+    if not table.schema.equals(SCHEMA):
+        return "it does not have the dataset's columns"
+    seeds = set(table.column("seed").unique().to_pylist())
+    if seeds != {job.seed}:
+        return f"it was collected with seed {', '.join(map(str, sorted(seeds)))}, the manifest says {job.seed}"
+    names = set(table.column("terrain").unique().to_pylist())
+    if names != {job.terrain}:
+        return f"it was collected on terrain {', '.join(sorted(names))!r}, the manifest says {job.terrain!r}"
+    stored = fingerprint_of(table)
+    if fingerprint is not None and stored is not None and stored != fingerprint:
+        return "it was collected with other settings than the manifest's config (timestep, rover, protocol, …)"
+    start, stop = job.shard_range(shard)
+    ids = table.column("sample_id").to_numpy()
+    if not np.array_equal(ids, np.arange(start, stop)):
+        if 0 < ids.size < stop - start and np.array_equal(ids, np.arange(start, start + ids.size)):
+            return SHORT
+        span = f"samples {ids[0]}…{ids[-1]}" if ids.size else "no samples"
+        return f"it holds {span}, shard {shard} is samples {start}…{stop - 1}"
+    e = np.stack([table.column(c).to_numpy() for c in ("energy_consumed", "energy_recovered")])
+    if not np.all(e[:, np.asarray(table.column("status").to_pylist()) == "ok"] >= 0):
+        return "it has negative energies on 'ok' rows"
+    poses, prims = sample_starts(hm, job.sampler, job.seed, np.arange(start, stop))
+    got = np.stack([table.column(c).to_numpy() for c in ("x", "y", "yaw")], axis=1)
+    if not (np.array_equal(got, poses) and np.array_equal(table.column("primitive").to_numpy(), prims)):
+        return f"its start poses are not the ones seed {job.seed} draws on this terrain with these settings"
+    return None
+
+
 def shard_is_valid(job: CollectJob, hm: HeightMap, path: Path, shard: int) -> bool:
     """Whether ``path`` holds shard ``shard`` of ``job`` exactly: readable, right schema, ids, seed and poses.
 
-    The file checks are `joulepath.dataset.is_consistent`'s; on top, the start poses and primitives must be the
-    ones ``job``'s sampler draws again on ``hm``.
+    The checks are `check_shard`'s (the file's config fingerprint is not compared here).
     """
     table = read_shard(path)
-    if table is None:
-        return False
-    start, stop = job.shard_range(shard)
-    if not is_consistent(table, start, stop, seed=job.seed, terrain=job.terrain):
-        return False
-    poses, prims = sample_starts(hm, job.sampler, job.seed, np.arange(start, stop))
-    got = np.stack([table.column(c).to_numpy() for c in ("x", "y", "yaw")], axis=1)
-    return bool(np.array_equal(got, poses) and np.array_equal(table.column("primitive").to_numpy(), prims))
+    return table is not None and check_shard(job, hm, table, shard) is None
