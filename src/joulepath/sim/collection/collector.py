@@ -14,6 +14,7 @@ overwrite a shard that disagrees with the manifest.
 from __future__ import annotations
 
 import fcntl
+import glob
 import os
 import shutil
 import time
@@ -197,18 +198,18 @@ def collect(
     with DirectoryLock(out):
         if (read_manifest(out) if (out / MANIFEST).exists() else None) != old:
             raise DatasetError(f"{out / MANIFEST} changed while this run checked it (another run?); run it again")
-        shard_dir = out / SHARD_DIR
-        shard_dir.mkdir(exist_ok=True)
+        for stale in _temporaries(out, job.terrain):  # left by a killed run
+            stale.unlink()
+        # The manifest comes first: a run killed after it is resumable, one killed before left nothing but the lock.
+        info = manifest_info(hm)
+        recorded = {job.shard_path(out, k).name: h for k, h in sorted(kept.items())}
+        write_manifest(out, config, complete=False, shards=recorded, **info)
+        (out / SHARD_DIR).mkdir(exist_ok=True)
         copy = out / job.terrain
         if not (copy.exists() and copy.resolve() == terrain.resolve()):
             if not copy.exists() or file_sha256(copy) != config["terrain_sha256"]:
                 with atomic_path(copy) as tmp:
                     shutil.copyfile(terrain, tmp)
-        for stale in shard_dir.glob(".*.tmp"):
-            stale.unlink()
-        info = manifest_info(hm)
-        recorded = {job.shard_path(out, k).name: h for k, h in sorted(kept.items())}
-        write_manifest(out, config, complete=False, shards=recorded, **info)
 
         shards = list(range(job.n_shards))
         todo = [k for k in shards if k not in kept]
@@ -304,11 +305,22 @@ def resume_plan(
     return kept
 
 
+def _temporaries(out: Path, terrain: str | None) -> list[Path]:
+    """Temporary files a killed run can leave in ``out`` (`joulepath.fileio.atomic_path`'s ``.NAME.*.tmp``): of
+    the manifest, of the terrain copy ``terrain`` (where given) and of the shards."""
+    names = [MANIFEST] + ([terrain] if terrain else [])
+    found = [p for n in names for p in out.glob(f".{glob.escape(n)}.*.tmp")]
+    return found + (sorted((out / SHARD_DIR).glob(".shard-*.tmp")) if terrain else [])
+
+
 def _check_out(out: Path, old: dict[str, Any] | None, config: dict[str, Any], resume: bool) -> None:
     """DatasetError unless ``out`` may receive the collection ``config``: absent, empty, or (with ``resume``)
     holding a manifest of the same collection, possibly of fewer samples."""
-    if not (out.exists() and any(p.name != DirectoryLock.NAME for p in out.iterdir())):
+    if not out.exists():
         return
+    leftovers = {DirectoryLock.NAME, *(p.name for p in _temporaries(out, None))}
+    if not any(p.name not in leftovers for p in out.iterdir()):
+        return  # empty but for the lock and the temporary manifest of a run killed before its first write
     if old is None:
         raise DatasetError(f"--out {out} is not empty and holds no joulepath manifest; choose another directory")
     prev = dict(old["config"])

@@ -186,16 +186,17 @@ def check_shard(
     names = set(table.column("terrain").unique().to_pylist())
     if names != {job.terrain}:
         return f"it was collected on terrain {', '.join(sorted(names))!r}, the manifest says {job.terrain!r}"
+    start, stop = job.shard_range(shard)
+    ids = table.column("sample_id").to_numpy()
+    prefix = 0 < ids.size < stop - start and np.array_equal(ids, np.arange(start, start + ids.size))
+    if not (prefix or np.array_equal(ids, np.arange(start, stop))):
+        span = f"samples {ids[0]}…{ids[-1]}" if ids.size else "no samples"
+        return f"it holds {span}, shard {shard} is samples {start}…{stop - 1}"
     stored = fingerprint_of(table)
     if fingerprint is not None and stored is not None and stored != fingerprint:
         return "it was collected with other settings than the manifest's config (timestep, rover, protocol, …)"
-    start, stop = job.shard_range(shard)
-    ids = table.column("sample_id").to_numpy()
-    if not np.array_equal(ids, np.arange(start, stop)):
-        if 0 < ids.size < stop - start and np.array_equal(ids, np.arange(start, start + ids.size)):
-            return SHORT
-        span = f"samples {ids[0]}…{ids[-1]}" if ids.size else "no samples"
-        return f"it holds {span}, shard {shard} is samples {start}…{stop - 1}"
+    if prefix:
+        return SHORT
     e = np.stack([table.column(c).to_numpy() for c in ("energy_consumed", "energy_recovered")])
     if not np.all(e[:, np.asarray(table.column("status").to_pylist()) == "ok"] >= 0):
         return "it has negative energies on 'ok' rows"
