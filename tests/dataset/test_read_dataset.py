@@ -77,3 +77,20 @@ def test_dataset_terrain_refuses_a_missing_or_changed_terrain_copy(dataset, make
     (other / "plane.npz").unlink()
     with pytest.raises(DatasetError, match="lacks its terrain file plane.npz"):
         dataset_terrain(other)
+
+
+def test_a_shard_changed_after_its_hash_was_recorded_is_refused(dataset, make_table):
+    from joulepath.dataset import file_sha256, write_manifest
+
+    m = read_manifest(dataset)
+    names = [shard_path(dataset, k).name for k in range(3)]
+    write_manifest(dataset, m["config"], complete=True,
+                   shards={n: file_sha256(shard_path(dataset, k)) for k, n in enumerate(names)})
+    assert read_dataset(dataset, include_faults=True).num_rows == 20
+    t = make_table(1, 8, 16)
+    e = t.column("energy_consumed").to_numpy().copy()
+    e[3] = 99.0  # same shape, same ids, other numbers
+    write_shard(t.set_column(t.schema.get_field_index("energy_consumed"), SCHEMA.field("energy_consumed"), [e]),
+                shard_path(dataset, 1))
+    with pytest.raises(DatasetError, match=r"shard-00001.parquet changed after it was written"):
+        read_dataset(dataset)

@@ -112,3 +112,42 @@ def test_status_counts_list_every_status_then_unknown_ones(tmp_path, make_table)
     assert list(counts) == [*STATUSES, "zapped"]
     assert counts["ok"] == 7 and counts["stall"] == 4 and counts["zapped"] == 1 and sum(counts.values()) == 12
     assert all(counts[s] == 0 for s in STATUSES if s not in ("ok", "stall"))
+
+
+def test_a_write_failing_part_way_leaves_the_previous_shard(tmp_path, make_table, monkeypatch):
+    import joulepath.dataset.shards as shards
+    from joulepath.fileio import OutputError
+
+    path = shard_path(tmp_path, 0)
+    write_shard(make_table(0, 0, 8), path)
+    before = path.read_bytes()
+    real = shards.pq.write_table
+
+    def half_then_full_disk(table, where, **kw):
+        real(table, where, **kw)
+        data = open(where, "rb").read()
+        open(where, "wb").write(data[: len(data) // 2])
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(shards.pq, "write_table", half_then_full_disk)
+    with pytest.raises(OutputError, match="shard-00000.parquet: no space left on the device"):
+        write_shard(make_table(0, 0, 8, seed=12), path)
+    assert path.read_bytes() == before
+    assert [p.name for p in path.parent.iterdir()] == [path.name]  # the half-written temporary is gone
+
+
+def test_fingerprint_travels_in_the_file_and_hash_is_of_the_bytes(tmp_path, make_table):
+    import hashlib
+
+    from joulepath.dataset import fingerprint_of, read_shard_bytes, with_fingerprint
+
+    path = tmp_path / "s.parquet"
+    t = make_table(0, 0, 8)
+    assert fingerprint_of(t) is None
+    write_shard(with_fingerprint(t, "ab" * 32), path)
+    digest, back = read_shard_bytes(path)
+    assert digest == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert fingerprint_of(back) == "ab" * 32 and back.equals(t) and is_well_formed(back, 8)
+    path.write_bytes(b"not parquet")
+    assert read_shard_bytes(path) == (hashlib.sha256(b"not parquet").hexdigest(), None)
+    assert read_shard_bytes(tmp_path / "absent.parquet") is None

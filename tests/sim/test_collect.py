@@ -134,6 +134,7 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(reference, terrain_file
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not list((killed / "shards").glob("shard-*.parquet")):
         time.sleep(0.01)
+    time.sleep(float(np.random.default_rng(proc.pid).uniform(0.0, 0.3)))  # a random moment after the first shard
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     written = list((killed / "shards").glob("shard-*.parquet"))

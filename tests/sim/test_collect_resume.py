@@ -11,6 +11,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -38,17 +39,20 @@ def arc_drive(poses: np.ndarray, primitives: np.ndarray) -> SimpleNamespace:
                            status=np.array(["ok"] * n, dtype=object), end_poses=LATTICE.end_poses(poses, primitives))
 
 
+def _closed_form(hm, job, nthread) -> SimpleNamespace:
+    return SimpleNamespace(drive=arc_drive, close=lambda: None)
+
+
 @pytest.fixture(autouse=True)
 def closed_form_physics(monkeypatch):
-    monkeypatch.setattr(executors, "_simulator", lambda hm, job, nthread: SimpleNamespace(drive=arc_drive,
-                                                                                         close=lambda: None))
+    monkeypatch.setattr(executors, "_simulator", _closed_form)
 
 
-@pytest.fixture
-def terrain_file(tmp_path) -> Path:
+@pytest.fixture(scope="module")
+def terrain_file(tmp_path_factory) -> Path:
     res, n = 0.0625, 97  # 6 m square, 10 % slope
     x = np.arange(n) * res
-    path = tmp_path / "slope.npz"
+    path = tmp_path_factory.mktemp("terrain") / "slope.npz"
     terrain_io.write(HeightMap(z=np.broadcast_to(0.1 * x, (n, n)).copy(), resolution=res, origin=(0.0, 0.0)), path)
     return path
 
@@ -57,10 +61,20 @@ def collect_into(out: Path, terrain: Path, **kw):
     return collect(terrain, out, kw.pop("n", N), SEED, shard_size=kw.pop("shard_size", SHARD), timestep=DT, **kw)
 
 
+@pytest.fixture(scope="module")
+def complete_once(tmp_path_factory, terrain_file) -> Path:
+    out = tmp_path_factory.mktemp("complete") / "ds"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(executors, "_simulator", _closed_form)
+        collect_into(out, terrain_file)
+    return out
+
+
 @pytest.fixture
-def complete(tmp_path, terrain_file) -> Path:
+def complete(tmp_path, complete_once) -> Path:
+    """A complete 12-sample collection in 3 shards, this test's own copy."""
     out = tmp_path / "ds"
-    collect_into(out, terrain_file)
+    shutil.copytree(complete_once, out)
     return out
 
 
@@ -273,8 +287,7 @@ def test_a_shard_write_failing_part_way_keeps_the_previous_shards_and_manifest(t
         collect_into(out, terrain_file)
     assert seen["n"] == 3
     monkeypatch.undo()
-    closed = SimpleNamespace(drive=arc_drive, close=lambda: None)
-    monkeypatch.setattr(executors, "_simulator", lambda hm, job, nthread: closed)
+    monkeypatch.setattr(executors, "_simulator", _closed_form)
     ref = shard_bytes(complete)
     assert shard_bytes(out) == {k: v for k, v in ref.items() if k < "shard-00002"}  # the first two, intact
     assert sorted(p.name for p in (out / "shards").iterdir()) == ["shard-00000.parquet", "shard-00001.parquet"]
@@ -291,8 +304,7 @@ def test_a_manifest_write_failing_part_way_keeps_the_previous_manifest(tmp_path,
     with pytest.raises(OutputError, match="manifest.json: no space left on the device"):
         collect_into(out, terrain_file)
     monkeypatch.undo()
-    closed = SimpleNamespace(drive=arc_drive, close=lambda: None)
-    monkeypatch.setattr(executors, "_simulator", lambda hm, job, nthread: closed)
+    monkeypatch.setattr(executors, "_simulator", _closed_form)
     m = read_manifest(out)
     assert list(m["shards"]) == ["shard-00000.parquet"]  # the last one written whole
     assert not list(out.glob(".*.tmp")) and not list((out / "shards").glob(".*.tmp"))
