@@ -15,9 +15,11 @@ import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
+import hypothesis.strategies as st
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, event, given, settings
 
 from joulepath.cli import run
 from joulepath.dataset import MANIFEST, SCHEMA, config_fingerprint, file_sha256, read_dataset, read_manifest
@@ -218,7 +220,7 @@ MALFORMED = {  # manifest.json content → words of the one-line error
     "shard_size_negative": ({"config.shard_size": -4}, "config.shard_size must be at least 1"),
     "timestep_string": ({"config.timestep": "fast"}, "config.timestep must be a number"),
     "timestep_nan": ({"config.timestep": float("nan")}, "config.timestep must be a number, got nan"),
-    "timestep_zero": ({"config.timestep": 0.0}, "config.timestep must be positive"),
+    "timestep_zero": ({"config.timestep": 0.0}, "config.timestep must be in (0, 0.01], got 0.0"),
     "resolution_list": ({"config.resolution": [0.1]}, "config.resolution must be a number"),
     "terrain_path": ({"config.terrain": "../slope.npz"}, "config.terrain must be a file name"),
     "terrain_int": ({"config.terrain": 7}, "config.terrain must be a string"),
@@ -334,3 +336,43 @@ def test_a_killed_first_write_leaves_a_resumable_directory(tmp_path, terrain_fil
     s = collect_into(out, terrain_file, resume=True)
     assert s.shards_run == 3 and shard_bytes(out) == shard_bytes(complete)
     assert not list(out.glob(".*.tmp"))
+
+
+_VALUES = st.one_of(st.just("<delete>"), st.none(), st.booleans(), st.integers(-3, 40), st.floats(),
+                    st.text(max_size=6), st.lists(st.integers(0, 3), max_size=2), st.just({}))
+_PATHS = ["format", "version", "complete", "shards", "status_counts", "heightmap", "versions",
+          "shards/shard-00000.parquet", "shards/shard-00002.parquet", "config/lattice/n", "config/protocol/settle",
+          "config/sampler/margin", *(f"config/{k}" for k in ("terrain", "terrain_sha256", "resolution",
+                                                              "n_trajectories", "seed", "shard_size", "timestep",
+                                                              "spec_name", "spec_hash"))]
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=st.lists(st.tuples(st.sampled_from(_PATHS), _VALUES), min_size=1, max_size=3))
+def test_fuzzed_manifest_edits_never_destroy_a_shard(complete_once, tmp_path_factory, capsys, edits):
+    """Random hand edits of a complete collection's manifest, then ``collect --resume``: exit 0 or 2, never a
+    traceback; on 2 one line and nothing touched; either way every shard that was there keeps its bytes."""
+    out = tmp_path_factory.mktemp("fuzz") / "ds"
+    shutil.copytree(complete_once, out)
+    data = json.loads((out / MANIFEST).read_text())
+    for path, value in edits:
+        *parents, last = path.split("/")
+        d = data
+        for p in parents:
+            d = d.get(p) if isinstance(d, dict) else None
+        if not isinstance(d, dict):
+            continue
+        if value == "<delete>":
+            d.pop(last, None)
+        else:
+            d[last] = value
+    (out / MANIFEST).write_text(json.dumps(data))
+    before = snapshot(out)
+    shards = shard_bytes(out)
+    rc, err = resume_cli(out, capsys)
+    event(f"exit {rc}")
+    assert rc in (0, 2) and "Traceback" not in err, err
+    if rc == 2:
+        assert len(err.strip().splitlines()) == 1 and snapshot(out) == before
+    after = shard_bytes(out)
+    assert {k: after.get(k) for k in shards} == shards

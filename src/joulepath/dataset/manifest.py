@@ -40,6 +40,9 @@ CONFIG_TYPES: dict[str, tuple[str, bool]] = {
 """Known ``config`` keys → (JSON type, may be null). Checked where present; `require_config` names the needed ones."""
 
 
+_RANGES = {"timestep": (0.0, 0.01), "resolution": (0.005, 5.0)}  # [s], [m]: (0, 0.01] and [0.005, 5]
+
+
 def file_sha256(path: str | os.PathLike) -> str:
     """Hex SHA-256 of the bytes of file ``path`` (the manifest's ``terrain_sha256`` and ``shards`` values)."""
     h = hashlib.sha256()
@@ -72,11 +75,15 @@ def _check_types(path: Path, data: dict[str, Any]) -> None:
     for key in ("n_trajectories", "shard_size"):
         if key in cfg and cfg[key] < 1:
             raise DatasetError(f"{path}: config.{key} must be at least 1, got {cfg[key]}")
-    for key in ("resolution", "timestep"):
-        if cfg.get(key) is not None and cfg[key] <= 0:
-            raise DatasetError(f"{path}: config.{key} must be positive, got {cfg[key]}")
+    if "seed" in cfg and not 0 <= cfg["seed"] < 2**63:
+        raise DatasetError(f"{path}: config.seed must be in [0, 2^63), got {cfg['seed']}")
+    for key, (lo, hi) in _RANGES.items():  # the command line's documented ranges (joulepath.cli.validation)
+        if cfg.get(key) is not None and not (lo < cfg[key] <= hi if key == "timestep" else lo <= cfg[key] <= hi):
+            interval = f"({lo:g}, {hi:g}]" if key == "timestep" else f"[{lo:g}, {hi:g}]"
+            raise DatasetError(f"{path}: config.{key} must be in {interval}, got {cfg[key]}")
     name = cfg.get("terrain")
-    if name is not None and (name in ("", ".", "..") or Path(name).name != name or "\\" in name):
+    if name is not None and (name in ("", ".", "..") or Path(name).name != name or "\\" in name
+                             or not name.isprintable()):
         raise DatasetError(f"{path}: config.terrain must be a file name inside the dataset directory, got {name!r}")
     if "terrain_sha256" in cfg and not _HEX64.fullmatch(cfg["terrain_sha256"]):
         raise DatasetError(f"{path}: config.terrain_sha256 must be 64 hex digits, got {cfg['terrain_sha256']!r}")
@@ -113,7 +120,7 @@ def read_manifest(out: str | os.PathLike) -> dict[str, Any]:
     if not isinstance(data, dict) or data.get("format") != FORMAT or "config" not in data:
         raise DatasetError(f"{path} is not a joulepath dataset manifest")
     if data.get("version") != FORMAT_VERSION:
-        raise DatasetError(f"{path} has format version {data.get('version')}, this joulepath reads {FORMAT_VERSION}")
+        raise DatasetError(f"{path} has format version {data.get('version')!r}, this joulepath reads {FORMAT_VERSION}")
     _check_types(path, data)
     return data
 

@@ -43,7 +43,7 @@ from joulepath.dataset import (
     write_manifest,
     write_shard,
 )
-from joulepath.errors import DatasetError
+from joulepath.errors import DatasetError, TerrainFileError
 from joulepath.fileio import DirectoryLock, OutputError, atomic_path
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec, default_spec
@@ -175,7 +175,10 @@ def collect(
     plan_shards(int(n_trajectories), int(shard_size))  # validates the counts
     terrain = Path(terrain)
 
-    hm = load_terrain(terrain, resolution=resolution).heightmap
+    try:
+        hm = load_terrain(terrain, resolution=resolution).heightmap
+    except ValueError as exc:  # e.g. a resolution that leaves fewer than 2×2 cells
+        raise TerrainFileError(f"{terrain}: {exc}") from None
     spec = spec or default_spec()
     lattice = lattice or Lattice()
     timestep = float(spec.control.timestep if timestep is None else timestep)  # the manifest records the value
