@@ -68,7 +68,7 @@ SEED = Range(0, 2**63 - 1)
 
 RANGES: dict[str, Range] = {
     # counts
-    "trajectories": AT_LEAST_ONE,
+    "trajectories": Range(1, 10_000_000),  # the paper collected 107,606
     "workers": Range(1, 256),
     "shard_size": AT_LEAST_ONE,
     "problems": AT_LEAST_ONE,
