@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from joulepath.cli import app, console
+from joulepath.cli import app, console, err_console
 from joulepath.errors import ModelFileError
 
 
@@ -42,25 +42,49 @@ def train(
     batch_size: Annotated[int, typer.Option("--batch-size", help="Mini-batch size (paper: 64).")] = 64,
     learning_rate: Annotated[float, typer.Option("--lr", help="RMSprop learning rate (paper: 1e-4).")] = 1e-4,
     threads: Annotated[int, typer.Option("--threads", help="Torch threads while training.")] = 1,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue an interrupted run from OUT.resume (same options; bit-identical result).")] = False,
 ) -> None:
-    """Train a Conv1D energy model on collected datasets (MSE, RMSprop, random 80/20 split)."""
+    """Train a Conv1D energy model on collected datasets (MSE, RMSprop, random 80/20 split).
+
+    Every finished epoch is saved to OUT.resume (removed once OUT is written), so a killed or interrupted run
+    continues with the same options plus --resume. Two runs into one --out at once are refused.
+    """
+    from joulepath.models.resume import output_lock, resume_path
     from joulepath.models.training import check_train_options, join_datasets, train_conv1d
 
-    check_train_options(variant=variant, fraction=fraction, out=out)
-    joined = join_datasets(_load(data))
-    console.print(f"training {variant} on {fraction:.0%} of the 80 % training split of {len(joined)} samples, "
-                  f"{epochs} epochs, seed {seed}")
-    with Progress(TextColumn("[cyan]train[/]"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("train loss [bold]{task.fields[train]}[/]  val loss [bold]{task.fields[val]}[/]"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), console=console) as prog:
-        task = prog.add_task("epochs", total=epochs, train="–", val="–")
+    options = {"epochs": epochs, "seed": seed, "patience": patience, "batch_size": batch_size,
+               "learning_rate": learning_rate, "threads": threads}
+    check_train_options(variant=variant, fraction=fraction, out=out, resume=resume, **options)
+    with output_lock(out):
+        joined = join_datasets(_load(data))
+        rpath = resume_path(out)
+        console.print(f"training {variant} on {fraction:.0%} of the 80 % training split of {len(joined)} samples, "
+                      f"{epochs} epochs, seed {seed}")
+        with Progress(TextColumn("[cyan]train[/]"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("train loss [bold]{task.fields[train]}[/]  val loss [bold]{task.fields[val]}[/]"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=console) as prog:
+            task = prog.add_task("epochs", total=epochs, train="–", val="–")
 
-        def cb(epoch: int, tl: float, vl: float) -> None:
-            prog.update(task, completed=epoch, train=f"{tl:.4f}", val=f"{vl:.4f}")
+            def cb(epoch: int, tl: float, vl: float) -> None:
+                prog.update(task, completed=epoch, train=f"{tl:.4f}", val=f"{vl:.4f}")
 
-        model = train_conv1d(joined, out, variant=variant, fraction=fraction, epochs=epochs, seed=seed,
-                             patience=patience, batch_size=batch_size, learning_rate=learning_rate, threads=threads,
-                             callback=cb)
+            try:
+                model = train_conv1d(joined, out, variant=variant, fraction=fraction, resume=resume, callback=cb,
+                                     **options)
+            except KeyboardInterrupt:
+                prog.stop()
+                saved = (f"the finished epochs are saved in {rpath}; continue with the same options and --resume"
+                         if rpath.exists() else "no epoch had finished, nothing to resume")
+                err_console.print(f"interrupted: {saved}")
+                raise typer.Exit(130) from None
+    if model.resumed_ == "finished":
+        console.print(f"{out} is already trained with these settings; nothing to do")
+        return
+    if model.resumed_ is not None:
+        console.print(f"resumed after epoch {model.resumed_} from {rpath}")
+    elif resume:
+        console.print(f"--resume: there was no {rpath}, so training started at epoch 1")
     m, secs = model.val_metrics_, model.metadata_["train_seconds"]
     console.print(f"wrote {out}: validation R² consumption {m['consumption']['r2']:.3f}, "
                   f"recovery {m['recovery']['r2']:.3f}, total {m['total']['r2']:.3f} "
@@ -112,8 +136,10 @@ def evaluate(
     if json_out:
         console.print(f"wrote {table.write_json(json_out)}")
     if markdown:
+        from joulepath.fileio import write_text
+
         markdown.parent.mkdir(parents=True, exist_ok=True)
-        markdown.write_text(table.to_markdown())
+        write_text(markdown, table.to_markdown())
         console.print(f"wrote {markdown}")
     if plots:
         for p in table.plot(plots):

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from joulepath.errors import ModelFileError
+from joulepath.fileio import atomic_path
 from joulepath.rover import RoverSpec, default_spec
 
 CHECKPOINT_FORMAT = "joulepath.conv1d"
@@ -38,7 +39,7 @@ def jsonable(obj: Any) -> Any:
 def write_checkpoint(path: str | Path, *, hyperparameters: dict[str, Any], state_dict: Mapping[str, Any],
                      normalisation: dict[str, Any], spec_hash: str, metadata: dict[str, Any],
                      history: list[dict[str, Any]], val_split: Mapping[str, Any]) -> Path:
-    """Write one checkpoint file (layout in the module docstring); creates the parent directory.
+    """Write one checkpoint file (layout in the module docstring) atomically; creates the parent directory.
 
     ``state_dict`` maps names to tensors (copied to CPU); ``val_split`` maps dataset names to sample ids
     ((m,) int); ``metadata`` and ``history`` are made JSON-plain.
@@ -58,7 +59,8 @@ def write_checkpoint(path: str | Path, *, hyperparameters: dict[str, Any], state
         "val_split": {str(k): torch.as_tensor(np.asarray(v, dtype=np.int64)) for k, v in val_split.items()},
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(blob, path)
+    with atomic_path(path) as tmp:  # a failed or killed save leaves the previous checkpoint as it was
+        torch.save(blob, tmp)
     return path
 
 

@@ -42,6 +42,7 @@ from joulepath.models.nets import build_net
 if TYPE_CHECKING:
 
     from joulepath.features.edges import EdgeBatch
+    from joulepath.models.resume import TrainingState
 
 GRID_ROWS = 32
 GRID_COLS = 8
@@ -206,7 +207,8 @@ class Conv1DEnergyModel:
     # ------------------------------------------------------------------ training
     def fit(self, grids: np.ndarray, energy_consumed: np.ndarray, energy_recovered: np.ndarray, *,
             curvature: np.ndarray | None = None, speed: np.ndarray | None = None,
-            callback: ProgressCallback | None = None) -> Conv1DEnergyModel:
+            callback: ProgressCallback | None = None, state: TrainingState | None = None,
+            on_epoch: Callable[[TrainingState], None] | None = None) -> Conv1DEnergyModel:
         """Train on n edges (MSE on standardised targets, RMSprop, random train/validation split).
 
         Parameters
@@ -219,8 +221,16 @@ class Conv1DEnergyModel:
             Extra inputs of ``conv1d+`` [1/m], [m/s] (speed defaults to the rover spec's).
         callback : callable, optional
             ``callback(epoch, train_loss, val_loss)`` after each epoch.
+        state : TrainingState, optional
+            Continue after ``state.epoch`` from a state ``on_epoch`` was given by a fit with the same
+            hyperparameters on the same data; the result is bit-identical to an uninterrupted fit.
+        on_epoch : callable, optional
+            ``on_epoch(state)`` after each epoch (after ``callback``), with a copy of everything needed to resume
+            (`joulepath.models.resume.TrainingState`), e.g. to write it to a resume file.
         """
         import torch
+
+        from joulepath.models.resume import TrainingState
 
         self._validate()
         x = _check_grids(grids)
@@ -264,7 +274,20 @@ class Conv1DEnergyModel:
             loss_fn = torch.nn.MSELoss()
             gen = torch.Generator().manual_seed(self.seed)
             best = (math.inf, 0, copy.deepcopy(net.state_dict()))
-            for epoch in range(1, int(self.epochs) + 1):
+            first, stopped, spent = 1, False, 0.0
+            if state is not None:
+                if not 0 <= state.epoch <= int(self.epochs):
+                    raise ValueError(f"cannot resume after epoch {state.epoch} of {self.epochs}")
+                net.load_state_dict(state.net)
+                opt.load_state_dict(copy.deepcopy(state.optimizer))
+                torch.set_rng_state(state.torch_rng)
+                gen.set_state(state.shuffle_rng)
+                best = (state.best_loss, state.best_epoch, copy.deepcopy(state.best_net))
+                history = [dict(h) for h in state.history]
+                first, stopped, spent = state.epoch + 1, state.stopped, state.seconds
+            for epoch in range(first, int(self.epochs) + 1):
+                if stopped:
+                    break
                 net.train()
                 order = tr[torch.randperm(tr.numel(), generator=gen)]
                 total = 0.0
@@ -286,7 +309,13 @@ class Conv1DEnergyModel:
                 if val_loss < best[0]:
                     best = (val_loss, epoch, copy.deepcopy(net.state_dict()))
                 elif self.patience is not None and epoch - best[1] >= int(self.patience):
-                    break
+                    stopped = True
+                if on_epoch is not None:
+                    on_epoch(TrainingState(
+                        epoch=epoch, net=copy.deepcopy(net.state_dict()), optimizer=copy.deepcopy(opt.state_dict()),
+                        best_loss=best[0], best_epoch=best[1], best_net=copy.deepcopy(best[2]),
+                        history=[dict(h) for h in history], torch_rng=torch.get_rng_state(),
+                        shuffle_rng=gen.get_state(), stopped=stopped, seconds=spent + time.perf_counter() - t0))
             if self.patience is not None:
                 net.load_state_dict(best[2])
                 self.best_epoch_ = best[1]
@@ -296,7 +325,7 @@ class Conv1DEnergyModel:
         self.net_ = net
         self.normalisation_ = norm
         self.history_ = history
-        self.train_seconds_ = time.perf_counter() - t0
+        self.train_seconds_ = spent + time.perf_counter() - t0
         self.n_train_ = int(train_idx.size)
         self.n_val_ = int(val_idx.size)
         self.train_index_ = train_idx

@@ -17,6 +17,7 @@ the features module's source and the number of rows, so any change recomputes th
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import inspect
@@ -31,6 +32,7 @@ import numpy as np
 from joulepath.errors import DatasetError
 from joulepath.features.edges import EdgeBatch
 from joulepath.features.grid import EdgeFeatures
+from joulepath.fileio import OutputError, atomic_path
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.terrain.bundle import Terrain
@@ -208,12 +210,9 @@ def load_dataset(path: str | Path, *, spec: RoverSpec | None = None, lattice: La
     if feats is None:
         feats = compute_features(terrain, poses, prims, lattice, spec, progress=progress)
         if cache:
-            try:
-                tmp = cache_file.with_suffix(".tmp.npz")
-                np.savez(tmp, **{k: getattr(feats, k) for k in FEATURE_FIELDS})
-                tmp.replace(cache_file)
-            except OSError:
-                pass  # read-only dataset: recompute next time
+            with contextlib.suppress(OutputError):  # read-only dataset: recompute next time
+                with atomic_path(cache_file) as tmp, open(tmp, "wb") as f:  # a killed write leaves no bad cache
+                    np.savez(f, **{k: getattr(feats, k) for k in FEATURE_FIELDS})
     data = DatasetArrays(
         name=path.resolve().name, sample_id=col["sample_id"].astype(np.int64)[ok],
         poses=poses, primitives=prims, curvature=col["curvature"][ok],

@@ -76,11 +76,12 @@ def to_onnx(model: Conv1DEnergyModel) -> onnx.ModelProto:
 
 
 def export_onnx(model: Conv1DEnergyModel, path: str | Path) -> Path:
-    """Write ``to_onnx(model)`` to ``path``."""
+    """Write ``to_onnx(model)`` to ``path`` atomically (a failed write leaves the previous file as it was)."""
+    from joulepath.fileio import write_bytes
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(to_onnx(model).SerializeToString())
-    return path
+    return write_bytes(path, to_onnx(model).SerializeToString())
 
 
 def ort_session(model_bytes: bytes | str | Path, threads: int = 1) -> Any:

@@ -244,11 +244,12 @@ class RampModel:
         }
 
     def save(self, path: str | Path, metadata: dict[str, Any] | None = None) -> Path:
-        """Write ``ramp.json``."""
+        """Write ``ramp.json`` atomically (a failed write leaves the previous file as it was)."""
+        from joulepath.fileio import write_text
+
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(metadata), indent=2, sort_keys=True) + "\n")
-        return path
+        return write_text(path, json.dumps(self.to_dict(metadata), indent=2, sort_keys=True) + "\n")
 
     @classmethod
     def load(cls, path: str | Path, spec: RoverSpec | None = None) -> RampModel:

@@ -9,7 +9,6 @@ callbacks, and the returned models carry what a caller shows (``val_metrics_``, 
 from __future__ import annotations
 
 import datetime as _dt
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,9 +18,11 @@ import numpy as np
 
 from joulepath.errors import DatasetError, JoulepathError, ModelFileError
 from joulepath.metrics import energy_metrics
+from joulepath.models.checkpoint import jsonable
 from joulepath.models.conv1d import VARIANTS, Conv1DEnergyModel, ProgressCallback
 from joulepath.models.data import DatasetArrays, chord_inclination, load_datasets, unique_names
 from joulepath.models.ramp import RampModel
+from joulepath.models.resume import check_resume, data_fingerprint, output_lock, resume_path, write_resume
 from joulepath.rover import RoverSpec, default_spec
 
 MIN_SAMPLES = 5
@@ -88,13 +89,50 @@ def join_datasets(sets: Sequence[DatasetArrays]) -> TrainingSet:
     )
 
 
-def check_train_options(*, variant: str, fraction: float, out: str | Path) -> None:
-    """Refuse bad `train_conv1d` options before any data is read (JoulepathError / ModelFileError)."""
+def check_train_options(*, variant: str, fraction: float, out: str | Path, resume: bool = False,
+                        **settings: Any) -> None:
+    """Refuse bad `train_conv1d` options before any data is read (JoulepathError / ModelFileError / ResumeError).
+
+    An existing resume file of ``out`` is refused without ``resume``; with it, the ``settings`` given here (any of
+    `training_settings`' keys but the data's) must match the resume file's.
+    """
     if variant not in VARIANTS:
         raise JoulepathError(f"--variant must be conv1d or conv1d+, got {variant!r}")
     if not 0.0 < fraction <= 1.0:
         raise JoulepathError(f"--fraction must be in (0, 1], got {fraction}")
     check_model_out(out, ".ckpt")
+    check_resume(out, resume=resume, settings={"variant": variant, "fraction": fraction, **settings})
+
+
+def training_settings(data: TrainingSet, *, variant: str, fraction: float, epochs: int, seed: int,
+                      patience: int | None, batch_size: int, learning_rate: float, threads: int | None,
+                      spec_hash: str) -> dict[str, Any]:
+    """Everything that decides a training run's result, as recorded in its resume file and checkpoint.
+
+    The data enters by its dataset labels, row count and a SHA-256 of its arrays (not by its paths, so a dataset
+    moved or named by another relative path still resumes); ``threads`` is in because torch's sums, and so the
+    last bits of the weights, depend on it.
+    """
+    model = Conv1DEnergyModel()
+    return {"data": list(data.names), "n_samples": len(data),
+            "data_sha256": data_fingerprint(data.grids, data.energy_consumed, data.energy_recovered, data.curvature,
+                                            data.speed, data.owner, data.sample_id),
+            "variant": variant, "fraction": float(fraction), "epochs": int(epochs), "seed": int(seed),
+            "patience": None if patience is None else int(patience), "batch_size": int(batch_size),
+            "learning_rate": float(learning_rate), "threads": None if threads is None else int(threads),
+            "spec_hash": spec_hash, "widths": [int(w) for w in model.widths], "fc_units": int(model.fc_units),
+            "val_fraction": float(model.val_fraction)}
+
+
+def _finished(out: Path, settings: dict[str, Any]) -> Conv1DEnergyModel | None:
+    """The checkpoint at ``out`` when it is readable and was trained with exactly ``settings``, else None."""
+    if not out.is_file():
+        return None
+    try:
+        model = Conv1DEnergyModel.load(out)
+    except ModelFileError:
+        return None
+    return model if (model.metadata_ or {}).get("settings") == jsonable(settings) else None
 
 
 def check_model_out(out: str | Path, suffix: str) -> None:
@@ -107,7 +145,7 @@ def check_model_out(out: str | Path, suffix: str) -> None:
 def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: str | Path, *,
                  variant: str = "conv1d", fraction: float = 1.0, epochs: int = 100, seed: int = 0,
                  patience: int | None = None, batch_size: int = 64, learning_rate: float = 1e-4,
-                 threads: int | None = 1, spec: RoverSpec | None = None,
+                 threads: int | None = 1, spec: RoverSpec | None = None, resume: bool = False,
                  callback: ProgressCallback | None = None) -> Conv1DEnergyModel:
     """Train a Conv1D model on datasets and write its checkpoint to ``out`` (``.ckpt``).
 
@@ -122,35 +160,63 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         As `Conv1DEnergyModel` (``fraction`` is its ``train_fraction``; ``threads`` its ``num_threads``).
     spec : RoverSpec, optional
         The rover the data was collected for (default: the default spec); its hash goes in the checkpoint.
+    resume : bool
+        Continue an interrupted run from its resume file ``OUT.resume`` (`joulepath.models.resume`): the result is
+        bit-identical to an uninterrupted run. Without a resume file the run starts at epoch 1, unless ``out``
+        already holds the finished checkpoint of these same settings, which is then returned as it is
+        (``resumed_`` = "finished"). Without ``resume``, an existing resume file is refused (ResumeError).
     callback : callable, optional
         ``callback(epoch, train_loss, val_loss)`` after each epoch.
+
+    Every finished epoch is saved to ``OUT.resume`` (atomically); the file is removed once the checkpoint is
+    written. The checkpoint itself is written atomically. A lock beside ``out`` (`output_lock`) refuses a second
+    run into the same ``out`` while this one runs (OutputError).
 
     Returns
     -------
     Conv1DEnergyModel
-        Fitted, with ``metadata_`` (what the checkpoint holds) and ``val_split_`` set.
+        Fitted, with ``metadata_`` (what the checkpoint holds), ``val_split_`` and ``resumed_`` (None, the
+        epoch it resumed after, or "finished") set.
     """
-    check_train_options(variant=variant, fraction=fraction, out=out)
-    spec = spec or default_spec()
-    if not isinstance(data, TrainingSet):
-        data = join_datasets([d if isinstance(d, DatasetArrays) else load_datasets([d], spec=spec)[0] for d in data])
-    model = Conv1DEnergyModel(variant=variant, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
-                              train_fraction=fraction, seed=seed, patience=patience, num_threads=threads)
-    t0 = time.perf_counter()
-    model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature, speed=data.speed,
-              callback=callback)
-    meta: dict[str, Any] = {
-        "data": list(data.paths), "datasets": list(data.names), "n_samples": int(model.n_train_ + model.n_val_),
-        "n_available": len(data), "fraction": fraction, "epochs": epochs, "epochs_run": len(model.history_),
-        "seed": seed, "patience": patience, "metrics": model.val_metrics_, "n_train": model.n_train_,
-        "n_val": model.n_val_, "train_seconds": round(time.perf_counter() - t0, 2),
-        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-    }
-    split = data.split_ids(model.val_index_)
-    model.save(out, metadata=meta, spec_hash=spec.hash, val_split=split)
+    check_model_out(out, ".ckpt")
+    out = Path(out)
+    with output_lock(out):
+        check_train_options(variant=variant, fraction=fraction, out=out, resume=resume)
+        spec = spec or default_spec()
+        if not isinstance(data, TrainingSet):
+            data = join_datasets([d if isinstance(d, DatasetArrays) else load_datasets([d], spec=spec)[0]
+                                  for d in data])
+        settings = training_settings(data, variant=variant, fraction=fraction, epochs=epochs, seed=seed,
+                                     patience=patience, batch_size=batch_size, learning_rate=learning_rate,
+                                     threads=threads, spec_hash=spec.hash)
+        state = check_resume(out, resume=resume, settings=settings)
+        if resume and state is None:
+            done = _finished(out, settings)
+            if done is not None:
+                done.resumed_ = "finished"
+                return done
+        rpath = resume_path(out)
+        model = Conv1DEnergyModel(variant=variant, epochs=epochs, batch_size=batch_size,
+                                  learning_rate=learning_rate, train_fraction=fraction, seed=seed, patience=patience,
+                                  num_threads=threads)
+        model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature,
+                  speed=data.speed, callback=callback, state=state,
+                  on_epoch=lambda s: write_resume(rpath, settings, s))
+        meta: dict[str, Any] = {
+            "data": list(data.paths), "datasets": list(data.names), "n_samples": int(model.n_train_ + model.n_val_),
+            "n_available": len(data), "fraction": fraction, "epochs": epochs, "epochs_run": len(model.history_),
+            "seed": seed, "patience": patience, "metrics": model.val_metrics_, "n_train": model.n_train_,
+            "n_val": model.n_val_, "train_seconds": round(model.train_seconds_, 2),
+            "resumed_after_epoch": None if state is None else state.epoch,
+            "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"), "settings": settings,
+        }
+        split = data.split_ids(model.val_index_)
+        model.save(out, metadata=meta, spec_hash=spec.hash, val_split=split)
+        rpath.unlink(missing_ok=True)
     model.metadata_ = {**meta, "best_epoch": model.best_epoch_}
     model.val_split_ = split
     model.spec_hash_ = spec.hash
+    model.resumed_ = None if state is None else state.epoch
     return model
 
 
