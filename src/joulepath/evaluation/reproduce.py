@@ -327,7 +327,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     for stage, path, frac in (("train-100", ck100, 1.0), ("train-25", ck25, 0.25)):
         def do_train(path: Path = path, frac: float = frac) -> None:
             train_conv1d(met_dirs, path, fraction=frac, epochs=sc.epochs, variant="conv1d", seed=seed,
-                         patience=sc.patience, batch_size=64, learning_rate=1e-4, threads=1)
+                         patience=sc.patience, batch_size=64, learning_rate=1e-4, threads=1, resume="matching")
 
         run.stage(stage, {"data": met_digests, "fraction": frac, "epochs": sc.epochs, "patience": sc.patience,
                           "seed": seed}, [path], do_train)

@@ -166,10 +166,12 @@ def settings_diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     return out
 
 
-def check_resume(out: str | Path, *, resume: bool, settings: Mapping[str, Any]) -> TrainingState | None:
+def check_resume(out: str | Path, *, resume: bool | str, settings: Mapping[str, Any]) -> TrainingState | None:
     """The state to resume ``out``'s training from, or None to start at epoch 1.
 
     ``settings`` may be partial (only the keys known so far, e.g. before the data is read): only those are compared.
+    ``resume="matching"`` (for callers that check their own settings, such as ``reproduce --resume``) resumes when
+    the settings match and otherwise starts at epoch 1, replacing the resume file, instead of raising.
 
     Raises
     ------
@@ -183,8 +185,15 @@ def check_resume(out: str | Path, *, resume: bool, settings: Mapping[str, Any]) 
     if not resume:
         raise ResumeError(f"{rp} holds an interrupted training run: pass --resume to continue it, or remove it "
                           "to start over")
-    old, state = read_resume(rp)
+    try:
+        old, state = read_resume(rp)
+    except ResumeError:
+        if resume == "matching":
+            return None
+        raise
     diff = settings_diff(old, settings)
+    if diff and resume == "matching":
+        return None
     if diff:
         raise ResumeError(f"--resume: {rp} was started with other settings: {'; '.join(diff)} "
                           "(use those, or remove it to start over)")

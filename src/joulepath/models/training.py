@@ -89,7 +89,7 @@ def join_datasets(sets: Sequence[DatasetArrays]) -> TrainingSet:
     )
 
 
-def check_train_options(*, variant: str, fraction: float, out: str | Path, resume: bool = False,
+def check_train_options(*, variant: str, fraction: float, out: str | Path, resume: bool | str = False,
                         **settings: Any) -> None:
     """Refuse bad `train_conv1d` options before any data is read (JoulepathError / ModelFileError / ResumeError).
 
@@ -145,7 +145,7 @@ def check_model_out(out: str | Path, suffix: str) -> None:
 def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: str | Path, *,
                  variant: str = "conv1d", fraction: float = 1.0, epochs: int = 100, seed: int = 0,
                  patience: int | None = None, batch_size: int = 64, learning_rate: float = 1e-4,
-                 threads: int | None = 1, spec: RoverSpec | None = None, resume: bool = False,
+                 threads: int | None = 1, spec: RoverSpec | None = None, resume: bool | str = False,
                  callback: ProgressCallback | None = None) -> Conv1DEnergyModel:
     """Train a Conv1D model on datasets and write its checkpoint to ``out`` (``.ckpt``).
 
@@ -160,11 +160,12 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         As `Conv1DEnergyModel` (``fraction`` is its ``train_fraction``; ``threads`` its ``num_threads``).
     spec : RoverSpec, optional
         The rover the data was collected for (default: the default spec); its hash goes in the checkpoint.
-    resume : bool
+    resume : bool or "matching"
         Continue an interrupted run from its resume file ``OUT.resume`` (`joulepath.models.resume`): the result is
         bit-identical to an uninterrupted run. Without a resume file the run starts at epoch 1, unless ``out``
         already holds the finished checkpoint of these same settings, which is then returned as it is
-        (``resumed_`` = "finished"). Without ``resume``, an existing resume file is refused (ResumeError).
+        (``resumed_`` = "finished"). Without ``resume``, an existing resume file is refused (ResumeError); with
+        True, one of other settings is refused; with "matching", one of other settings is replaced.
     callback : callable, optional
         ``callback(epoch, train_loss, val_loss)`` after each epoch.
 
