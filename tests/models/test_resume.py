@@ -273,12 +273,17 @@ def test_sigkill_at_random_moments_then_resume_is_bit_identical(ds, reference, t
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
-    t0 = time.perf_counter()
-    subprocess.run(_train_cmd(ds, tmp_path / "timing.ckpt"), env=_env(), check=True, capture_output=True,
-                   timeout=120)
+    t0, timing, first = time.perf_counter(), tmp_path / "timing.ckpt", None  # when training starts, and ends
+    p = subprocess.Popen(_train_cmd(ds, timing), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    while p.poll() is None:
+        if first is None and resume_path(timing).exists():
+            first = time.perf_counter() - t0
+        time.sleep(0.005)
     span = time.perf_counter() - t0
+    assert p.returncode == 0 and first is not None
+    start = 0.7 * first  # kill moments are drawn in [start, span]: the end of start-up, the epochs, the end
     n_saves = len(reference["history"]) + 1
-    stats = {"kills": 0, "compared": 0}
+    stats: dict = {"kills": 0, "compared": 0, "landed": []}
 
     @settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
     @given(st.one_of(st.floats(0.0, 1.0).map(lambda f: ("time", f)),
@@ -295,17 +300,21 @@ def test_sigkill_at_random_moments_then_resume_is_bit_identical(ds, reference, t
         else:
             p = subprocess.Popen(_train_cmd(ds, out), env=_env(), stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)
-            time.sleep(value * span)
+            time.sleep(start + value * (span - start))
             p.send_signal(signal.SIGKILL)
             p.wait(timeout=60)
         stats["kills"] += p.returncode == -signal.SIGKILL
+        rp = resume_path(out)  # where the kill landed: epochs saved, or the checkpoint already written
+        stats["landed"].append("done" if out.exists() else read_resume(rp)[1].epoch if rp.exists() else 0)
         r = subprocess.run(_train_cmd(ds, out, "--resume"), env=_env(), capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr[-2000:]
         assert_identical(out, reference)
         stats["compared"] += 1
 
     check()
+    print(f"kill test: {stats}")
     assert stats["kills"] >= 4 and stats["compared"] >= 6, stats
+    assert len({e for e in stats["landed"] if e not in (0, "done")}) >= 2, stats  # kills landed mid-training
 
 
 # ---------------------------------------------------------------------------------------------------- lock
