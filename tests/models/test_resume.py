@@ -196,7 +196,13 @@ def test_resume_refuses_other_settings_and_a_plain_run_refuses_a_resume_file(ds,
     with pytest.raises(ResumeError, match=r"--data \(samples\) 160 then, 159 now; --data \(content\) differs"):
         train_conv1d([other], out, resume=True, **TRAIN)
     assert rp.read_bytes() == saved and not out.exists()  # nothing was touched
-    rp.write_bytes(saved[: len(saved) // 3])  # a hand-damaged resume file
+    blob = torch.load(rp, weights_only=True)
+    del blob["state"]["net"]["fc2.bias"]  # a hand-edited resume file: one tensor short
+    torch.save(blob, rp)
+    assert run([*base, *ARGS, "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "the saved training state does not fit this model (RuntimeError" in err and err.count("\n") == 1, err
+    rp.write_bytes(saved[: len(saved) // 3])  # a truncated resume file
     assert run([*base, *ARGS, "--resume"]) == 2
     err = capsys.readouterr().err
     assert "not a readable resume file" in err and "remove it to start over" in err and err.count("\n") == 1
@@ -222,6 +228,10 @@ def test_ctrl_c_says_how_to_resume_and_resume_finishes_the_same_model(ds, refere
     assert run(["train", "--data", str(ds), "--out", str(out), *ARGS, "--resume"]) == 0
     assert "resumed after epoch 2" in capsys.readouterr().out
     assert_identical(out, reference)
+    before = out.read_bytes()
+    assert run(["train", "--data", str(ds), "--out", str(out), *ARGS, "--resume"]) == 0
+    assert "is already trained with these settings; nothing to do" in " ".join(capsys.readouterr().out.split())
+    assert out.read_bytes() == before
 
 
 # ---------------------------------------------------------------------------------------------------- kills

@@ -223,7 +223,8 @@ class Conv1DEnergyModel:
             ``callback(epoch, train_loss, val_loss)`` after each epoch.
         state : TrainingState, optional
             Continue after ``state.epoch`` from a state ``on_epoch`` was given by a fit with the same
-            hyperparameters on the same data; the result is bit-identical to an uninterrupted fit.
+            hyperparameters on the same data; the result is bit-identical to an uninterrupted fit. A state that
+            does not fit the network or optimiser raises `joulepath.models.resume.ResumeError`.
         on_epoch : callable, optional
             ``on_epoch(state)`` after each epoch (after ``callback``), with a copy of everything needed to resume
             (`joulepath.models.resume.TrainingState`), e.g. to write it to a resume file.
@@ -278,10 +279,16 @@ class Conv1DEnergyModel:
             if state is not None:
                 if not 0 <= state.epoch <= int(self.epochs):
                     raise ValueError(f"cannot resume after epoch {state.epoch} of {self.epochs}")
-                net.load_state_dict(state.net)
-                opt.load_state_dict(copy.deepcopy(state.optimizer))
-                torch.set_rng_state(state.torch_rng)
-                gen.set_state(state.shuffle_rng)
+                try:
+                    net.load_state_dict(state.net)
+                    opt.load_state_dict(copy.deepcopy(state.optimizer))
+                    torch.set_rng_state(state.torch_rng)
+                    gen.set_state(state.shuffle_rng)
+                except (RuntimeError, KeyError, TypeError, ValueError) as exc:
+                    from joulepath.models.resume import ResumeError
+
+                    raise ResumeError(f"the saved training state does not fit this model ({type(exc).__name__}: "
+                                      f"{' '.join(str(exc).split())[:160]})") from None
                 best = (state.best_loss, state.best_epoch, copy.deepcopy(state.best_net))
                 history = [dict(h) for h in state.history]
                 first, stopped, spent = state.epoch + 1, state.stopped, state.seconds

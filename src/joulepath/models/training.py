@@ -22,7 +22,14 @@ from joulepath.models.checkpoint import jsonable
 from joulepath.models.conv1d import VARIANTS, Conv1DEnergyModel, ProgressCallback
 from joulepath.models.data import DatasetArrays, chord_inclination, load_datasets, unique_names
 from joulepath.models.ramp import RampModel
-from joulepath.models.resume import check_resume, data_fingerprint, output_lock, resume_path, write_resume
+from joulepath.models.resume import (
+    ResumeError,
+    check_resume,
+    data_fingerprint,
+    output_lock,
+    resume_path,
+    write_resume,
+)
 from joulepath.rover import RoverSpec, default_spec
 
 MIN_SAMPLES = 5
@@ -200,9 +207,12 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         model = Conv1DEnergyModel(variant=variant, epochs=epochs, batch_size=batch_size,
                                   learning_rate=learning_rate, train_fraction=fraction, seed=seed, patience=patience,
                                   num_threads=threads)
-        model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature,
-                  speed=data.speed, callback=callback, state=state,
-                  on_epoch=lambda s: write_resume(rpath, settings, s))
+        try:
+            model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature,
+                      speed=data.speed, callback=callback, state=state,
+                      on_epoch=lambda s: write_resume(rpath, settings, s))
+        except ResumeError as exc:
+            raise ResumeError(f"{rpath}: {exc}; remove it to start over") from None
         meta: dict[str, Any] = {
             "data": list(data.paths), "datasets": list(data.names), "n_samples": int(model.n_train_ + model.n_val_),
             "n_available": len(data), "fraction": fraction, "epochs": epochs, "epochs_run": len(model.history_),
