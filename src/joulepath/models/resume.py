@@ -224,8 +224,11 @@ def output_lock(out: str | Path) -> Iterator[Path]:
     lock.NAME = f".{out.name}.lock"  # type: ignore[misc]  # one lock per output file, not per directory
     try:
         lock.__enter__()
-    except OutputError as exc:
-        pid = str(exc).rsplit("pid ", 1)[-1].rstrip(")")
+    except OutputError:
+        try:
+            pid = (out.parent / lock.NAME).read_text().strip() or "?"
+        except OSError:
+            pid = "?"
         raise OutputError(f"{out}: another joulepath run is writing it (pid {pid}); wait for it or choose "
                           "another --out") from None
     _HELD[key] = 1
