@@ -335,10 +335,13 @@ def test_two_runs_into_one_out_are_refused_and_a_killed_holder_frees_it(ds, tmp_
     holder = subprocess.Popen([sys.executable, "-c", code, str(out)], env=_env(), stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
+        resume_path(out).write_bytes(b"the running holder's")  # the message names the run, not its resume file
         assert run(["train", "--data", str(ds), "--out", str(out), *ARGS]) == 2
         err = capsys.readouterr().err
         assert f"another joulepath run is writing it (pid {holder.pid})" in " ".join(err.split())
-        assert err.count("\n") == 1 and not out.exists() and not resume_path(out).exists()
+        assert err.count("\n") == 1 and not out.exists()
+        assert resume_path(out).read_bytes() == b"the running holder's"
+        resume_path(out).unlink()
         with pytest.raises(OutputError, match="another joulepath run is writing it"), output_lock(out):
             pass
         with output_lock(tmp_path / "other.ckpt"):  # another --out in the same directory is free

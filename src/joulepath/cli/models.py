@@ -51,12 +51,13 @@ def train(
     continues with the same options plus --resume. Two runs into one --out at once are refused.
     """
     from joulepath.models.resume import output_lock, resume_path
-    from joulepath.models.training import check_train_options, join_datasets, train_conv1d
+    from joulepath.models.training import check_model_out, check_train_options, join_datasets, train_conv1d
 
     options = {"epochs": epochs, "seed": seed, "patience": patience, "batch_size": batch_size,
                "learning_rate": learning_rate, "threads": threads}
-    check_train_options(variant=variant, fraction=fraction, out=out, resume=resume, **options)
-    with output_lock(out):
+    check_model_out(out, ".ckpt")
+    with output_lock(out):  # first: a run in progress is reported as such, not as its resume file
+        check_train_options(variant=variant, fraction=fraction, out=out, resume=resume, **options)
         joined = join_datasets(_load(data))
         rpath = resume_path(out)
         console.print(f"training {variant} on {fraction:.0%} of the 80 % training split of {len(joined)} samples, "
