@@ -112,8 +112,7 @@ def evaluate(
     if json_out:
         console.print(f"wrote {table.write_json(json_out)}")
     if markdown:
-        markdown.parent.mkdir(parents=True, exist_ok=True)
-        markdown.write_text(table.to_markdown())
+        table.write_markdown(markdown)
         console.print(f"wrote {markdown}")
     if plots:
         for p in table.plot(plots):

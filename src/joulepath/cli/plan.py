@@ -138,8 +138,10 @@ def plan(
     if out is not None:
         doc = {"terrain": str(terrain), "start": start_pose.tolist(), "goal": goal_xy.tolist(),
                "heuristic": heuristic, "mode": mode, "plans": [r.to_json() for r in results]}
+        from joulepath.fileio import write_text
+
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(doc, indent=1) + "\n")
+        write_text(out, json.dumps(doc, indent=1) + "\n")  # atomic: a failed write keeps the old plan.json
         console.print(f"wrote {out}")
     if plot is not None:
         from joulepath.evaluation.figures import plot_paths

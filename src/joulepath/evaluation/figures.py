@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from joulepath.fileio import atomic_path, check_writable_dir
 from joulepath.lattice import Lattice
 from joulepath.planning.result import PlanResult
 from joulepath.terrain.heightmap import HeightMap
@@ -130,6 +131,20 @@ def _finite(v: np.ndarray | None) -> bool:
 # --------------------------------------------------------------------------------------------------- PNG figures
 
 
+def savefig(fig: Any, path: str | Path, **kwargs: Any) -> Path:
+    """Write the matplotlib figure ``fig`` to ``path`` atomically (`joulepath.fileio.atomic_path`): drawn into a
+    temporary file beside it with an explicit ``format=`` (the file's suffix, default PNG), then renamed, so a failed
+    or killed draw leaves the previous figure untouched. Missing parent directories are created; an unwritable
+    ``path`` is an `OutputError`. ``kwargs`` go to ``Figure.savefig`` (``dpi``…). Returns ``path``."""
+    path = Path(path)
+    check_writable_dir(path.parent)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmt = path.suffix.lower().lstrip(".") or "png"
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=fmt, **kwargs)
+    return path
+
+
 def _pyplot() -> Any:
     import matplotlib
 
@@ -153,8 +168,10 @@ def plot_paths(hm: HeightMap, plans: Sequence[PlanResult], path: str | Path, *, 
     plt = _pyplot()
     path = Path(path)
     fig = _overlay(plt, hm, plans, title, lattice) if layout == "overlay" else _panels(plt, hm, plans, title, lattice)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        savefig(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -286,8 +303,10 @@ def plot_energy_bars(headline: Sequence[Mapping[str, Any]], path: str | Path) ->
     ax.legend(fontsize=8)
     ax.set_title("Energy per model")
     path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        savefig(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -310,9 +329,10 @@ def plot_terrain(hm: HeightMap, path: str | Path, title: str = "") -> Path:
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        savefig(fig, path)
+    finally:
+        plt.close(fig)
     return path
 
 

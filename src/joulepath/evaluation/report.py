@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from joulepath.evaluation.figures import plot_energy_bars, plot_paths, plotly_figure
+from joulepath.fileio import check_writable_dir, write_text
 from joulepath.lattice import Lattice
 from joulepath.planning.result import PlanResult
 from joulepath.terrain.bundle import Terrain
@@ -218,7 +219,7 @@ def write_html(path: Path, hm: HeightMap, entries: Sequence[PlanResult], headlin
         f'<script type="application/json" id="joulepath-data">{data}</script>'
         "</body></html>\n"
     )
-    path.write_text(page, encoding="utf-8")
+    write_text(path, page)
     return path
 
 
@@ -244,7 +245,7 @@ def write_markdown(path: Path, entries: Sequence[PlanResult], headline: Sequence
             f"{e.length:.2f} | {_fmt(e.predicted_energy)} | {_fmt(e.real_energy)} | {e.nodes_expanded} | "
             f"{e.total_time_s:.2f} |")
     lines.append("")
-    path.write_text("\n".join(lines), encoding="utf-8")
+    write_text(path, "\n".join(lines))
     return path
 
 
@@ -272,6 +273,7 @@ def write_report(out_dir: str | Path, terrain: Terrain | HeightMap, plans: Seque
         ``{"markdown", "html", "json", "paths_png", "energy_png"}`` → written paths.
     """
     out = Path(out_dir)
+    check_writable_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     hm = terrain.heightmap if isinstance(terrain, Terrain) else terrain
     entries = [as_plan(p) for p in plans]
@@ -284,7 +286,7 @@ def write_report(out_dir: str | Path, terrain: Terrain | HeightMap, plans: Seque
                                        figures=("paths.png", "energy.png"))
     files["html"] = write_html(out / "report.html", hm, entries, head, title=title, notes=notes, lattice=lattice)
     js = out / "report.json"
-    js.write_text(json.dumps(_clean({"title": title, "headline": head, "plans": [_entry_json(e) for e in entries]}),
-                             indent=1), encoding="utf-8")
+    write_text(js, json.dumps(_clean({"title": title, "headline": head, "plans": [_entry_json(e) for e in entries]}),
+                              indent=1))
     files["json"] = js
     return files

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -36,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from joulepath.errors import JoulepathError
+from joulepath.fileio import write_text
 
 Progress = Callable[[str], None]
 
@@ -162,9 +162,7 @@ def write_stamp(out: Path, stage: str, config: dict[str, Any], outputs: list[Pat
     st["digest"] = _digest({"config": config, "files": files})
     p = stamp_path(out, stage)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(".tmp")
-    tmp.write_text(json.dumps(st, indent=1) + "\n")
-    os.replace(tmp, p)
+    write_text(p, json.dumps(st, indent=1) + "\n")
     return st
 
 
@@ -206,7 +204,7 @@ class Runner:
                 elif p.exists():
                     p.unlink()
         started.parent.mkdir(parents=True, exist_ok=True)
-        started.write_text(json.dumps({"config": conf}) + "\n")
+        write_text(started, json.dumps({"config": conf}) + "\n")
         self.say(f"[run] {name}")
         t0 = time.perf_counter()
         fn()
@@ -279,7 +277,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
                     else f"a {was} run with other sizes (made by another joulepath version)")
             raise JoulepathError(f"--out {out} holds {what}; use a new directory for scale {sc.name}, seed {seed}")
     else:
-        meta.write_text(json.dumps({"scale": asdict(sc), "seed": seed}, indent=1) + "\n")
+        write_text(meta, json.dumps({"scale": asdict(sc), "seed": seed}, indent=1) + "\n")
     run = Runner(out, resume, say)
     sets = datasets_of(sc)
     terr_dir, data_dir, model_dir = out / "terrains", out / "data", out / "models"
@@ -353,7 +351,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
             else:
                 usable.append(d)
         t1.mkdir(parents=True, exist_ok=True)
-        (t1 / "skipped.json").write_text(json.dumps(skipped, indent=1) + "\n")
+        write_text(t1 / "skipped.json", json.dumps(skipped, indent=1) + "\n")
         from joulepath.evaluation.table1 import evaluate_table1
         from joulepath.models import load_models
         from joulepath.models.data import load_datasets
@@ -362,7 +360,7 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
         table = evaluate_table1(load_models([str(ck100), str(ramp), str(ck25)]),
                                 validation_rows(load_datasets(usable), ck100))
         table.write_json(t1 / "table1.json")
-        (t1 / "table1.md").write_text(table.to_markdown())
+        table.write_markdown(t1 / "table1.md")
         table.plot(t1 / "plots")
 
     run.stage("table1", {"models": [run.digest(s) for s in ("train-100", "train-25", "fit-ramp")],
@@ -450,6 +448,6 @@ def write_reproduction_report(out: Path, sc: Scale, test_terrains: list[Path]) -
     lines += [f"![{p.stem}](table1/plots/{p.name})" for p in plots[:6]]
     lines += ["", "## Stage times [s]", "", "| stage | s |", "| --- | --- |", *times, ""]
     md = out / "REPRODUCTION.md"
-    md.write_text("\n".join(lines))
+    write_text(md, "\n".join(lines))
     files["reproduction"] = md
     return files

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from joulepath.evaluation.metrics import TARGETS, energy_metrics
+from joulepath.fileio import check_writable_dir, write_text
 from joulepath.models.base import EnergyModel, EnergyPrediction
 from joulepath.models.data import DatasetArrays
 
@@ -51,10 +52,21 @@ class Table1:
         return {"datasets": {d.name: {"samples": d.samples, "models": d.metrics} for d in self.datasets}}
 
     def write_json(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        return path
+        """Write `to_json` to ``path`` atomically (parents created); `OutputError` if it cannot be written."""
+        return write_text(_parent_made(path), json.dumps(self.to_json(), indent=2) + "\n")
+
+    def write_markdown(self, path: str | Path) -> Path:
+        """Write `to_markdown` to ``path`` atomically (parents created); `OutputError` if it cannot be written."""
+        return write_text(_parent_made(path), self.to_markdown())
+
+    def write(self, directory: str | Path) -> dict[str, Path]:
+        """Write ``table1.json``, ``table1.md`` and the scatter plots (`plot`, ``DIR/plots/``) into ``directory``,
+        each atomically; `OutputError` if ``directory`` cannot be written. Returns ``{"json", "markdown"}``."""
+        directory = _dir_made(directory)
+        files = {"json": self.write_json(directory / "table1.json"),
+                 "markdown": self.write_markdown(directory / "table1.md")}
+        self.plot(directory / "plots")
+        return files
 
     def _best(self, d: DatasetResult) -> dict[str, str]:
         """Per target, the model with the highest R² on dataset ``d`` (bold in the tables)."""
@@ -99,8 +111,9 @@ class Table1:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
+        from joulepath.evaluation.figures import savefig
+
+        directory = _dir_made(directory)
         paths = []
         for d in self.datasets:
             models = list(d.predictions)
@@ -123,10 +136,26 @@ class Table1:
             fig.suptitle(f"{d.name} ({d.samples} samples)")
             fig.tight_layout()
             path = directory / f"{_safe(d.name)}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
+            try:
+                savefig(fig, path, dpi=110)
+            finally:
+                plt.close(fig)
             paths.append(path)
         return paths
+
+
+def _dir_made(directory: str | Path) -> Path:
+    """``directory``, created if missing; `OutputError` (one line) when it is a file or cannot be written."""
+    directory = Path(directory)
+    check_writable_dir(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    return directory
+
+
+def _parent_made(path: str | Path) -> Path:
+    path = Path(path)
+    _dir_made(path.parent)
+    return path
 
 
 def _safe(name: str) -> str:
