@@ -14,6 +14,7 @@ along the chosen paths whose simulation did not fault.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from joulepath.errors import PlanningError
+from joulepath.errors import JoulepathError, PlanningError
 from joulepath.evaluation.figures import plot_paths
 from joulepath.evaluation.metrics import mae, mse, r2
+from joulepath.fileio import DirectoryLock, atomic_path, check_writable_dir, write_json, write_text
 from joulepath.lattice import StateGrid
 from joulepath.planning.problems import Problem, load_problems, sample_problems, save_problems
 from joulepath.planning.result import PlanResult
@@ -192,12 +194,14 @@ class Table2:
         return t
 
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
-        """Write ``table2.md`` and ``table2.json`` into ``out_dir``; returns their paths."""
+        """Write ``table2.md`` and ``table2.json`` into ``out_dir``, each atomically; returns their paths.
+        `OutputError` when ``out_dir`` is a file or cannot be written."""
         out = Path(out_dir)
+        check_writable_dir(out)
         out.mkdir(parents=True, exist_ok=True)
         md, js = out / "table2.md", out / "table2.json"
-        md.write_text(self.to_markdown())
-        js.write_text(json.dumps(self.to_json(), indent=1) + "\n")
+        write_text(md, self.to_markdown())
+        write_text(js, json.dumps(self.to_json(), indent=1) + "\n")
         self.files.update(markdown=md, json=js)
         return md, js
 
@@ -289,6 +293,136 @@ def _failed(name: str, p: Problem, reason: str) -> PlanResult:
                       nodes_generated=0, reopened=0, reopen_skipped=0, total_time_s=0.0, expand_time_s=0.0)
 
 
+# --------------------------------------------------------------------------------------------------- resuming
+
+SETTINGS_FILE = "settings.json"
+"""``OUT/settings.json``: everything that decides a result (`run_settings`), written before the first result."""
+
+RESULT_KEYS = ("model", "found", "reason", "poses", "primitives", "edges", "nodes_expanded", "problem", "settings")
+"""Keys every ``results/*.json`` file must hold to be kept on resume (else it is recomputed)."""
+
+TIMING_KEYS = ("node_time_s", "total_time_s")
+"""Row fields of ``table2.json`` that are wall-clock measurements (they differ between equal runs)."""
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _identity(spec: Any) -> Any:
+    """What identifies a model or constants source across runs: a file by its name and content hash, a name as
+    itself, an in-memory object by its class (its state is not compared)."""
+    if spec is None:
+        return None
+    if isinstance(spec, str | Path):
+        path = Path(spec)
+        return {"file": str(spec), "sha256": file_sha256(path)} if path.is_file() else {"name": str(spec)}
+    return {"object": f"{type(spec).__module__}.{type(spec).__qualname__}"}
+
+
+def run_settings(terrains: Sequence[Path], models: Mapping[str, Any], **settings: Any) -> dict[str, Any]:
+    """The settings of a benchmark run as compared on ``resume`` (JSON-ready): terrain files with their content
+    hashes, models with their file hashes (`_identity`), and every planner/problem setting given as keyword."""
+    out: dict[str, Any] = {"terrains": [{"file": str(t), "sha256": file_sha256(t)} for t in terrains],
+                           "models": {k: _identity(m) for k, m in models.items()}}
+    out.update(settings)
+    if "heuristic_constants" in out:
+        out["heuristic_constants"] = _identity(out["heuristic_constants"])
+    return json.loads(json.dumps(out))
+
+
+def settings_difference(before: Mapping[str, Any], now: Mapping[str, Any]) -> str | None:
+    """None when equal, else one phrase naming the first differing setting, e.g.
+    ``"weight: 1.0 there, 2.0 now"`` or ``"terrain 0 (a.npz): its content changed"``."""
+    for key in list(dict.fromkeys([*now, *before])):
+        a, b = before.get(key, "(not set)"), now.get(key, "(not set)")
+        if a == b:
+            continue
+        if key == "terrains" and isinstance(a, list) and isinstance(b, list):
+            if len(a) != len(b):
+                return f"terrains: {len(a)} there, {len(b)} now"
+            for i, (ta, tb) in enumerate(zip(a, b, strict=True)):
+                if ta.get("file") != tb.get("file"):
+                    return f"terrain {i}: {ta.get('file')} there, {tb.get('file')} now"
+                if ta != tb:
+                    return f"terrain {i} ({tb.get('file')}): its content changed"
+        if key == "models" and isinstance(a, dict) and isinstance(b, dict):
+            if list(a) != list(b):
+                return f"models: {', '.join(a)} there, {', '.join(b)} now"
+            for m in b:
+                if a[m] != b[m]:
+                    fa, fb = (a[m] or {}).get("file"), (b[m] or {}).get("file")
+                    if fa is not None and fa == fb:
+                        return f"model {m} ({fb}): its file changed"
+                    return f"model {m}: {_short(a[m])} there, {_short(b[m])} now"
+        return f"{key}: {_short(a)} there, {_short(b)} now"
+    return None
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, dict) and len(v) <= 2 and ("file" in v or "name" in v or "object" in v):
+        return str(v.get("file") or v.get("name") or v.get("object"))
+    text = json.dumps(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_resumable(out: Path, settings: Mapping[str, Any]) -> None:
+    """`JoulepathError` (one line, nothing touched) when ``out`` holds a run made with other ``settings``: those
+    of ``settings.json``, or, for a directory without one, those recorded in its result files."""
+    spath = out / SETTINGS_FILE
+    before: Any = None
+    if spath.is_file():
+        try:
+            before = json.loads(spath.read_text())
+        except (OSError, ValueError):
+            before = None  # a damaged settings file: fall back on the results' own record
+    if not isinstance(before, dict):
+        before = None
+        for f in sorted((out / "results").glob("*.json")) if (out / "results").is_dir() else []:
+            got = _read_json(f)
+            if isinstance(got, dict) and isinstance(got.get("settings"), dict):
+                before = got["settings"]
+                break
+    if before is None:
+        return
+    why = settings_difference(before, settings)
+    if why is not None:
+        raise JoulepathError(f"{out}: --resume with other settings than the run there ({why}); use another --out "
+                             "or drop --resume to start over")
+
+
+def _read_json(path: Path) -> Any:
+    """The JSON document of ``path``, or None when it cannot be read or parsed."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def read_result(path: Path, problem: str, model: str, settings: Mapping[str, Any]) -> PlanResult | None:
+    """The finished result in ``path`` for (``problem``, ``model``) made with ``settings``, or None when the file
+    is missing, damaged (truncated, not JSON, keys missing, edges and primitives disagreeing) or from other
+    settings: such a file is recomputed."""
+    d = _read_json(path)
+    if not isinstance(d, dict) or any(k not in d for k in RESULT_KEYS):
+        return None
+    if d["problem"] != problem or d["model"] != model or d["settings"] != settings:
+        return None
+    if not isinstance(d["edges"], list) or not isinstance(d["primitives"], list):
+        return None
+    if len(d["edges"]) != len(d["primitives"]) or bool(d["found"]) != bool(d["primitives"]):
+        return None
+    try:
+        return PlanResult.from_json(d)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def run_table2(
     terrains: Sequence[str | Path],
     models: Mapping[str, Any],
@@ -313,6 +447,9 @@ def run_table2(
 ) -> Table2:
     """Run (or resume) the Table II benchmark into ``out`` and return the table (also written there).
 
+    Every file is written atomically (`joulepath.fileio`), and ``out`` is locked (`DirectoryLock`) for the run,
+    so a second run on it fails at once and a killed run loses at most the problem-model run it was in.
+
     Parameters
     ----------
     terrains : paths
@@ -320,11 +457,15 @@ def run_table2(
     models : mapping
         Label (`table2_label`; ``"sim"`` marks DynSim) → `EnergyModel`, or a name or file for `load_model`.
     out : path
-        Output directory: ``problems.json``, ``results/*.json``, ``table2.md``, ``table2.json``, ``fig6.png``.
+        Output directory: ``settings.json``, ``problems.json``, ``results/*.json``, ``table2.md``,
+        ``table2.json``, ``fig6.png``. `OutputError` when it is a file or cannot be written.
     problems, seed, min_distance, max_distance
         `sample_problems`: how many, their seed, and the start–goal distance range [m].
     resume : bool
-        Keep ``problems.json`` (`JoulepathError` if it was drawn otherwise) and every finished result.
+        Keep ``problems.json`` and every finished result. A run made with other settings (`run_settings`:
+        terrain files and their content, model files and their content, problems, planner settings) is refused
+        with a `JoulepathError` naming the first difference, before anything is written; a damaged result file
+        is recomputed (`read_result`).
     sim_subset : int or None
         Run ``sim`` only on the ``sim_subset`` shortest problems (None: all).
     sim_max_nodes, max_nodes : int
@@ -344,60 +485,76 @@ def run_table2(
     grid = grid or TABLE2_GRID
     if problems < 1:
         raise PlanningError(f"--problems {problems}: must be at least 1")
+    out = Path(out)
+    check_writable_dir(out)
     terrain_paths = [Path(t) for t in terrains]
     terrs = [load_terrain(t) for t in terrain_paths]
-    loaded = _load_models(models)
-    names = list(loaded)
-    out = Path(out)
-    (out / "results").mkdir(parents=True, exist_ok=True)
     spec = {"terrains": [str(t) for t in terrain_paths], "problems": problems, "seed": seed,
             "min_distance": min_distance, "max_distance": max_distance}
-    ppath = out / "problems.json"
-    if resume and ppath.is_file():
-        plist = load_problems(ppath, spec)
-    else:
-        say(0, 0, "drawing problems")
-        plist = sample_problems(terrs, problems, seed, min_distance=min_distance, max_distance=max_distance)
-        save_problems(ppath, plist, spec)
     settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
                 "weight": weight, "max_reopen": -1 if max_reopen is None else max_reopen, "cell": grid.cell,
                 "heading_bins": grid.heading_bins, "verify": verify}
-    shortest = sorted(plist, key=lambda p: (p.distance, p.id))
-    sim_ids = {p.id for p in shortest[: sim_subset if sim_subset is not None else len(plist)]}
-    jobs = [(p, name) for p in plist for name in names if not (name == "sim" and p.id not in sim_ids)]
-    sims: dict[int, Any] = {}
-    for i, (p, name) in enumerate(jobs):
-        rpath = out / "results" / f"{p.id}-{table2_label(name)}.json"
-        if resume and rpath.is_file():
-            continue
-        say(i, len(jobs), f"{p.id} {name}")
-        terr = terrs[p.terrain]
-        budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
-        planner = Planner(loaded[name], terr, heuristic=heuristic, heuristic_constants=heuristic_constants,
-                          max_nodes=budget, mode=mode, tolerance=TOLERANCE, weight=weight, max_reopen=max_reopen,
-                          grid=grid)
-        try:
-            res = planner.plan(np.array(p.start), np.array(p.goal))
-        except PlanningError as exc:  # cannot happen for validated problems, but keep the run going
-            res = _failed(name, p, f"invalid: {exc}")
-        else:
-            res.model = name
-            if verify and res.found:
-                if p.terrain not in sims:
-                    sims[p.terrain] = make_simulator(terr, list(loaded.values()))
-                res.verification = verify_plan(res, terr, sims[p.terrain])
-        res.problem = p.id
-        res.meta = {"terrain": str(terrain_paths[p.terrain]), "distance": p.distance, "settings": settings}
-        rpath.write_text(json.dumps(res.to_json()) + "\n")
-    say(len(jobs), len(jobs), "")
-    ids = {p.id for p in plist}
-    results = [PlanResult.from_json(json.loads(f.read_text())) for f in sorted((out / "results").glob("*.json"))]
-    results = [r for r in results if r.problem in ids]
-    table = table2(results, names)
-    table.write(out)
-    fig = plot_fig6(results, names, terrs, [t.name for t in terrain_paths], plist, out / "fig6.png")
-    if fig is not None:
-        table.files["fig6"] = fig
+    full = run_settings(terrain_paths, models, problems=problems, seed=seed, min_distance=min_distance,
+                        max_distance=max_distance, sim_subset=sim_subset, **settings,
+                        heuristic_constants=heuristic_constants, tolerance=TOLERANCE)
+    if resume:
+        _check_resumable(out, full)  # before the lock file or anything else is written
+    with DirectoryLock(out):
+        if resume:
+            _check_resumable(out, full)  # again, now that no other run can be writing
+        loaded = _load_models(models)
+        names = list(loaded)
+        (out / "results").mkdir(parents=True, exist_ok=True)
+        write_json(out / SETTINGS_FILE, full)
+        ppath = out / "problems.json"
+        plist = None
+        if resume and ppath.is_file():
+            try:
+                plist = load_problems(ppath, spec)
+            except (JoulepathError, ValueError, KeyError, TypeError):
+                plist = None  # damaged: the same settings draw the same problems again
+        if plist is None:
+            say(0, 0, "drawing problems")
+            plist = sample_problems(terrs, problems, seed, min_distance=min_distance, max_distance=max_distance)
+            with atomic_path(ppath) as tmp:
+                save_problems(tmp, plist, spec)
+        shortest = sorted(plist, key=lambda p: (p.distance, p.id))
+        sim_ids = {p.id for p in shortest[: sim_subset if sim_subset is not None else len(plist)]}
+        jobs = [(p, name) for p in plist for name in names if not (name == "sim" and p.id not in sim_ids)]
+        sims: dict[int, Any] = {}
+        results: list[PlanResult] = []
+        for i, (p, name) in enumerate(jobs):
+            rpath = out / "results" / f"{p.id}-{table2_label(name)}.json"
+            kept = read_result(rpath, p.id, name, full) if resume else None
+            if kept is not None:
+                results.append(kept)
+                continue
+            say(i, len(jobs), f"{p.id} {name}")
+            terr = terrs[p.terrain]
+            budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
+            planner = Planner(loaded[name], terr, heuristic=heuristic, heuristic_constants=heuristic_constants,
+                              max_nodes=budget, mode=mode, tolerance=TOLERANCE, weight=weight,
+                              max_reopen=max_reopen, grid=grid)
+            try:
+                res = planner.plan(np.array(p.start), np.array(p.goal))
+            except PlanningError as exc:  # cannot happen for validated problems, but keep the run going
+                res = _failed(name, p, f"invalid: {exc}")
+            else:
+                res.model = name
+                if verify and res.found:
+                    if p.terrain not in sims:
+                        sims[p.terrain] = make_simulator(terr, list(loaded.values()))
+                    res.verification = verify_plan(res, terr, sims[p.terrain])
+            res.problem = p.id
+            res.meta = {"terrain": str(terrain_paths[p.terrain]), "distance": p.distance, "settings": full}
+            write_text(rpath, json.dumps(res.to_json()) + "\n")
+            results.append(PlanResult.from_json(json.loads(rpath.read_text())))  # as a resume will read it
+        say(len(jobs), len(jobs), "")
+        table = table2(results, names)
+        table.write(out)
+        fig = plot_fig6(results, names, terrs, [t.name for t in terrain_paths], plist, out / "fig6.png")
+        if fig is not None:
+            table.files["fig6"] = fig
     return table
 
 

@@ -1,0 +1,269 @@
+"""`run_table2` loses nothing and mixes nothing: one atomic JSON file per problem and model, ``--resume`` refuses
+other settings (touching nothing), damaged result files are recomputed, a lock per output directory, and a
+``benchmark-planner`` killed at random moments resumes to the uninterrupted table."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from joulepath.errors import JoulepathError
+from joulepath.evaluation.table2 import TIMING_KEYS, run_table2
+from joulepath.fileio import DirectoryLock, OutputError
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    """A 10 m map rising 5° towards +x, a hand-made RampModel saved as a file (model and heuristic constants)."""
+    from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel
+    from joulepath.terrain import HeightMap, io
+
+    d = tmp_path_factory.mktemp("table2-resume")
+    x = np.arange(81) * 0.125
+    hm = HeightMap(np.tan(np.radians(5.0)) * np.meshgrid(x, x)[0], 0.125, (0.0, 0.0))
+    terrain = io.write(hm, d / "ramp5.npz")
+    model = RampModel()
+    model.coef_ = RampCoefficients(a_g=245.25, a_rr=4.905, a_k=0.5, s=2.0)
+    model.heuristic_ = Heuristic(G_up=6.13, G_down=1.18, beta=1.90)
+    return terrain, model.save(d / "ramp.json")
+
+
+def _kw(constants: Path, **over):
+    kw = {"problems": 3, "seed": 3, "min_distance": 3.0, "max_distance": 4.0, "heuristic_constants": constants,
+          "verify": False, "max_nodes": 5000}
+    kw.update(over)
+    return kw
+
+
+def _snapshot(root: Path) -> dict[str, tuple[bytes, int]]:
+    """{relative path: (bytes, mtime_ns)} of every file under ``root``."""
+    return {str(p.relative_to(root)): (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+def _untimed(doc: dict) -> dict:
+    """A ``table2.json`` document without its wall-clock fields."""
+    doc = json.loads(json.dumps(doc))
+    for t in [doc, doc.get("wider") or {}]:
+        for r in t.get("rows", []):
+            for k in TIMING_KEYS:
+                r.pop(k, None)
+    return doc
+
+
+@pytest.fixture(scope="module")
+def finished(bench, tmp_path_factory):
+    """One uninterrupted run: (out dir, its table2.json without timings)."""
+    terrain, ramp = bench
+    out = tmp_path_factory.mktemp("finished")
+    run_table2([terrain], {"ramp": str(ramp)}, out, **_kw(ramp))
+    return out, _untimed(json.loads((out / "table2.json").read_text()))
+
+
+@pytest.mark.parametrize(("change", "named"), [
+    ({"weight": 1.5}, "weight: 1.0 there, 1.5 now"),
+    ({"max_nodes": 4000}, "max_nodes: 5000 there, 4000 now"),
+    ({"heuristic": "zero"}, "heuristic: \"paper\" there, \"zero\" now"),
+    ({"mode": "lattice"}, "mode: \"hybrid\" there, \"lattice\" now"),
+    ({"seed": 4}, "seed: 3 there, 4 now"),
+    ({"problems": 4}, "problems: 3 there, 4 now"),
+    ({"max_reopen": None}, "max_reopen: 2 there, -1 now"),
+    ({"sim_subset": 1}, "sim_subset: null there, 1 now"),
+    ({"max_distance": 5.0}, "max_distance: 4.0 there, 5.0 now"),
+    ({"verify": True}, "verify: false there, true now"),
+])
+def test_resume_refuses_other_settings_and_touches_nothing(bench, finished, change, named):
+    terrain, ramp = bench
+    out, _ = finished
+    before = _snapshot(out)
+    with pytest.raises(JoulepathError) as exc:
+        run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **_kw(ramp, **change))
+    msg = str(exc.value)
+    assert "\n" not in msg and named in msg and str(out) in msg
+    assert _snapshot(out) == before  # not a byte, not a timestamp changed
+
+
+def test_resume_refuses_another_grid_terrain_model_or_constants(bench, finished, tmp_path):
+    from joulepath.lattice import StateGrid
+
+    terrain, ramp = bench
+    out, _ = finished
+    before = _snapshot(out)
+
+    def refused(terrains, models, **over) -> str:
+        with pytest.raises(JoulepathError) as exc:
+            run_table2(terrains, models, out, resume=True, **_kw(ramp, **over))
+        assert _snapshot(out) == before
+        return str(exc.value)
+
+    assert "cell: 0.5 there, 0.25 now" in refused([terrain], {"ramp": str(ramp)},
+                                                  grid=StateGrid(cell=0.25, heading_bins=16))
+    assert "models: ramp there, conv1d now" in refused([terrain], {"conv1d": str(ramp)})
+    # the same file names with other contents: a terrain file edited in place, a model file refitted
+    edited = tmp_path / terrain.name
+    edited.write_bytes(terrain.read_bytes())
+    assert f"terrain 0: {terrain} there, {edited} now" in refused([edited], {"ramp": str(ramp)})
+    saved_terrain, saved_ramp = terrain.read_bytes(), ramp.read_bytes()
+    try:
+        from joulepath.terrain import io
+
+        hm = io.read(terrain)
+        io.write(type(hm)(hm.z * 1.01, hm.resolution, hm.origin), terrain)
+        assert f"terrain 0 ({terrain}): its content changed" in refused([terrain], {"ramp": str(ramp)})
+        terrain.write_bytes(saved_terrain)
+        doc = json.loads(saved_ramp)
+        ramp.write_text(json.dumps(doc, indent=2))  # the same numbers, other bytes: a refit would differ more
+        assert f"model ramp ({ramp}): its file changed" in refused([terrain], {"ramp": str(ramp)})
+    finally:
+        terrain.write_bytes(saved_terrain)
+        ramp.write_bytes(saved_ramp)
+
+
+def test_resume_without_settings_file_checks_the_results_own_record(bench, finished, tmp_path):
+    import shutil
+
+    terrain, ramp = bench
+    out = tmp_path / "old"
+    shutil.copytree(finished[0], out)
+    (out / "settings.json").unlink()  # as a run of an older version left it, or a user deleted it
+    before = _snapshot(out)
+    with pytest.raises(JoulepathError, match="weight: 1.0 there, 2.0 now"):
+        run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **_kw(ramp, weight=2.0))
+    assert _snapshot(out) == before
+
+
+@pytest.mark.parametrize("damage", ["truncated", "not json", "wrong keys", "other problem", "empty"])
+def test_a_damaged_result_file_is_recomputed(bench, finished, tmp_path, damage):
+    import shutil
+
+    terrain, ramp = bench
+    out = tmp_path / "damaged"
+    shutil.copytree(finished[0], out)
+    victim = out / "results" / "p001-ramp.json"
+    good = victim.read_text()
+    victim.write_text({"truncated": good[: len(good) // 2], "not json": "<html>oops</html>",
+                       "wrong keys": json.dumps({"model": "ramp", "problem": "p001"}),
+                       "other problem": good.replace('"problem": "p001"', '"problem": "p002"'),
+                       "empty": ""}[damage])
+    untouched = (out / "results" / "p000-ramp.json").read_bytes()
+    calls = []
+    run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **_kw(ramp, progress=lambda *a: calls.append(a)))
+    assert [c[2] for c in calls] == ["p001 ramp", ""]  # only the damaged one ran again
+    assert json.loads(victim.read_text())["problem"] == "p001"
+    assert (out / "results" / "p000-ramp.json").read_bytes() == untouched
+    assert _untimed(json.loads((out / "table2.json").read_text())) == finished[1]
+
+
+def test_a_write_failing_part_way_keeps_earlier_results_and_resumes(bench, finished, tmp_path, monkeypatch):
+    import joulepath.evaluation.table2 as t2
+    from joulepath.fileio import atomic_path
+
+    terrain, ramp = bench
+    out = tmp_path / "full-disk"
+    real = t2.write_text
+    written = []
+
+    def disk_fills(path, text, encoding="utf-8"):
+        if len(written) == 2:  # the third result: half of it reaches the disk, then ENOSPC
+            with atomic_path(path) as tmp, open(tmp, "w") as f:
+                f.write(text[: len(text) // 2])
+                raise OSError(errno.ENOSPC, "No space left on device")
+        written.append(path)
+        return real(path, text, encoding)
+
+    monkeypatch.setattr(t2, "write_text", disk_fills)
+    with pytest.raises(OutputError, match="no space left"):
+        run_table2([terrain], {"ramp": str(ramp)}, out, **_kw(ramp))
+    monkeypatch.undo()
+    names = sorted(p.name for p in (out / "results").iterdir())
+    assert names == ["p000-ramp.json", "p001-ramp.json"]  # no half-written p002, no temporary left
+    assert not [p for p in out.rglob("*.tmp")]
+    calls = []
+    run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **_kw(ramp, progress=lambda *a: calls.append(a)))
+    assert [c[2] for c in calls] == ["p002 ramp", ""]
+    assert _untimed(json.loads((out / "table2.json").read_text())) == finished[1]
+
+
+def test_output_directory_is_locked_and_checked(bench, tmp_path):
+    terrain, ramp = bench
+    out = tmp_path / "locked"
+    with DirectoryLock(out), pytest.raises(OutputError, match="in use by another joulepath run"):
+        run_table2([terrain], {"ramp": str(ramp)}, out, **_kw(ramp))
+    assert not (out / "results").exists()
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    with pytest.raises(OutputError, match="not a directory"):
+        run_table2([terrain], {"ramp": str(ramp)}, afile, **_kw(ramp))
+    if os.geteuid() != 0:  # root writes anywhere
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            with pytest.raises(OutputError, match="not writable"):
+                run_table2([terrain], {"ramp": str(ramp)}, ro / "out", **_kw(ramp))
+        finally:
+            ro.chmod(0o700)
+
+
+# --------------------------------------------------------------------------------------------------- kill -9
+
+KILLS = 4
+"""Random kill moments per kill test (each costs one CLI start, ~1.5 s here)."""
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-c", "from joulepath.cli import main; main()", *args]
+
+
+def _env() -> dict[str, str]:
+    src = str(Path(__file__).resolve().parents[2] / "src")
+    return {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def test_benchmark_planner_killed_at_random_moments_resumes_to_the_same_table(tmp_path):
+    from joulepath.terrain import families, io
+
+    terrain = io.write(families.generate("met", size=8.0, resolution=0.125, seed=1), tmp_path / "met.npz")
+    args = ["benchmark-planner", "--terrain", str(terrain), "--problems", "3", "--models", "ramp", "--no-verify",
+            "--min-distance", "2", "--max-distance", "4", "--max-nodes", "3000", "--seed", "5"]
+    ref = tmp_path / "ref"
+    t0 = time.perf_counter()
+    done = subprocess.run(_cli(*args, "--out", str(ref)), capture_output=True, text=True, timeout=120, env=_env())
+    full_s = time.perf_counter() - t0
+    assert done.returncode == 0, done.stderr
+    out = tmp_path / "killed"
+    rng = np.random.default_rng(15)
+    killed = 0
+    for moment in rng.uniform(0.3 * full_s, 1.1 * full_s, KILLS):
+        proc = subprocess.Popen(_cli(*args, "--out", str(out), "--resume"), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, env=_env())
+        try:
+            proc.wait(timeout=moment)
+        except subprocess.TimeoutExpired:
+            proc.kill()  # SIGKILL: no cleanup runs
+            proc.wait()
+            killed += 1
+    again = subprocess.run(_cli(*args, "--out", str(out), "--resume"), capture_output=True, text=True, timeout=120,
+                           env=_env())
+    assert again.returncode == 0, again.stderr
+    assert _untimed(json.loads((out / "table2.json").read_text())) == _untimed(
+        json.loads((ref / "table2.json").read_text()))
+    for f in sorted((ref / "results").glob("*.json")):  # every result: the same path, energies and counts
+        a, b = json.loads(f.read_text()), json.loads((out / "results" / f.name).read_text())
+        a, b = ({k: v for k, v in d.items() if not k.endswith("_time_s")} for d in (a, b))
+        assert a == b and a["found"], f.name
+    assert killed >= 1  # at least one run died mid-way (the rest finished before their moment)
+    before = _snapshot(out)
+    other = subprocess.run(_cli(*args, "--out", str(out), "--resume", "--weight", "2"), capture_output=True,
+                           text=True, timeout=120, env=_env())
+    assert other.returncode == 2 and "weight: 1.0 there, 2.0 now" in other.stderr
+    assert len(other.stderr.strip().splitlines()) <= 2 and "Traceback" not in other.stderr  # one (wrapped) line
+    assert _snapshot(out) == before
