@@ -57,9 +57,11 @@ def test_plane_cloud_statistics_on_its_raster():
     info = terrain_info(cloud, file="plane.xyz")
     d = info.to_dict()
     assert d["kind"] == "pointcloud" and d["file"] == "plane.xyz" and d["n_points"] == len(cloud)
-    # Points over the occupied 1 m squares: 12.19 × 8.19 m touches 13 × 9 of them, so 221 < 256 pts/m², and
-    # the raster is the finest 0.0625 · 2^k m cell holding ≥ 1 point on average: 0.125 m.
-    assert d["density"] == pytest.approx(len(cloud) / (13 * 9), rel=1e-12)
+    # Points over the occupied 1 m squares clipped to the 12.19 × 8.19 m bounding box (counting the 13 × 9
+    # squares whole gave 221 pts/m², issue 15): 256.5 pts/m², one point per 0.0625 m cell. But this lattice sits
+    # half a cell off the 0.0625 m cell centres, on the rounding ties (25 % of those cells hit), so the raster is
+    # the next finest that rasterises: 0.125 m (`rasterise_auto`).
+    assert d["density"] == pytest.approx(len(cloud) / (12.1875 * 8.1875), rel=1e-12)
     assert d["stats_resolution"] == stats_map(cloud).resolution == 0.125
     assert d["zmin"] == pytest.approx(cloud.points[:, 2].min()) and d["extent"]["width"] == pytest.approx(12.1875)
     # Interior raster cells hold the plane exactly; only border cells (interpolated) pull the mean down a little.

@@ -110,10 +110,39 @@ def sample_cloud(
     return PointCloud(np.stack([x[ok], y[ok], z[ok]], axis=1), crs=hm.crs, offset=hm.offset)
 
 
+DENSITY_SLACK = 0.9
+"""`auto_resolution` keeps a resolution for clouds down to this fraction of one point per cell: the density estimate
+of a uniformly sampled cloud scatters by a few per cent, and 255 pts/m² must not make 12.5 cm cells of 6.25."""
+
+
 def auto_resolution(density: float, base: float = 0.0625) -> float:
-    """The finest of ``base · 2^k`` [m] at which a cloud of ``density`` pts/m² puts ≥ 1 point per cell on average
-    (about 63 % of cells hit for uniform points; `rasterise` interpolates the rest)."""
+    """The finest of ``base · 2^k`` [m] at which a cloud of ``density`` pts/m² puts about one point per cell on
+    average (≥ `DENSITY_SLACK`; about 63 % of cells hit for uniform points, every cell for a map's exported cell
+    centres; `rasterise` interpolates the rest). A map exported at ``base · 2^k`` comes back at that resolution."""
+    if not (density > 0 and np.isfinite(density)):
+        raise ValueError(f"density must be positive, got {density}")
     res = base
-    while density * res * res < 1.0 - 1e-9:
+    while density * res * res < DENSITY_SLACK:
         res *= 2
     return res
+
+
+AUTO_DOUBLINGS = 3
+"""How many times `rasterise_auto` doubles the cell of a cloud too sparse for its `auto_resolution`."""
+
+
+def rasterise_auto(cloud: PointCloud, resolution: float | None = None) -> HeightMap:
+    """`rasterise` at ``resolution`` [m], or by default at `auto_resolution` of the cloud's density, doubled (at
+    most `AUTO_DOUBLINGS` times) while too few cells hold a point: a lattice offset by half a cell from the cell
+    centres puts its points on the rounding ties, which fill every other cell only."""
+    if resolution is not None:
+        return rasterise(cloud, resolution)
+    res = auto_resolution(cloud.density())
+    for _ in range(AUTO_DOUBLINGS):
+        try:
+            return rasterise(cloud, res)
+        except TerrainFileError as exc:
+            if "too sparse" not in str(exc):
+                raise
+            res *= 2
+    return rasterise(cloud, res)

@@ -19,15 +19,17 @@ names the file and the problem.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
 from joulepath.errors import TerrainFileError
+from joulepath.fileio import atomic_path, check_writable_dir
 from joulepath.terrain.bundle import Terrain
-from joulepath.terrain.convert import auto_resolution, rasterise, sample_cloud
+from joulepath.terrain.convert import rasterise_auto, sample_cloud
 from joulepath.terrain.formats import lookup
-from joulepath.terrain.formats.registry import fail, one_line
+from joulepath.terrain.formats.registry import Writer, fail, one_line
 from joulepath.terrain.heightmap import HeightMap
 from joulepath.terrain.pointcloud import PointCloud
 
@@ -80,7 +82,8 @@ def write(obj: HeightMap | PointCloud | Terrain, path: str | Path, *, binary: bo
     A height map written to a point format writes its cell centres (no-data cells dropped); a cloud written to
     ``.tif`` is rasterised (at ``resolution`` [m], default `auto_resolution` of its density). ``binary`` picks
     binary or ASCII PLY/PCD. A `Terrain` writes its height map to map formats and its cloud to point formats.
-    Parent directories are created. Returns the path.
+    Parent directories are created. The file is replaced atomically: a writer that fails or is killed part-way
+    leaves the previous file untouched (`OutputError` when ``path`` cannot be written). Returns the path.
     """
     path = Path(path)
     fmt = lookup(path)
@@ -88,18 +91,32 @@ def write(obj: HeightMap | PointCloud | Terrain, path: str | Path, *, binary: bo
         obj = obj.heightmap if fmt.holds in ("map", "either") else obj.cloud
     if not isinstance(obj, HeightMap | PointCloud):
         raise TypeError(f"cannot write a {type(obj).__name__} as a terrain")
+    check_writable_dir(path.parent)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if fmt.holds == "either":
-        fmt.write(obj, path, binary)
-        return path
-    world = obj.restored()
-    if fmt.holds == "map":
-        if isinstance(world, PointCloud):
-            world = rasterise(world, resolution or auto_resolution(world.density()))
-    elif isinstance(world, HeightMap):
-        world = PointCloud(world.cell_centres(), crs=world.crs)
-    fmt.write(world, path, binary)
+    if fmt.holds != "either":
+        world = obj.restored()
+        if fmt.holds == "map":
+            if isinstance(world, PointCloud):
+                world = rasterise_auto(world, resolution)
+        elif isinstance(world, HeightMap):
+            world = PointCloud(world.cell_centres(), crs=world.crs)
+        obj = world
+    _write_atomically(fmt.write, obj, path, binary)
     return path
+
+
+def _write_atomically(writer: Writer, obj: HeightMap | PointCloud, path: Path, binary: bool) -> None:
+    """Run ``writer`` on a temporary file beside ``path`` whose name ends in ``path``'s own suffix (writers and
+    their libraries choose the format by it: ``np.save`` adds ``.npy`` otherwise, laspy compresses ``.laz``), then
+    rename it onto ``path`` (`joulepath.fileio.atomic_path`: fsynced; on any failure ``path`` keeps its old
+    contents and no temporary file stays behind; OSError becomes `OutputError`)."""
+    with atomic_path(path) as tmp:
+        named = tmp.with_name(tmp.name.removesuffix(".tmp"))  # ".<name>.<random><suffix>", beside ``path``
+        try:
+            writer(obj, named, binary)
+            os.replace(named, tmp)
+        finally:
+            named.unlink(missing_ok=True)
 
 
 def load_terrain(
@@ -129,7 +146,7 @@ def load_terrain(
         if isinstance(obj, PointCloud):
             if recentre:
                 obj = obj.recentred()
-            hm = rasterise(obj, resolution or auto_resolution(obj.density()))
+            hm = rasterise_auto(obj, resolution)
             cloud = obj
         else:
             hm = obj.recentred() if recentre else obj

@@ -80,10 +80,25 @@ class PointCloud:
         return (float(self.points[:, 2].min()), float(self.points[:, 2].max()))
 
     def density(self, cell: float = 1.0) -> float:
-        """Points per m²: the number of points over the area of the ``cell`` × ``cell`` [m] squares holding any."""
-        ij = np.floor((self.points[:, :2] - self.points[:, :2].min(axis=0)) / cell).astype(np.int64)
-        occupied = np.unique(ij[:, 1] * (int(ij[:, 0].max()) + 1) + ij[:, 0]).size
-        return len(self) / (occupied * cell * cell)
+        """Points per m²: the number of points over the area of the ``cell`` × ``cell`` [m] squares holding any,
+        each square clipped to the points' x-y bounding box.
+
+        Clipping matters at the edges: the cell centres of a map exported as a cloud put their last row and column
+        exactly on the bounding box, at the start of a square of which they cover nothing, and counting such
+        squares whole would halve the density of a 10 m map (and double its `auto_resolution`). A cloud with no
+        x-y extent (a line or a point) counts its squares whole."""
+        xy = self.points[:, :2]
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        ij = np.floor((xy - lo) / cell).astype(np.int64)
+        ncol = int(ij[:, 0].max()) + 1
+        cells = np.unique(ij[:, 1] * ncol + ij[:, 0])
+        i, j = cells % ncol, cells // ncol
+        width = np.clip(hi[0] - lo[0] - i * cell, 0.0, cell)
+        height = np.clip(hi[1] - lo[1] - j * cell, 0.0, cell)
+        area = float(np.sum(width * height))
+        if area <= 0.0:
+            area = cells.size * cell * cell
+        return len(self) / area
 
     def recentred(self, offset: np.ndarray | None = None) -> PointCloud:
         """A copy in local coordinates: ``offset`` (3,) [m] is subtracted (default: the centre of the x-y bounds,

@@ -18,6 +18,15 @@ def read_las(path: Path, resolution: float | None = None) -> PointCloud:
     import laspy
 
     las = laspy.read(str(path))
+    h = las.header
+    if len(las.points) != h.point_count:
+        raise fail(path, f"LAS header declares {h.point_count} points but the file holds {len(las.points)} records")
+    if path.suffix.lower() == ".las" and not getattr(h, "number_of_evlrs", 0):
+        end = h.offset_to_point_data + h.point_count * h.point_format.size
+        size = path.stat().st_size
+        if size != end:
+            raise fail(path, f"LAS header declares {h.point_count} points of {h.point_format.size} bytes ending at "
+                             f"byte {end}, but the file has {size} bytes")
     pts = np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], axis=1)
     return as_cloud(path, pts, _las_crs(las.header))
 

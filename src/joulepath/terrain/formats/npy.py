@@ -23,6 +23,7 @@ from joulepath.terrain.pointcloud import PointCloud
 
 def read_npy(path: Path, resolution: float | None = None) -> HeightMap | PointCloud:
     """A cloud for an (n, 3) array, else a height map of cell size ``resolution`` [m] (default 1 m)."""
+    check_npy_size(path)
     a = np.load(path, allow_pickle=False)
     if a.dtype.kind not in "fiu":
         raise fail(path, f"array of dtype {a.dtype} is not numeric")
@@ -33,6 +34,24 @@ def read_npy(path: Path, resolution: float | None = None) -> HeightMap | PointCl
     if a.shape[0] < 2 or a.shape[1] < 2:
         raise fail(path, f"a height map needs at least 2×2 cells, got shape {a.shape}")
     return HeightMap(a.astype(np.float64), resolution or 1.0)
+
+
+def check_npy_size(path: Path) -> None:
+    """`TerrainFileError` unless a ``.npy`` file holds exactly the bytes its header's shape and dtype declare
+    (``np.load`` reads that many and ignores anything after them)."""
+    with open(path, "rb") as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, _fortran, dtype = read(f)
+        except (ValueError, OSError):
+            return  # not an NPY header: np.load says what is wrong
+        start = f.tell()
+    need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    have = path.stat().st_size - start
+    if have != need and not dtype.hasobject:
+        what = "truncated NPY" if have < need else "NPY holds more data than its header declares"
+        raise fail(path, f"{what}: shape {tuple(shape)} of {dtype} needs {need} bytes, found {have}")
 
 
 def write_npy(obj: HeightMap | PointCloud, path: Path, binary: bool = True) -> None:
@@ -52,7 +71,7 @@ def read_npz(path: Path, resolution: float | None = None) -> HeightMap | PointCl
         keys = set(f.files)
         kind = str(f["kind"]) if "kind" in keys else ("heightmap" if "z" in keys else "pointcloud")
         crs = str(f["crs"]) if "crs" in keys and str(f["crs"]) else None
-        offset = tuple(f["offset"]) if "offset" in keys else (0.0, 0.0, 0.0)
+        offset = tuple(_vector(path, f["offset"], "offset", (3,))) if "offset" in keys else (0.0, 0.0, 0.0)
         if kind == "heightmap":
             for key in ("z", "resolution"):
                 if key not in keys:
@@ -60,14 +79,28 @@ def read_npz(path: Path, resolution: float | None = None) -> HeightMap | PointCl
             z = f["z"]
             if z.ndim != 2 or min(z.shape) < 2:
                 raise fail(path, f"'z' must be a 2-D array of at least 2×2 cells, got shape {z.shape}")
-            origin = tuple(f["origin"]) if "origin" in keys else (0.0, 0.0)
-            return HeightMap(z, float(f["resolution"]), origin, crs=crs, offset=offset)
+            res = _vector(path, f["resolution"], "resolution", ())
+            if not (res > 0 and np.isfinite(res)):
+                raise fail(path, f"'resolution' must be a positive cell size [m], got {float(res)}")
+            origin = tuple(_vector(path, f["origin"], "origin", (2,))) if "origin" in keys else (0.0, 0.0)
+            return HeightMap(z, float(res), origin, crs=crs, offset=offset)
         if kind == "pointcloud":
             if "points" not in keys:
                 raise fail(path, f"point-cloud NPZ lacks the 'points' array (has: {', '.join(sorted(keys))})")
             cloud = as_cloud(path, f["points"])
             return PointCloud(cloud.points, crs=crs, offset=offset)
     raise fail(path, f"unknown NPZ kind {kind!r} (expected 'heightmap' or 'pointcloud')")
+
+
+def _vector(path: Path, a: np.ndarray, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` as finite float64 of ``shape``; `TerrainFileError` naming the file and the array otherwise."""
+    if a.shape != shape or a.dtype.kind not in "fiu":
+        want = "a number" if shape == () else f"{shape[0]} numbers"
+        raise fail(path, f"{name!r} must be {want}, got an array of shape {a.shape} and dtype {a.dtype}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)):
+        raise fail(path, f"{name!r} holds a non-finite value: {a.tolist()}")
+    return a
 
 
 def write_npz(obj: HeightMap | PointCloud, path: Path, binary: bool = True) -> None:

@@ -46,7 +46,7 @@ def read_pcd(path: Path, resolution: float | None = None) -> PointCloud:
     missing = [c for c in "xyz" if c not in fields]
     if missing:
         raise fail(path, f"PCD lacks field(s) {', '.join(missing)} (has: {' '.join(fields)})")
-    n = int(header["POINTS"][0]) if "POINTS" in header else int(header["WIDTH"][0]) * int(header["HEIGHT"][0])
+    n = _point_count(path, header)
     kind = header["DATA"][0].lower() if header["DATA"] else ""
     names = [f if f not in fields[:i] else f"{f}_{i}" for i, f in enumerate(fields)]
     try:
@@ -58,6 +58,9 @@ def read_pcd(path: Path, resolution: float | None = None) -> PointCloud:
     if kind == "ascii":
         cols = [sum(counts[:fields.index(c)]) for c in "xyz"]
         text = body.decode("ascii", errors="replace")
+        lines = sum(1 for line in text.splitlines() if line.strip())
+        if lines != n:
+            raise fail(path, f"PCD header says {n} points but the data holds {lines} lines")
         pts = np.loadtxt(io.StringIO(text), usecols=cols, ndmin=2, dtype=np.float64)
         if pts.shape[0] != n:
             raise fail(path, f"PCD header says {n} points but the data holds {pts.shape[0]}")
@@ -65,6 +68,9 @@ def read_pcd(path: Path, resolution: float | None = None) -> PointCloud:
         need = n * dtype.itemsize
         if len(body) < need:
             raise fail(path, f"truncated PCD: {n} points need {need} bytes of data, found {len(body)}")
+        if len(body) > need:
+            raise fail(path, f"PCD holds more data than its header declares: {n} points need {need} bytes, "
+                             f"found {len(body)}")
         rec = np.frombuffer(body[:need], dtype=dtype, count=n)
         pts = np.stack([rec[c].astype(np.float64) for c in "xyz"], axis=1)
     elif kind == "binary_compressed":
@@ -73,6 +79,8 @@ def read_pcd(path: Path, resolution: float | None = None) -> PointCloud:
         csize, usize = (int(v) for v in np.frombuffer(body[:8], dtype="<u4"))
         if len(body) < 8 + csize:
             raise fail(path, f"truncated PCD: compressed block of {csize} bytes, found {len(body) - 8}")
+        if len(body) > 8 + csize:
+            raise fail(path, f"PCD holds {len(body) - 8 - csize} bytes after its {csize}-byte compressed block")
         data = lzf_decompress(body[8 : 8 + csize], usize)
         if len(data) != n * dtype.itemsize:
             raise fail(path, f"PCD compressed block decompresses to {len(data)} bytes, expected {n * dtype.itemsize}")
@@ -86,6 +94,31 @@ def read_pcd(path: Path, resolution: float | None = None) -> PointCloud:
     else:
         raise fail(path, f"unknown PCD DATA kind {kind!r} (expected ascii, binary or binary_compressed)")
     return as_cloud(path, pts)
+
+
+def _point_count(path: Path, header: dict[str, list[str]]) -> int:
+    """The number of points a PCD header declares: ``POINTS``, which must equal ``WIDTH × HEIGHT`` when both are
+    given (`TerrainFileError` naming the file otherwise)."""
+    def count(key: str) -> int | None:
+        if key not in header:
+            return None
+        try:
+            v = int(header[key][0])
+        except (IndexError, ValueError):
+            raise fail(path, f"PCD header {key} {' '.join(header[key])!r} is not a count") from None
+        if v < 0:
+            raise fail(path, f"PCD header {key} {v} is negative")
+        return v
+
+    points, width, height = count("POINTS"), count("WIDTH"), count("HEIGHT")
+    organised = None if width is None else width * (1 if height is None else height)
+    if points is not None and organised is not None and points != organised:
+        raise fail(path, f"PCD header says POINTS {points} but WIDTH × HEIGHT = {width} × {height or 1} = "
+                         f"{organised}")
+    n = points if points is not None else organised
+    if n is None:
+        raise fail(path, "PCD header lacks POINTS (and WIDTH)")
+    return n
 
 
 def lzf_decompress(src: bytes, size: int) -> bytes:
