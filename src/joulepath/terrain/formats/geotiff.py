@@ -19,12 +19,15 @@ def read_geotiff(path: Path, resolution: float | None = None) -> HeightMap:
     import rasterio
 
     with rasterio.open(path) as src:
-        t = src.transform
-        z = src.read(1).astype(np.float64)
-        nodata = src.nodata
-        crs = src.crs.to_string() if src.crs else None
         if src.count < 1:
             raise fail(path, "GeoTIFF has no band")
+        t = src.transform
+        z = src.read(1).astype(np.float64)
+        if z.shape != (src.height, src.width):
+            raise fail(path, f"GeoTIFF declares {src.width} × {src.height} cells but band 1 holds {z.shape[1]} × "
+                             f"{z.shape[0]}")
+        nodata = src.nodata
+        crs = src.crs.to_string() if src.crs else None
     if abs(t.b) > 1e-12 or abs(t.d) > 1e-12:
         raise fail(path, "rotated or sheared GeoTIFF grids are not supported")
     if not np.isclose(abs(t.a), abs(t.e), rtol=1e-9, atol=0):
