@@ -162,6 +162,37 @@ def test_a_damaged_result_file_is_recomputed(bench, finished, tmp_path, damage):
     assert _untimed(json.loads((out / "table2.json").read_text())) == finished[1]
 
 
+def test_problems_file_damaged_or_edited_by_hand(bench, finished, tmp_path):
+    import shutil
+
+    terrain, ramp = bench
+    out = tmp_path / "edited"
+    shutil.copytree(finished[0], out)
+    ppath = out / "problems.json"
+    good = ppath.read_text()
+    calls = []
+    kw = _kw(ramp, progress=lambda *a: calls.append(a))
+    # truncated: the same settings draw the same problems again; every result is kept
+    ppath.write_text(good[: len(good) // 3])
+    run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **kw)
+    assert ppath.read_text() == good and [c[2] for c in calls] == ["drawing problems", ""]
+    # one goal moved by hand: that problem's old answer is not kept
+    doc = json.loads(good)
+    doc["problems"][1]["goal"][0] -= 0.5
+    ppath.write_text(json.dumps(doc))
+    calls.clear()
+    run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **kw)
+    assert [c[2] for c in calls] == ["p001 ramp", ""]
+    assert json.loads((out / "results" / "p001-ramp.json").read_text())["goal"] == doc["problems"][1]["goal"]
+    # no settings.json and no results, only problems.json drawn with another seed: refused, nothing touched
+    (out / "settings.json").unlink()
+    shutil.rmtree(out / "results")
+    before = _snapshot(out)
+    with pytest.raises(JoulepathError, match="made with other terrains/problems/seed"):
+        run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **_kw(ramp, seed=9))
+    assert _snapshot(out) == before
+
+
 def test_a_write_failing_part_way_keeps_earlier_results_and_resumes(bench, finished, tmp_path, monkeypatch):
     import joulepath.evaluation.table2 as t2
     from joulepath.fileio import atomic_path

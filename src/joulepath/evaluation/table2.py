@@ -386,7 +386,9 @@ def _check_resumable(out: Path, settings: Mapping[str, Any]) -> None:
         for f in sorted((out / "results").glob("*.json")) if (out / "results").is_dir() else []:
             got = _read_json(f)
             if isinstance(got, dict) and isinstance(got.get("settings"), dict):
+                # an older run's results record the planner settings only (problems.json holds the rest)
                 before = got["settings"]
+                settings = {k: v for k, v in settings.items() if k in before}
                 break
     if before is None:
         return
@@ -394,6 +396,19 @@ def _check_resumable(out: Path, settings: Mapping[str, Any]) -> None:
     if why is not None:
         raise JoulepathError(f"{out}: --resume with other settings than the run there ({why}); use another --out "
                              "or drop --resume to start over")
+
+
+def _resumed_problems(path: Path, spec: Mapping[str, Any]) -> list[Problem] | None:
+    """The problems of ``path`` to resume, None when it is missing or damaged (the same settings draw the same
+    problems again); `JoulepathError` when it was drawn with another ``spec``."""
+    if not path.is_file():
+        return None
+    try:
+        return load_problems(path, spec)
+    except JoulepathError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
 
 
 def _read_json(path: Path) -> Any:
@@ -404,10 +419,18 @@ def _read_json(path: Path) -> Any:
         return None
 
 
-def read_result(path: Path, problem: str, model: str, settings: Mapping[str, Any]) -> PlanResult | None:
-    """The finished result in ``path`` for (``problem``, ``model``) made with ``settings``, or None when the file
-    is missing, damaged (truncated, not JSON, keys missing, edges and primitives disagreeing) or from other
-    settings: such a file is recomputed."""
+def _close(got: Any, want: Sequence[float]) -> bool:
+    try:
+        return bool(np.allclose(np.asarray(got, dtype=np.float64), np.asarray(want, dtype=np.float64), atol=1e-9))
+    except (TypeError, ValueError):
+        return False
+
+
+def read_result(path: Path, problem: str, model: str, settings: Mapping[str, Any],
+                start: Sequence[float] | None = None, goal: Sequence[float] | None = None) -> PlanResult | None:
+    """The finished result in ``path`` for (``problem``, ``model``) made with ``settings`` (and, when given, from
+    ``start`` to ``goal``), or None when the file is missing, damaged (truncated, not JSON, keys missing, edges
+    and primitives disagreeing) or answers another query: such a file is recomputed."""
     d = _read_json(path)
     if not isinstance(d, dict) or any(k not in d for k in RESULT_KEYS):
         return None
@@ -417,6 +440,8 @@ def read_result(path: Path, problem: str, model: str, settings: Mapping[str, Any
         return None
     if len(d["edges"]) != len(d["primitives"]) or bool(d["found"]) != bool(d["primitives"]):
         return None
+    if start is not None and not (_close(d.get("start"), start) and _close(d.get("goal"), goal)):
+        return None  # the problem was edited since: its old answer does not answer it
     try:
         return PlanResult.from_json(d)
     except (KeyError, TypeError, ValueError):
@@ -497,22 +522,19 @@ def run_table2(
     full = run_settings(terrain_paths, models, problems=problems, seed=seed, min_distance=min_distance,
                         max_distance=max_distance, sim_subset=sim_subset, **settings,
                         heuristic_constants=heuristic_constants, tolerance=TOLERANCE)
-    if resume:
-        _check_resumable(out, full)  # before the lock file or anything else is written
+    if resume:  # before the lock file or anything else is written
+        _check_resumable(out, full)
+        _resumed_problems(out / "problems.json", spec)
     with DirectoryLock(out):
+        ppath = out / "problems.json"
+        plist = None
         if resume:
             _check_resumable(out, full)  # again, now that no other run can be writing
+            plist = _resumed_problems(ppath, spec)
         loaded = _load_models(models)
         names = list(loaded)
         (out / "results").mkdir(parents=True, exist_ok=True)
         write_json(out / SETTINGS_FILE, full)
-        ppath = out / "problems.json"
-        plist = None
-        if resume and ppath.is_file():
-            try:
-                plist = load_problems(ppath, spec)
-            except (JoulepathError, ValueError, KeyError, TypeError):
-                plist = None  # damaged: the same settings draw the same problems again
         if plist is None:
             say(0, 0, "drawing problems")
             plist = sample_problems(terrs, problems, seed, min_distance=min_distance, max_distance=max_distance)
@@ -525,7 +547,7 @@ def run_table2(
         results: list[PlanResult] = []
         for i, (p, name) in enumerate(jobs):
             rpath = out / "results" / f"{p.id}-{table2_label(name)}.json"
-            kept = read_result(rpath, p.id, name, full) if resume else None
+            kept = read_result(rpath, p.id, name, full, p.start, p.goal) if resume else None
             if kept is not None:
                 results.append(kept)
                 continue
