@@ -97,6 +97,22 @@ def test_cli_checks(tmp_path, capsys):
         assert len(err.strip().splitlines()) == 1
 
 
+def test_a_locked_or_damaged_output_is_one_line_and_untouched(tmp_path, capsys):
+    from joulepath.fileio import DirectoryLock
+
+    out = tmp_path / "run"
+    with DirectoryLock(out):  # another reproduce still running there
+        rc = run(["reproduce", "--out", str(out), "--resume"])
+        _, err = capsys.readouterr()
+        assert rc == 2 and "in use by another joulepath run" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == [".joulepath.lock"]  # no reproduce.json, no stage begun
+    (out / "reproduce.json").write_text('{"scale": {"name": "tin')  # killed mid-write by an older version
+    rc = run(["reproduce", "--out", str(out), "--resume"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "reproduce.json is damaged" in err and "Traceback" not in err
+    assert (out / "reproduce.json").read_text() == '{"scale": {"name": "tin'
+
+
 @pytest.mark.slow
 def test_tiny_reproduction_end_to_end_and_resume(tmp_path, capsys):
     out = tmp_path / "rep"

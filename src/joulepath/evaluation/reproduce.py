@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from joulepath.errors import JoulepathError
-from joulepath.fileio import write_text
+from joulepath.fileio import DirectoryLock, write_text
 
 Progress = Callable[[str], None]
 
@@ -249,13 +249,9 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     seed : int
         Offset added to every collection, training and problem seed.
     progress : callable(str)
-    """
-    from joulepath.evaluation.table2 import run_table2, table2_label
-    from joulepath.models.training import fit_ramp, train_conv1d
-    from joulepath.sim.collection import collect
-    from joulepath.terrain.families import generate
-    from joulepath.terrain.io import write
 
+    ``out`` is locked for the run (`joulepath.fileio.DirectoryLock`): a second run on it fails at once.
+    """
     sc = SCALES[scale] if isinstance(scale, str) else scale
     if isinstance(scale, str) and scale not in SCALES:
         raise JoulepathError(f"--scale must be one of {', '.join(SCALES)}, got {scale!r}")
@@ -267,10 +263,28 @@ def reproduce(out: str | Path, scale: str | Scale = "small", *, resume: bool = F
     if out.is_dir() and any(out.iterdir()) and not resume:
         raise JoulepathError(f"--out {out} is not empty: pass --resume to continue that run, or use a new directory")
     out.mkdir(parents=True, exist_ok=True)
+    with DirectoryLock(out):
+        return _reproduce(out, sc, resume=resume, backend=backend, workers=workers, seed=seed, progress=progress)
+
+
+def _reproduce(out: Path, sc: Scale, *, resume: bool, backend: str, workers: int | None, seed: int,
+               progress: Progress | None) -> ReproduceSummary:
+    """The stages of `reproduce`, run with ``out`` locked."""
+    from joulepath.evaluation.table2 import run_table2, table2_label
+    from joulepath.models.training import fit_ramp, train_conv1d
+    from joulepath.sim.collection import collect
+    from joulepath.terrain.families import generate
+    from joulepath.terrain.io import write
+
     say = progress or (lambda _m: None)
     meta = out / "reproduce.json"
     if meta.is_file():
-        old = json.loads(meta.read_text())
+        try:
+            old = json.loads(meta.read_text())
+            if not isinstance(old, dict):
+                raise ValueError("not a JSON object")
+        except (OSError, ValueError) as exc:
+            raise JoulepathError(f"--out {out}: {meta.name} is damaged ({exc}); use a new directory") from None
         if old.get("scale") != asdict(sc) or old.get("seed") != seed:
             was = old.get("scale", {}).get("name")
             what = (f"a {was} run with seed {old.get('seed')}" if was != sc.name or old.get("seed") != seed
