@@ -216,3 +216,60 @@ def test_coarser_exports_and_sampled_clouds_keep_their_resolution(tmp_path, reso
     cloud = sample_cloud(families.generate("ramps", size=size, resolution=0.0625, seed=2),
                          density=1.0 / resolution**2, seed=7)
     assert auto_resolution(cloud.density()) == pytest.approx(resolution, rel=0.05)
+
+
+# --------------------------------------------------------------------------------------------------- fuzz
+
+FUZZ_EXAMPLES = 40
+"""Damaged files tried per format by `test_damaged_files_are_read_whole_or_refused_in_one_line`."""
+
+def _fuzz_originals(tmp: Path) -> dict[str, bytes]:
+    """The same 60-point cloud (a 12 × 9 map for GeoTIFF) in every format, binary and ASCII where both exist."""
+    out = {}
+    for ext in extensions():
+        for binary in (True, False) if ext in (".ply", ".pcd") else (True,):
+            p = tmp / f"orig{'' if binary else '-ascii'}{ext}"
+            io.write(_map() if lookup(p).holds == "map" else _cloud(60), p, binary=binary)
+            out[p.name] = p.read_bytes()
+    return out
+
+
+@pytest.fixture(scope="module")
+def originals(tmp_path_factory):
+    return _fuzz_originals(tmp_path_factory.mktemp("fuzz-originals"))
+
+
+def test_damaged_files_are_read_whole_or_refused_in_one_line(originals, tmp_path):
+    """Hypothesis cuts, extends and overwrites bytes of every format's file: `io.read` either refuses with one
+    `TerrainFileError` line naming the file, or returns finite data of a plausible size — never another
+    exception, never a cloud longer than the file could hold."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    names = sorted(originals)
+    tried = []
+
+    @settings(max_examples=FUZZ_EXAMPLES * len(names), deadline=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(name=st.sampled_from(names), op=st.sampled_from(["cut", "extend", "overwrite"]),
+           where=st.floats(0.0, 1.0), junk=st.binary(min_size=1, max_size=64))
+    def check(name, op, where, junk):
+        raw = originals[name]
+        at = int(where * len(raw))
+        data = {"cut": raw[:at], "extend": raw + junk, "overwrite": raw[:at] + junk + raw[at + len(junk):]}[op]
+        path = tmp_path / name.replace("orig", "damaged")
+        path.write_bytes(data)
+        tried.append(name)
+        try:
+            obj = io.read(path)
+        except TerrainFileError as exc:
+            msg = str(exc)
+            assert msg.startswith(f"{path}: ") and "\n" not in msg
+            return
+        if isinstance(obj, PointCloud):
+            assert np.all(np.isfinite(obj.points)) and 1 <= len(obj) <= max(60, len(data))
+        else:
+            assert obj.z.ndim == 2 and not np.isinf(obj.z).any()
+
+    check()
+    assert len(tried) >= FUZZ_EXAMPLES * len(names) // 2, len(tried)
