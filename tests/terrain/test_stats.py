@@ -58,11 +58,12 @@ def test_plane_cloud_statistics_on_its_raster():
     d = info.to_dict()
     assert d["kind"] == "pointcloud" and d["file"] == "plane.xyz" and d["n_points"] == len(cloud)
     # Points over the occupied 1 m squares clipped to the 12.19 × 8.19 m bounding box (counting the 13 × 9
-    # squares whole gave 221 pts/m², issue 15): 256.5 pts/m², one point per 0.0625 m cell. But this lattice sits
-    # half a cell off the 0.0625 m cell centres, on the rounding ties (25 % of those cells hit), so the raster is
-    # the next finest that rasterises: 0.125 m (`rasterise_auto`).
+    # squares whole gave 221 pts/m² and a 0.125 m raster, issue 15): 256.5 pts/m², one point per 0.0625 m cell, so
+    # the raster is the finest 0.0625 · 2^k m cell holding ≥ 1 point on average: 0.0625 m. The lattice sits half a
+    # cell off those cell centres, on the rounding ties: rounding half up puts one point in every cell.
     assert d["density"] == pytest.approx(len(cloud) / (12.1875 * 8.1875), rel=1e-12)
-    assert d["stats_resolution"] == stats_map(cloud).resolution == 0.125
+    assert d["stats_resolution"] == stats_map(cloud).resolution == 0.0625
+    assert np.isfinite(stats_map(cloud).z).all() and stats_map(cloud).shape == (132, 196)
     assert d["zmin"] == pytest.approx(cloud.points[:, 2].min()) and d["extent"]["width"] == pytest.approx(12.1875)
     # Interior raster cells hold the plane exactly; only border cells (interpolated) pull the mean down a little.
     assert d["slope_p95_deg"] == pytest.approx(np.degrees(SLOPE), abs=1e-9)

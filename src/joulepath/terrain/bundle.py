@@ -37,6 +37,6 @@ class Terrain:
     def from_cloud(cls, cloud: PointCloud, *, resolution: float | None = None, name: str = "terrain") -> Terrain:
         """The cloud itself for the features and its raster (`rasterise`, default `auto_resolution`) for the
         physics."""
-        from joulepath.terrain.convert import rasterise_auto
+        from joulepath.terrain.convert import auto_resolution, rasterise
 
-        return cls(cloud, rasterise_auto(cloud, resolution), name)
+        return cls(cloud, rasterise(cloud, resolution or auto_resolution(cloud.density())), name)

@@ -21,7 +21,7 @@ def rasterise(
 ) -> HeightMap:
     """Height map of a cloud: each cell's height is the mean z of the points nearest its centre.
 
-    Cell centres lie on the multiples of ``resolution`` (a point at x belongs to column ``round(x / resolution)``),
+    Cell centres lie on the multiples of ``resolution`` (a point at x belongs to column ``⌊x / resolution + ½⌋``),
     so clouds sampled from a map whose origin is a multiple of the resolution land back on its grid. Cells without
     a point are filled by linear interpolation (nearest cell outside the hull of the data, see `HeightMap.filled`).
 
@@ -48,8 +48,9 @@ def rasterise(
     if len(p) == 0:
         raise TerrainFileError("cannot rasterise an empty point cloud")
     inv = 1.0 / resolution
-    ix = np.rint(np.ascontiguousarray(p[:, 0]) * inv).astype(np.int64)  # contiguous columns: ~2× faster
-    iy = np.rint(np.ascontiguousarray(p[:, 1]) * inv).astype(np.int64)
+    # Round half up, not to even: a lattice half a cell off the centres then fills every cell, not every other.
+    ix = np.floor(np.ascontiguousarray(p[:, 0]) * inv + 0.5).astype(np.int64)  # contiguous columns: ~2× faster
+    iy = np.floor(np.ascontiguousarray(p[:, 1]) * inv + 0.5).astype(np.int64)
     lo = (int(ix.min()), int(iy.min()))
     nx, ny = int(ix.max()) - lo[0] + 1, int(iy.max()) - lo[1] + 1
     if nx < 2 or ny < 2:
@@ -126,23 +127,3 @@ def auto_resolution(density: float, base: float = 0.0625) -> float:
         res *= 2
     return res
 
-
-AUTO_DOUBLINGS = 3
-"""How many times `rasterise_auto` doubles the cell of a cloud too sparse for its `auto_resolution`."""
-
-
-def rasterise_auto(cloud: PointCloud, resolution: float | None = None) -> HeightMap:
-    """`rasterise` at ``resolution`` [m], or by default at `auto_resolution` of the cloud's density, doubled (at
-    most `AUTO_DOUBLINGS` times) while too few cells hold a point: a lattice offset by half a cell from the cell
-    centres puts its points on the rounding ties, which fill every other cell only."""
-    if resolution is not None:
-        return rasterise(cloud, resolution)
-    res = auto_resolution(cloud.density())
-    for _ in range(AUTO_DOUBLINGS):
-        try:
-            return rasterise(cloud, res)
-        except TerrainFileError as exc:
-            if "too sparse" not in str(exc):
-                raise
-            res *= 2
-    return rasterise(cloud, res)

@@ -27,7 +27,7 @@ import numpy as np
 from joulepath.errors import TerrainFileError
 from joulepath.fileio import atomic_path, check_writable_dir
 from joulepath.terrain.bundle import Terrain
-from joulepath.terrain.convert import rasterise_auto, sample_cloud
+from joulepath.terrain.convert import auto_resolution, rasterise, sample_cloud
 from joulepath.terrain.formats import lookup
 from joulepath.terrain.formats.registry import Writer, fail, one_line
 from joulepath.terrain.heightmap import HeightMap
@@ -97,7 +97,7 @@ def write(obj: HeightMap | PointCloud | Terrain, path: str | Path, *, binary: bo
         world = obj.restored()
         if fmt.holds == "map":
             if isinstance(world, PointCloud):
-                world = rasterise_auto(world, resolution)
+                world = rasterise(world, resolution or auto_resolution(world.density()))
         elif isinstance(world, HeightMap):
             world = PointCloud(world.cell_centres(), crs=world.crs)
         obj = world
@@ -146,7 +146,7 @@ def load_terrain(
         if isinstance(obj, PointCloud):
             if recentre:
                 obj = obj.recentred()
-            hm = rasterise_auto(obj, resolution)
+            hm = rasterise(obj, resolution or auto_resolution(obj.density()))
             cloud = obj
         else:
             hm = obj.recentred() if recentre else obj

@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from joulepath.errors import JoulepathError
-from joulepath.terrain.convert import rasterise_auto
+from joulepath.terrain.convert import auto_resolution, rasterise
 from joulepath.terrain.heightmap import HeightMap, TerrainStats
 from joulepath.terrain.io import read
 from joulepath.terrain.pointcloud import PointCloud
@@ -25,7 +25,7 @@ def stats_map(obj: HeightMap | PointCloud) -> HeightMap:
     """The height map the statistics of ``obj`` are computed on: ``obj`` itself for a map; for a cloud, its
     re-centred raster at `auto_resolution` of its density [m] (re-centred: UTM-sized coordinates lose no digits)."""
     if isinstance(obj, PointCloud):
-        return rasterise_auto(obj.recentred())
+        return rasterise(obj.recentred(), auto_resolution(obj.density()))
     return obj
 
 
