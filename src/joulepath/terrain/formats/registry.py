@@ -9,7 +9,10 @@ A reader takes ``(path, resolution)`` — ``resolution`` [m] is the cell size of
 (only a bare 2-D ``.npy``), other readers ignore it — and returns a `HeightMap` or `PointCloud`. A writer takes
 ``(obj, path, binary)``: a format that ``holds="cloud"`` gets a `PointCloud` in world coordinates, ``"map"`` a
 `HeightMap` in world coordinates, ``"either"`` the object as given (it restores world coordinates itself, or keeps
-the offset). ``binary`` picks binary or ASCII where the format has both.
+the offset). ``binary`` picks binary or ASCII where the format has both. `joulepath.terrain.io.write` hands every
+writer a temporary path beside the destination, ending in the destination's own suffix, and renames it onto the
+destination only once the writer has returned (atomic replacement); a writer need not take care of that itself.
+A reader compares what the file declares (counts, shapes, sizes) with the data it holds and raises on a mismatch.
 """
 
 from __future__ import annotations
