@@ -137,8 +137,12 @@ def test_table1_write_fails_part_way_and_keeps_the_old_files(tmp_path, monkeypat
 def test_library_writers_refuse_unwritable_outputs_with_one_line(tmp_path):
     afile = tmp_path / "a-file"
     afile.write_text("x")
+    from joulepath.evaluation.table2 import table2
+
+    t2 = table2(_plans(1.0))
     for call in (lambda: write_report(afile, _map(), _plans(1.0)), lambda: _table1().write(afile),
-                 lambda: _table1().write_json(afile / "t.json"), lambda: _table1().write_markdown(tmp_path)):
+                 lambda: _table1().write_json(afile / "t.json"), lambda: _table1().write_markdown(tmp_path),
+                 lambda: t2.write(afile)):
         with pytest.raises(OutputError) as exc:
             call()
         assert "\n" not in str(exc.value) and str(tmp_path) in str(exc.value)
