@@ -140,6 +140,26 @@ def test_resume_without_settings_file_checks_the_results_own_record(bench, finis
     assert _snapshot(out) == before
 
 
+@pytest.mark.parametrize("edited", ['{"terrains": [1, 2], "models": ["x"]}', '{"models": {"ramp": 3}}', "[1, 2]",
+                                    '{"weight": "heavy"}', "{not json"])
+def test_a_hand_edited_settings_file_is_one_line_or_ignored(bench, finished, tmp_path, edited):
+    import shutil
+
+    terrain, ramp = bench
+    out = tmp_path / "edited"
+    shutil.copytree(finished[0], out)
+    (out / "settings.json").write_text(edited)
+    before = _snapshot(out)
+    try:
+        run_table2([terrain], {"ramp": str(ramp)}, out, resume=True, **_kw(ramp))
+    except JoulepathError as exc:  # a structure that is not this run's: refused, nothing touched
+        assert "\n" not in str(exc) and "other settings than the run there" in str(exc)
+        assert _snapshot(out) == before
+    else:  # not a settings document at all: the results' own record decides, and they match
+        assert edited in ("[1, 2]", "{not json") and json.loads((out / "settings.json").read_text())["seed"] == 3
+        assert _untimed(json.loads((out / "table2.json").read_text())) == finished[1]
+
+
 @pytest.mark.parametrize("damage", ["truncated", "not json", "wrong keys", "other problem", "empty"])
 def test_a_damaged_result_file_is_recomputed(bench, finished, tmp_path, damage):
     import shutil

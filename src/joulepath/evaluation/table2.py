@@ -343,7 +343,8 @@ def settings_difference(before: Mapping[str, Any], now: Mapping[str, Any]) -> st
         a, b = before.get(key, "(not set)"), now.get(key, "(not set)")
         if a == b:
             continue
-        if key == "terrains" and isinstance(a, list) and isinstance(b, list):
+        if key == "terrains" and isinstance(a, list) and isinstance(b, list) and all(
+                isinstance(t, dict) for t in [*a, *b]):
             if len(a) != len(b):
                 return f"terrains: {len(a)} there, {len(b)} now"
             for i, (ta, tb) in enumerate(zip(a, b, strict=True)):
@@ -355,8 +356,8 @@ def settings_difference(before: Mapping[str, Any], now: Mapping[str, Any]) -> st
             if list(a) != list(b):
                 return f"models: {', '.join(a)} there, {', '.join(b)} now"
             for m in b:
-                if a[m] != b[m]:
-                    fa, fb = (a[m] or {}).get("file"), (b[m] or {}).get("file")
+                if a[m] != b[m] and isinstance(a[m], dict) and isinstance(b[m], dict):
+                    fa, fb = a[m].get("file"), b[m].get("file")
                     if fa is not None and fa == fb:
                         return f"model {m} ({fb}): its file changed"
                     return f"model {m}: {_short(a[m])} there, {_short(b[m])} now"
