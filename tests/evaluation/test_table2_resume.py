@@ -266,8 +266,9 @@ def test_output_directory_is_locked_and_checked(bench, tmp_path):
 
 # --------------------------------------------------------------------------------------------------- kill -9
 
-KILLS = 4
-"""Random kill moments per kill test (each costs one CLI start, ~1.5 s here)."""
+KILLS = 3
+"""Kills per kill test: one right after the first result file lands, the rest at random moments (each costs one
+CLI start, ~1.5 s here)."""
 
 
 def _cli(*args: str) -> list[str]:
@@ -292,16 +293,23 @@ def test_benchmark_planner_killed_at_random_moments_resumes_to_the_same_table(tm
     assert done.returncode == 0, done.stderr
     out = tmp_path / "killed"
     rng = np.random.default_rng(15)
-    killed = 0
-    for moment in rng.uniform(0.3 * full_s, 1.1 * full_s, KILLS):
+    killed, mid_run = 0, 0
+    # the first run dies right after its first result file lands (mid-way for sure), the others at random moments
+    for moment in [None, *rng.uniform(0.3 * full_s, 1.1 * full_s, KILLS - 1)]:
         proc = subprocess.Popen(_cli(*args, "--out", str(out), "--resume"), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, env=_env())
         try:
+            if moment is None:
+                while proc.poll() is None and not list((out / "results").glob("*.json")):
+                    time.sleep(0.005)
+                raise subprocess.TimeoutExpired(proc.args, 0)
             proc.wait(timeout=moment)
         except subprocess.TimeoutExpired:
             proc.kill()  # SIGKILL: no cleanup runs
             proc.wait()
-            killed += 1
+            if proc.returncode == -9:
+                killed += 1
+                mid_run += 0 < len(list((out / "results").glob("*.json"))) < 3
     again = subprocess.run(_cli(*args, "--out", str(out), "--resume"), capture_output=True, text=True, timeout=120,
                            env=_env())
     assert again.returncode == 0, again.stderr
@@ -311,7 +319,7 @@ def test_benchmark_planner_killed_at_random_moments_resumes_to_the_same_table(tm
         a, b = json.loads(f.read_text()), json.loads((out / "results" / f.name).read_text())
         a, b = ({k: v for k, v in d.items() if not k.endswith("_time_s")} for d in (a, b))
         assert a == b and a["found"], f.name
-    assert killed >= 1  # at least one run died mid-way (the rest finished before their moment)
+    assert killed >= 1 and mid_run >= 1  # runs died with some results written and some not
     before = _snapshot(out)
     other = subprocess.run(_cli(*args, "--out", str(out), "--resume", "--weight", "2"), capture_output=True,
                            text=True, timeout=120, env=_env())
