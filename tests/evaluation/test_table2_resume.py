@@ -76,7 +76,6 @@ def finished(bench, tmp_path_factory):
     ({"seed": 4}, "seed: 3 there, 4 now"),
     ({"problems": 4}, "problems: 3 there, 4 now"),
     ({"max_reopen": None}, "max_reopen: 2 there, -1 now"),
-    ({"sim_subset": 1}, "sim_subset: null there, 1 now"),
     ({"max_distance": 5.0}, "max_distance: 4.0 there, 5.0 now"),
     ({"verify": True}, "verify: false there, true now"),
 ])
@@ -106,7 +105,10 @@ def test_resume_refuses_another_grid_terrain_model_or_constants(bench, finished,
 
     assert "cell: 0.5 there, 0.25 now" in refused([terrain], {"ramp": str(ramp)},
                                                   grid=StateGrid(cell=0.25, heading_bins=16))
-    assert "models: ramp there, conv1d now" in refused([terrain], {"conv1d": str(ramp)})
+    from joulepath.models import load_model
+
+    assert f"model ramp: {ramp} there, joulepath.models.ramp.RampModel now" in refused(
+        [terrain], {"ramp": load_model(ramp)})  # the same label for another model
     # the same file names with other contents: a terrain file edited in place, a model file refitted
     edited = tmp_path / terrain.name
     edited.write_bytes(terrain.read_bytes())
@@ -121,10 +123,42 @@ def test_resume_refuses_another_grid_terrain_model_or_constants(bench, finished,
         terrain.write_bytes(saved_terrain)
         doc = json.loads(saved_ramp)
         ramp.write_text(json.dumps(doc, indent=2))  # the same numbers, other bytes: a refit would differ more
-        assert f"model ramp ({ramp}): its file changed" in refused([terrain], {"ramp": str(ramp)})
+        # (the file is both the model and the heuristic constants: the constants come first)
+        assert f"heuristic_constants ({ramp}): its file changed" in refused([terrain], {"ramp": str(ramp)})
+        ramp.write_bytes(saved_ramp)
+        other = tmp_path / "refit.json"  # the same label, another model file
+        other.write_bytes(saved_ramp)
+        assert f"model ramp: {ramp} there, {other} now" in refused([terrain], {"ramp": str(other)})
     finally:
         terrain.write_bytes(saved_terrain)
         ramp.write_bytes(saved_ramp)
+
+
+def test_models_can_be_added_one_run_at_a_time(bench, finished, tmp_path):
+    """As docs/reproduce.md runs Table II: ``--models sim``, then ``ramp``, then all, each with ``--resume``."""
+    import shutil
+
+    from joulepath.evaluation.table2 import settings_difference
+
+    terrain, ramp = bench
+    out = tmp_path / "grown"
+    shutil.copytree(finished[0], out)
+    calls = []
+    kw = _kw(ramp, progress=lambda *a: calls.append(a))
+    run_table2([terrain], {"other": str(ramp)}, out, resume=True, **kw)  # a second model into the same --out
+    assert [c[2] for c in calls] == ["p000 other", "p001 other", "p002 other", ""]
+    assert list(json.loads((out / "settings.json").read_text())["models"]) == ["ramp", "other"]
+    calls.clear()
+    both = run_table2([terrain], {"ramp": str(ramp), "other": str(ramp)}, out, resume=True, **kw)
+    assert [c[2] for c in calls] == [""]  # nothing left to run: each model's results were kept
+    for key in ("predicted_energy", "nodes_expanded", "solved"):  # the same model under two labels
+        assert both.row("ramp")[key] == both.row("other")[key]
+    assert _untimed({"rows": [both.row("ramp")]})["rows"][0] == _untimed(finished[1])["rows"][0]
+    # sim's subset and budget are its own settings: compared only for sim
+    sim = {"identity": {"name": "sim"}, "sim_subset": None, "sim_max_nodes": None}
+    assert settings_difference({"models": {"sim": sim}}, {"models": {"sim": {**sim, "sim_subset": 1}}}) == \
+        "model sim: sim_subset: null there, 1 now"
+    assert settings_difference({"models": {"sim": sim}}, {"models": {"ramp": {"identity": None}}}) is None
 
 
 def test_resume_without_settings_file_checks_the_results_own_record(bench, finished, tmp_path):

@@ -325,20 +325,30 @@ def _identity(spec: Any) -> Any:
     return {"object": f"{type(spec).__module__}.{type(spec).__qualname__}"}
 
 
-def run_settings(terrains: Sequence[Path], models: Mapping[str, Any], **settings: Any) -> dict[str, Any]:
-    """The settings of a benchmark run as compared on ``resume`` (JSON-ready): terrain files with their content
-    hashes, models with their file hashes (`_identity`), and every planner/problem setting given as keyword."""
-    out: dict[str, Any] = {"terrains": [{"file": str(t), "sha256": file_sha256(t)} for t in terrains],
-                           "models": {k: _identity(m) for k, m in models.items()}}
+def run_settings(terrains: Sequence[Path], **settings: Any) -> dict[str, Any]:
+    """The run-wide settings of a benchmark as compared on ``resume`` (JSON-ready): the terrain files with their
+    content hashes and every problem/planner setting given as keyword (``heuristic_constants`` by `_identity`)."""
+    out: dict[str, Any] = {"terrains": [{"file": str(t), "sha256": file_sha256(t)} for t in terrains]}
     out.update(settings)
     if "heuristic_constants" in out:
         out["heuristic_constants"] = _identity(out["heuristic_constants"])
     return json.loads(json.dumps(out))
 
 
+def model_settings(label: str, spec: Any, *, sim_subset: int | None, sim_max_nodes: int | None) -> dict[str, Any]:
+    """What decides one model's results besides the run-wide settings: its `_identity` (a file by its content
+    hash) and, for ``sim``, its problem subset and budget."""
+    d: dict[str, Any] = {"identity": _identity(spec)}
+    if label == "sim":
+        d.update(sim_subset=sim_subset, sim_max_nodes=sim_max_nodes)
+    return json.loads(json.dumps(d))
+
+
 def settings_difference(before: Mapping[str, Any], now: Mapping[str, Any]) -> str | None:
-    """None when equal, else one phrase naming the first differing setting, e.g.
-    ``"weight: 1.0 there, 2.0 now"`` or ``"terrain 0 (a.npz): its content changed"``."""
+    """None when the settings agree, else one phrase naming the first difference, e.g.
+    ``"weight: 1.0 there, 2.0 now"``, ``"terrain 0 (a.npz): its content changed"`` or
+    ``"model ramp (ramp.json): its file changed"``. ``models`` (label → `model_settings`) differ only where a
+    label is in both: models can be added to a run one at a time."""
     for key in list(dict.fromkeys([*now, *before])):
         a, b = before.get(key, "(not set)"), now.get(key, "(not set)")
         if a == b:
@@ -353,14 +363,22 @@ def settings_difference(before: Mapping[str, Any], now: Mapping[str, Any]) -> st
                 if ta != tb:
                     return f"terrain {i} ({tb.get('file')}): its content changed"
         if key == "models" and isinstance(a, dict) and isinstance(b, dict):
-            if list(a) != list(b):
-                return f"models: {', '.join(a)} there, {', '.join(b)} now"
             for m in b:
-                if a[m] != b[m] and isinstance(a[m], dict) and isinstance(b[m], dict):
-                    fa, fb = a[m].get("file"), b[m].get("file")
+                if m not in a or a[m] == b[m]:
+                    continue
+                if not (isinstance(a[m], dict) and isinstance(b[m], dict)):
+                    return f"model {m}: {_short(a[m])} there, {_short(b[m])} now"
+                ia, ib = a[m].get("identity"), b[m].get("identity")
+                if ia != ib:
+                    fa = ia.get("file") if isinstance(ia, dict) else None
+                    fb = ib.get("file") if isinstance(ib, dict) else None
                     if fa is not None and fa == fb:
                         return f"model {m} ({fb}): its file changed"
-                    return f"model {m}: {_short(a[m])} there, {_short(b[m])} now"
+                    return f"model {m}: {_short(ia)} there, {_short(ib)} now"
+                return f"model {m}: {settings_difference(a[m], b[m])}"
+            continue
+        if isinstance(a, dict) and isinstance(b, dict) and "sha256" in a and a.get("file") == b.get("file"):
+            return f"{key} ({b.get('file')}): its file changed"
         return f"{key}: {_short(a)} there, {_short(b)} now"
     return None
 
@@ -372,28 +390,30 @@ def _short(v: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def _recorded_settings(out: Path) -> dict[str, Any] | None:
+    """The settings ``out`` was run with: ``settings.json``; for a directory without a readable one, those its
+    result files record (an older version's results hold the planner settings only: only those are known)."""
+    before = _read_json(out / SETTINGS_FILE)
+    if isinstance(before, dict):
+        return before
+    for f in sorted((out / "results").glob("*.json")) if (out / "results").is_dir() else []:
+        got = _read_json(f)
+        if isinstance(got, dict) and isinstance(got.get("settings"), dict):
+            rec = dict(got["settings"])
+            model = rec.pop("model", None)
+            if isinstance(got.get("model"), str) and model is not None:
+                rec["models"] = {got["model"]: model}
+            return rec
+    return None
+
+
 def _check_resumable(out: Path, settings: Mapping[str, Any]) -> None:
-    """`JoulepathError` (one line, nothing touched) when ``out`` holds a run made with other ``settings``: those
-    of ``settings.json``, or, for a directory without one, those recorded in its result files."""
-    spath = out / SETTINGS_FILE
-    before: Any = None
-    if spath.is_file():
-        try:
-            before = json.loads(spath.read_text())
-        except (OSError, ValueError):
-            before = None  # a damaged settings file: fall back on the results' own record
-    if not isinstance(before, dict):
-        before = None
-        for f in sorted((out / "results").glob("*.json")) if (out / "results").is_dir() else []:
-            got = _read_json(f)
-            if isinstance(got, dict) and isinstance(got.get("settings"), dict):
-                # an older run's results record the planner settings only (problems.json holds the rest)
-                before = got["settings"]
-                settings = {k: v for k, v in settings.items() if k in before}
-                break
+    """`JoulepathError` (one line, nothing touched) when ``out`` holds a run made with other ``settings``
+    (`settings_difference`); settings the directory does not record are not compared."""
+    before = _recorded_settings(out)
     if before is None:
         return
-    why = settings_difference(before, settings)
+    why = settings_difference(before, {k: v for k, v in settings.items() if k in before})
     if why is not None:
         raise JoulepathError(f"{out}: --resume with other settings than the run there ({why}); use another --out "
                              "or drop --resume to start over")
@@ -489,9 +509,11 @@ def run_table2(
         `sample_problems`: how many, their seed, and the start–goal distance range [m].
     resume : bool
         Keep ``problems.json`` and every finished result. A run made with other settings (`run_settings`:
-        terrain files and their content, model files and their content, problems, planner settings) is refused
-        with a `JoulepathError` naming the first difference, before anything is written; a damaged result file
-        is recomputed (`read_result`).
+        terrain files and their content, problems, planner settings; `model_settings`: a model file's content
+        under the same label, ``sim``'s subset and budget) is refused with a `JoulepathError` naming the first
+        difference, before anything is written. Models may be added one run at a time (``settings.json``
+        records all of them). A damaged result file, or one for an edited problem, is recomputed
+        (`read_result`).
     sim_subset : int or None
         Run ``sim`` only on the ``sim_subset`` shortest problems (None: all).
     sim_max_nodes, max_nodes : int
@@ -520,22 +542,27 @@ def run_table2(
     settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
                 "weight": weight, "max_reopen": -1 if max_reopen is None else max_reopen, "cell": grid.cell,
                 "heading_bins": grid.heading_bins, "verify": verify}
-    full = run_settings(terrain_paths, models, problems=problems, seed=seed, min_distance=min_distance,
-                        max_distance=max_distance, sim_subset=sim_subset, **settings,
-                        heuristic_constants=heuristic_constants, tolerance=TOLERANCE)
+    full = run_settings(terrain_paths, problems=problems, seed=seed, min_distance=min_distance,
+                        max_distance=max_distance, **settings, heuristic_constants=heuristic_constants,
+                        tolerance=TOLERANCE)
+    per_model = {k: model_settings(k, m, sim_subset=sim_subset, sim_max_nodes=sim_max_nodes)
+                 for k, m in models.items()}
     if resume:  # before the lock file or anything else is written
-        _check_resumable(out, full)
+        _check_resumable(out, {**full, "models": per_model})
         _resumed_problems(out / "problems.json", spec)
     with DirectoryLock(out):
         ppath = out / "problems.json"
         plist = None
         if resume:
-            _check_resumable(out, full)  # again, now that no other run can be writing
+            _check_resumable(out, {**full, "models": per_model})  # again, now that no other run can be writing
             plist = _resumed_problems(ppath, spec)
         loaded = _load_models(models)
         names = list(loaded)
         (out / "results").mkdir(parents=True, exist_ok=True)
-        write_json(out / SETTINGS_FILE, full)
+        before = _recorded_settings(out) if resume else None
+        earlier = before.get("models") if isinstance(before, dict) else None
+        known = {**(earlier if isinstance(earlier, dict) else {}), **per_model}  # models added one run at a time
+        write_json(out / SETTINGS_FILE, {**full, "models": known})
         if plist is None:
             say(0, 0, "drawing problems")
             plist = sample_problems(terrs, problems, seed, min_distance=min_distance, max_distance=max_distance)
@@ -548,7 +575,8 @@ def run_table2(
         results: list[PlanResult] = []
         for i, (p, name) in enumerate(jobs):
             rpath = out / "results" / f"{p.id}-{table2_label(name)}.json"
-            kept = read_result(rpath, p.id, name, full, p.start, p.goal) if resume else None
+            mine = {**full, "model": per_model[name]}
+            kept = read_result(rpath, p.id, name, mine, p.start, p.goal) if resume else None
             if kept is not None:
                 results.append(kept)
                 continue
@@ -569,7 +597,7 @@ def run_table2(
                         sims[p.terrain] = make_simulator(terr, list(loaded.values()))
                     res.verification = verify_plan(res, terr, sims[p.terrain])
             res.problem = p.id
-            res.meta = {"terrain": str(terrain_paths[p.terrain]), "distance": p.distance, "settings": full}
+            res.meta = {"terrain": str(terrain_paths[p.terrain]), "distance": p.distance, "settings": mine}
             write_text(rpath, json.dumps(res.to_json()) + "\n")
             results.append(PlanResult.from_json(json.loads(rpath.read_text())))  # as a resume will read it
         say(len(jobs), len(jobs), "")
