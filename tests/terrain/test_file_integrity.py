@@ -103,6 +103,22 @@ def test_ply_with_more_rows_than_its_header_declares(tmp_path, binary):
         assert "PLY header declares 60 rows (60 'vertex') but the file holds 100 data lines" in _damaged(path)
 
 
+def test_binary_ply_with_faces_and_trailing_data(tmp_path):
+    from plyfile import PlyData, PlyElement
+
+    v = np.zeros(5, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+    v["x"] = np.arange(5.0)
+    faces = np.empty(2, dtype=[("vertex_indices", "O")])
+    faces["vertex_indices"] = [np.array([0, 1, 2], dtype="i4"), np.array([1, 2, 3], dtype="i4")]
+    path = tmp_path / "mesh.ply"
+    PlyData([PlyElement.describe(v, "vertex"), PlyElement.describe(faces, "face")]).write(str(path))
+    raw = path.read_bytes()
+    np.testing.assert_array_equal(io.read(path).points[:, 0], np.arange(5.0))  # faces are ignored
+    path.write_bytes(raw + bytes(7))
+    assert f"PLY holds more data than its header declares: its elements end at byte {len(raw)}, the file at " \
+           f"{len(raw) + 7}" in _damaged(path)
+
+
 def test_pcd_points_and_width_height_must_agree(tmp_path):
     path = tmp_path / "t.pcd"
     io.write(_cloud(), path, binary=True)

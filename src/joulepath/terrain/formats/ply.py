@@ -17,11 +17,17 @@ def read_ply(path: Path, resolution: float | None = None) -> PointCloud:
     """Vertices of a PLY file as a cloud (n, 3) [m]; ``resolution`` is ignored."""
     from plyfile import PlyData
 
-    data = PlyData.read(str(path))  # raises on too little data (which io.read reports as "cannot read as PLY")
+    with open(path, "rb") as f:
+        data = PlyData.read(f, mmap=False)  # raises on too little data (io.read: "cannot read as PLY")
+        elements = {e.name: e.data for e in data.elements}  # read now, while the file is open
+        consumed = None if data.text or f.closed else f.tell()  # plyfile closes the stream of a text PLY
     check_ply_counts(path)
-    if "vertex" not in data:
+    if consumed is not None and path.stat().st_size > consumed:  # binary with list properties (faces): by position
+        raise fail(path, f"PLY holds more data than its header declares: its elements end at byte {consumed}, "
+                         f"the file at {path.stat().st_size}")
+    if "vertex" not in elements:
         raise fail(path, "PLY has no 'vertex' element")
-    v = data["vertex"].data
+    v = elements["vertex"]
     names = v.dtype.names or ()
     missing = [c for c in "xyz" if c not in names]
     if missing:
