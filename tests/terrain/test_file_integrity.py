@@ -194,13 +194,33 @@ def test_npy_shape_against_its_data_and_npz_metadata(tmp_path):
         assert words in _damaged(npz)
 
 
-def test_truncated_geotiff_names_the_file(tmp_path):
+def _tiff_tag_edited(raw: bytes, tag: int, value: int) -> bytes:
+    """``raw`` (little-endian classic TIFF) with the SHORT/LONG value of ``tag`` in the first directory set."""
+    out = bytearray(raw)
+    (ifd,) = struct.unpack_from("<I", out, 4)
+    (n,) = struct.unpack_from("<H", out, ifd)
+    for i in range(n):
+        t, typ, _count = struct.unpack_from("<HHI", out, ifd + 2 + 12 * i)
+        if t == tag:
+            struct.pack_into("<H" if typ == 3 else "<I", out, ifd + 2 + 12 * i + 8, value)
+            return bytes(out)
+    raise AssertionError(f"no tag {tag}")
+
+
+def test_geotiff_size_against_its_strips(tmp_path):
     path = tmp_path / "t.tif"
-    io.write(families.generate("met", size=4.0, resolution=0.0625, seed=0), path)
+    hm = families.generate("met", size=4.0, resolution=0.0625, seed=0)
+    io.write(hm, path)
     raw = path.read_bytes()
+    np.testing.assert_array_equal(io.read(path).z, hm.z)
+    # ImageLength edited down by 10 rows: GDAL alone reads 55 of the 65 rows and says nothing
+    path.write_bytes(_tiff_tag_edited(raw, 257, hm.shape[0] - 10))
+    assert "GeoTIFF declares 65 × 55 cells in 4 strips, but holds 5" in _damaged(path)
     for cut in (len(raw) // 2, len(raw) - 64):
         path.write_bytes(raw[:cut])
-        assert "cannot read as GeoTIFF" in _damaged(path)
+        assert "cannot read as GeoTIFF" in _damaged(path)  # GDAL's own error, as before
+    path.write_bytes(_tiff_tag_edited(raw, 257, hm.shape[0] + 20))  # more rows than the strips hold: GDAL fails
+    assert "cannot read as GeoTIFF" in _damaged(path)
 
 
 # --------------------------------------------------------------------------------------------------- auto resolution
