@@ -57,10 +57,13 @@ def test_plane_cloud_statistics_on_its_raster():
     info = terrain_info(cloud, file="plane.xyz")
     d = info.to_dict()
     assert d["kind"] == "pointcloud" and d["file"] == "plane.xyz" and d["n_points"] == len(cloud)
-    # Points over the occupied 1 m squares: 12.19 × 8.19 m touches 13 × 9 of them, so 221 < 256 pts/m², and
-    # the raster is the finest 0.0625 · 2^k m cell holding ≥ 1 point on average: 0.125 m.
-    assert d["density"] == pytest.approx(len(cloud) / (13 * 9), rel=1e-12)
-    assert d["stats_resolution"] == stats_map(cloud).resolution == 0.125
+    # Points over the occupied 1 m squares clipped to the 12.19 × 8.19 m bounding box (counting the 13 × 9
+    # squares whole gave 221 pts/m² and a 0.125 m raster, issue 15): 256.5 pts/m², one point per 0.0625 m cell, so
+    # the raster is the finest 0.0625 · 2^k m cell holding ≥ 1 point on average: 0.0625 m. The lattice sits half a
+    # cell off those cell centres, on the rounding ties: rounding half up puts one point in every cell.
+    assert d["density"] == pytest.approx(len(cloud) / (12.1875 * 8.1875), rel=1e-12)
+    assert d["stats_resolution"] == stats_map(cloud).resolution == 0.0625
+    assert np.isfinite(stats_map(cloud).z).all() and stats_map(cloud).shape == (132, 196)
     assert d["zmin"] == pytest.approx(cloud.points[:, 2].min()) and d["extent"]["width"] == pytest.approx(12.1875)
     # Interior raster cells hold the plane exactly; only border cells (interpolated) pull the mean down a little.
     assert d["slope_p95_deg"] == pytest.approx(np.degrees(SLOPE), abs=1e-9)

@@ -137,10 +137,7 @@ def evaluate(
     if json_out:
         console.print(f"wrote {table.write_json(json_out)}")
     if markdown:
-        from joulepath.fileio import write_text
-
-        markdown.parent.mkdir(parents=True, exist_ok=True)
-        write_text(markdown, table.to_markdown())
+        table.write_markdown(markdown)
         console.print(f"wrote {markdown}")
     if plots:
         for p in table.plot(plots):

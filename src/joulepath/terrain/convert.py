@@ -21,7 +21,7 @@ def rasterise(
 ) -> HeightMap:
     """Height map of a cloud: each cell's height is the mean z of the points nearest its centre.
 
-    Cell centres lie on the multiples of ``resolution`` (a point at x belongs to column ``round(x / resolution)``),
+    Cell centres lie on the multiples of ``resolution`` (a point at x belongs to column ``⌊x / resolution + ½⌋``),
     so clouds sampled from a map whose origin is a multiple of the resolution land back on its grid. Cells without
     a point are filled by linear interpolation (nearest cell outside the hull of the data, see `HeightMap.filled`).
 
@@ -48,8 +48,9 @@ def rasterise(
     if len(p) == 0:
         raise TerrainFileError("cannot rasterise an empty point cloud")
     inv = 1.0 / resolution
-    ix = np.rint(np.ascontiguousarray(p[:, 0]) * inv).astype(np.int64)  # contiguous columns: ~2× faster
-    iy = np.rint(np.ascontiguousarray(p[:, 1]) * inv).astype(np.int64)
+    # Round half up, not to even: a lattice half a cell off the centres then fills every cell, not every other.
+    ix = np.floor(np.ascontiguousarray(p[:, 0]) * inv + 0.5).astype(np.int64)  # contiguous columns: ~2× faster
+    iy = np.floor(np.ascontiguousarray(p[:, 1]) * inv + 0.5).astype(np.int64)
     lo = (int(ix.min()), int(iy.min()))
     nx, ny = int(ix.max()) - lo[0] + 1, int(iy.max()) - lo[1] + 1
     if nx < 2 or ny < 2:
@@ -110,10 +111,19 @@ def sample_cloud(
     return PointCloud(np.stack([x[ok], y[ok], z[ok]], axis=1), crs=hm.crs, offset=hm.offset)
 
 
+DENSITY_SLACK = 0.9
+"""`auto_resolution` keeps a resolution for clouds down to this fraction of one point per cell: the density estimate
+of a uniformly sampled cloud scatters by a few per cent, and 255 pts/m² must not make 12.5 cm cells of 6.25."""
+
+
 def auto_resolution(density: float, base: float = 0.0625) -> float:
-    """The finest of ``base · 2^k`` [m] at which a cloud of ``density`` pts/m² puts ≥ 1 point per cell on average
-    (about 63 % of cells hit for uniform points; `rasterise` interpolates the rest)."""
+    """The finest of ``base · 2^k`` [m] at which a cloud of ``density`` pts/m² puts about one point per cell on
+    average (≥ `DENSITY_SLACK`; about 63 % of cells hit for uniform points, every cell for a map's exported cell
+    centres; `rasterise` interpolates the rest). A map exported at ``base · 2^k`` comes back at that resolution."""
+    if not (density > 0 and np.isfinite(density)):
+        raise ValueError(f"density must be positive, got {density}")
     res = base
-    while density * res * res < 1.0 - 1e-9:
+    while density * res * res < DENSITY_SLACK:
         res *= 2
     return res
+
