@@ -64,6 +64,56 @@ def test_a_model_that_ran_nothing_does_not_empty_the_table():
     assert t.n_common == 1 and t.rows[2]["ran"] == 0 and t.wider is None and "wider" not in t.to_json()
 
 
+def driven_entry(problem, model, pred, real, driven, status="ok"):
+    """``entry`` with a closed-loop drive of the whole path: ``driven`` J per edge (up to a fault for ``status``
+    other than "ok": the per-edge energies as `Simulator.drive_path` leaves them, 0 J past the fault)."""
+    d = entry(problem, model, pred, real).to_json()
+    d["driven"] = {"status": status, "energy": float(sum(driven)), "energy_consumed": float(sum(driven)),
+                   "energy_recovered": 0.0, "per_edge": list(driven), "goal_miss_m": 0.1, "cross_track_rms_m": 0.02,
+                   "cross_track_max_m": 0.05, "duration_s": 6.9 * len(driven)}
+    return PlanResult.from_json(d)
+
+
+def test_driven_totals_leave_out_problems_with_a_faulted_drive():
+    entries = [
+        driven_entry("p000", "conv1d", [10.0, 20.0], [12.0, 18.0], [14.0, 22.0]),
+        driven_entry("p000", "ramp", [5.0, 5.0], [15.0, 20.0], [18.0, 24.0]),
+        driven_entry("p001", "conv1d", [30.0], [33.0], [36.0]),
+        # ramp's drive faulted half-way: 4 J up to the fault; were it summed, ramp would look cheapest
+        driven_entry("p001", "ramp", [9.0, 9.0], [30.0, 31.0], [4.0, 0.0], status="off_path"),
+        driven_entry("p002", "conv1d", [8.0], [9.0], [10.0]),
+        driven_entry("p002", "ramp", [2.0], [11.0], [12.0]),
+    ]
+    t = table2(entries, ["conv1d", "ramp"])
+    assert t.n_common == 3 and t.driven == ["p000", "p002"]
+    conv, ramp = t.rows
+    # driven totals over p000 and p002 only, for both models
+    assert conv["driven_energy"] == 46.0 and ramp["driven_energy"] == 54.0
+    assert conv["driven_predicted_energy"] == 38.0 and ramp["driven_predicted_energy"] == 12.0
+    assert conv["driven_real_energy"] == 39.0 and ramp["driven_real_energy"] == 46.0
+    assert conv["predicted_vs_driven"] == pytest.approx(38 / 46 - 1) and ramp["predicted_vs_driven"] == pytest.approx(
+        12 / 54 - 1)
+    # the per-edge columns still cover all three common problems
+    assert conv["real_energy"] == 72.0 and ramp["real_energy"] == 107.0
+    assert (conv["driven_ok"], conv["driven_faulted"]) == (3, 0)
+    assert (ramp["driven_ok"], ramp["driven_faulted"], ramp["driven_faults"]) == (2, 1, {"off_path": 1})
+    md = t.to_markdown()
+    assert "| 0.054 | -77.8 % | 2 ok / 1 faulted |" in md and "2 of 3 problems" in md
+    assert Table2.from_json(t.to_json()) == t
+
+
+def test_no_driven_total_unless_every_model_drove_the_problem():
+    entries = [driven_entry("p000", "conv1d", [10.0], [12.0], [14.0]), entry("p000", "ramp", [5.0], [15.0])]
+    t = table2(entries, ["conv1d", "ramp"])
+    assert t.driven == [] and all(r["driven_energy"] is None for r in t.rows)
+    assert (t.rows[0]["driven_ok"], t.rows[1]["driven_ok"], t.rows[1]["driven_faulted"]) == (1, 0, 0)
+    assert "| — | — | — |" in t.to_markdown()
+    # old table2.json documents (no driven list) still read
+    old = t.to_json()
+    del old["driven"]
+    assert Table2.from_json(old).driven == []
+
+
 # --------------------------------------------------------------------------------------------------- run_table2
 
 

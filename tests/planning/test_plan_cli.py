@@ -81,11 +81,10 @@ def test_plan_verify_adds_real_energy(files, tmp_path):
     assert e["real_energy"] == pytest.approx(real, rel=1e-12)
     # The simulator climbs the same 5° ramp: real energy is positive and within a factor 2 of the ramp model's.
     assert 0.5 * e["predicted_energy"] < e["real_energy"] < 2.0 * e["predicted_energy"]
-    # The continuous drive (when the simulator offers one) is reported separately, per edge and in total.
-    c = e["continuous"]
-    if c is not None:
-        assert len(c["edge_energy"]) == len(e["edges"])
-        assert c["real_energy"] == pytest.approx(sum(c["edge_energy"]), rel=1e-9)
+    # The closed-loop drive of the whole path is reported separately ("driven"), per edge and in total.
+    c = e["driven"]
+    assert len(c["per_edge"]) == len(e["edges"])
+    assert c["energy"] == pytest.approx(sum(c["per_edge"]), rel=1e-9)
 
 
 def test_benchmark_planner_same_problems_resumable_table(files, tmp_path):

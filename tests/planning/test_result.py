@@ -48,7 +48,7 @@ def test_round_trip_of_a_plan_and_its_verification():
     np.testing.assert_array_equal(v.energy_net, res.verification.energy_net)
     assert v.faults == 1 and doc["real_faults"] == 1 and list(v.status) == list(status)
     assert back.real_energy == pytest.approx(res.predicted_energy + 1.25 * k)
-    assert v.continuous == {"real_energy": 1.0, "edge_energy": [0.5, 0.5]}
+    assert v.driven == {"real_energy": 1.0, "edge_energy": [0.5, 0.5]}
     assert np.isnan(v.end_poses).all() and v.end_poses.shape == (k, 3)  # plan.json does not store them
 
 

@@ -304,7 +304,7 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
             res.problem = prob.name
             t0 = time.perf_counter()
             if res.found and len(res.primitives):  # each edge from its exact nominal start pose
-                res.verification = verify_plan(res, terr, simulator, continuous=False)
+                res.verification = verify_plan(res, terr, simulator, driven=False)
             t_verify += time.perf_counter() - t0
             say(f"{prob.name} {name}: {res.reason}, {len(res.primitives)} edges, {res.nodes_expanded} nodes in "
                 f"{res.total_time_s:.2f} s; predicted {_j(res.predicted_energy)}, real {_j(res.real_energy)}")

@@ -10,6 +10,13 @@ path in the simulator (`joulepath.planning.verify.verify_plan`), writes one plan
 The comparison is made on the *common* problems — those every model ran and solved — so totals add up the same
 problems for each model. Per-edge MSE, MAE and R² compare predicted and real net energy (E_c − E_r) of every edge
 along the chosen paths whose simulation did not fault.
+
+Three energies of a path, always named (DESIGN.md): *predicted* (the model's sum over the edges), *real* or
+per-edge (each edge simulated alone from its nominal start pose, wheel motors: the paper's "Real") and *driven*
+(the whole path in one closed-loop drive, wheels and steering motor, every curvature change paid: what a battery
+pays). The driven total and the prediction error against it are taken over the *driven* problems only — common
+problems on which every model's drive completed — so a faulted drive, whose energy stops at the fault, is never
+summed as if complete; each model's drives are counted as ``ok`` and ``faulted`` apart.
 """
 
 from __future__ import annotations
@@ -79,8 +86,17 @@ def _cell(v: Any, fmt: str) -> str:
     return "—" if v is None else format(v, fmt)
 
 
+def _pct(v: float | None) -> str:
+    return "—" if v is None else f"{100 * v:+.1f} %"
+
+
+def _driven_count(r: Mapping[str, Any]) -> str:
+    ok, bad = r.get("driven_ok"), r.get("driven_faulted")
+    return "—" if ok is None or bad is None or ok + bad == 0 else f"{ok} ok / {bad} faulted"
+
+
 def _row_cells(r: Mapping[str, Any]) -> list[str]:
-    """The 12 cells of one model's row (energies in kJ, node time in ms); the Rich table shows the first 10."""
+    """The 14 cells of one model's row (energies in kJ, node time in ms); the Rich table shows `RICH_CELLS`."""
     return [
         r["model"],
         f"{r['solved']}/{r['ran']}",
@@ -93,14 +109,19 @@ def _row_cells(r: Mapping[str, Any]) -> list[str]:
         _cell(_scaled(r["predicted_energy"], 1e-3), ".3f"),
         _cell(_scaled(r["real_energy"], 1e-3), ".3f"),
         "—" if r["real_vs_sim"] is None else f"{r['real_minus_sim']:+.1f} ({100 * r['real_vs_sim']:+.1f} %)",
-        _cell(_scaled(r["continuous_energy"], 1e-3), ".3f"),
+        _cell(_scaled(r.get("driven_energy"), 1e-3), ".3f"),
+        _pct(r.get("predicted_vs_driven")),
+        _driven_count(r),
     ]
 
 
 MARKDOWN_HEAD = ("| model | solved | nodes expanded | avg node time [ms] | total time [s] | MSE [J²] | MAE [J] | R² "
-                 "| predicted [kJ] | real [kJ] | real − sim [J] (%) | continuous [kJ] |")
+                 "| predicted [kJ] | real [kJ] | real − sim [J] (%) | driven [kJ] | predicted vs driven "
+                 "| driven: ok / faulted |")
 RICH_COLUMNS = ("model", "solved", "nodes", "node [ms]", "total [s]", "MSE [J²]", "MAE [J]", "R²", "predicted [kJ]",
-                "real [kJ]")
+                "real [kJ]", "driven [kJ]", "pred. vs driven", "driven ok / faulted")
+RICH_CELLS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13)
+"""Which of `_row_cells` the Rich table shows (all but ``real − sim``)."""
 
 
 @dataclass
@@ -121,10 +142,17 @@ class Table2:
         Per model: ``model``, ``ran``, ``solved``, ``budget_exhausted`` (over all problems the model ran), and
         over the common problems ``nodes_expanded`` (total), ``node_time_s`` (expansion time / nodes),
         ``total_time_s`` (sum of query times), ``edges``, ``faulted_edges``, ``mse`` [J²], ``mae`` [J], ``r2`` of
-        per-edge net energy, ``predicted_energy`` and ``real_energy`` [J] (sums), ``continuous_energy`` [J] (sum
-        of the continuous drives, None unless all were driven), ``real_vs_sim`` (real energy relative to the
-        ``sim`` row, when present) and ``real_minus_sim`` [J] (the same as a difference, meaningful when the
-        totals are near zero downhill). None where a value is unknown.
+        per-edge net energy, ``predicted_energy`` and ``real_energy`` [J] (sums), ``real_vs_sim`` (real energy
+        relative to the ``sim`` row, when present) and ``real_minus_sim`` [J] (the same as a difference,
+        meaningful when the totals are near zero downhill); the closed-loop drives: ``driven_ok`` and
+        ``driven_faulted`` (the model's drives over the common problems that completed / faulted; a plan not
+        driven counts in neither), ``driven_faults`` ({fault name: count}), and over the `driven` problems only
+        ``driven_energy`` [J] (sum of the whole-path drives, wheels and steering), ``driven_predicted_energy``
+        and ``driven_real_energy`` [J] (the predicted and per-edge sums of the same paths) and
+        ``predicted_vs_driven`` (predicted / driven − 1). None where a value is unknown.
+    driven : list of str
+        Ids of the *driven* problems: common problems on which every compared model's closed-loop drive
+        completed (the only ones the driven totals add up).
     wider : Table2 or None
         When the models ran different numbers of problems (DynSim on a subset), the same table for the models
         that ran the most problems, over their (larger) common set.
@@ -138,6 +166,7 @@ class Table2:
     n_common: int
     common: list[str]
     rows: list[dict[str, Any]]
+    driven: list[str] = field(default_factory=list)
     wider: Table2 | None = None
     files: dict[str, Path] = field(default_factory=dict, compare=False)
 
@@ -146,9 +175,11 @@ class Table2:
         return next(r for r in self.rows if r["model"] == model)
 
     def to_json(self) -> dict[str, Any]:
-        """``{"models", "compared", "n_problems", "n_common", "common", "rows"[, "wider"]}`` (``table2.json``)."""
+        """``{"models", "compared", "n_problems", "n_common", "common", "driven", "rows"[, "wider"]}``
+        (``table2.json``)."""
         d: dict[str, Any] = {"models": self.models, "compared": self.compared, "n_problems": self.n_problems,
-                             "n_common": self.n_common, "common": self.common, "rows": self.rows}
+                             "n_common": self.n_common, "common": self.common, "driven": self.driven,
+                             "rows": self.rows}
         if self.wider is not None:
             d["wider"] = self.wider.to_json()
         return d
@@ -158,7 +189,7 @@ class Table2:
         """The table of a ``table2.json`` document (`to_json`)."""
         return cls(list(d["models"]), list(d.get("compared", d["models"])), int(d["n_problems"]),
                    int(d["n_common"]), list(d["common"]), [dict(r) for r in d["rows"]],
-                   cls.from_json(d["wider"]) if d.get("wider") else None)
+                   list(d.get("driven") or []), cls.from_json(d["wider"]) if d.get("wider") else None)
 
     def to_markdown(self) -> str:
         """Table II as Markdown; a second table for `wider`."""
@@ -171,24 +202,28 @@ class Table2:
         lines = [
             f"Table II — {self.n_common} of {self.n_problems} problems solved by every model "
             f"({', '.join(self.compared)}); per-edge metrics on predicted vs simulated net "
-            "energy along the chosen paths; real = each edge simulated from its nominal start pose, continuous = "
-            "the whole path driven in one go.",
+            "energy along the chosen paths; real = each edge simulated from its nominal start pose (wheel motors); "
+            f"driven = the whole path driven closed-loop (wheels and steering motor), totalled over the "
+            f"{len(self.driven)} of {self.n_common} problems on which every model's drive completed, predicted vs "
+            "driven over the same paths; ok / faulted: each model's drives over the common problems.",
             "",
             MARKDOWN_HEAD,
-            "|" + "---|" * 12,
+            "|" + "---|" * 14,
         ]
         lines += ["| " + " | ".join(_row_cells(r)) + " |" for r in self.rows]
         return "\n".join(lines) + "\n"
 
     def rich_table(self) -> Any:
-        """The main table as a Rich table (the first 10 columns of the Markdown)."""
+        """The main table as a Rich table (the Markdown's columns but ``real − sim``)."""
         from rich.table import Table
 
-        t = Table(title=f"Table II — {self.n_common} problems solved by every model")
+        t = Table(title=f"Table II — {self.n_common} problems solved by every model, driven totals over "
+                        f"{len(self.driven)}")
         for c in RICH_COLUMNS:
             t.add_column(c, justify="left" if c == "model" else "right")
         for r in self.rows:
-            t.add_row(*_row_cells(r)[: len(RICH_COLUMNS)])
+            cells = _row_cells(r)
+            t.add_row(*[cells[i] for i in RICH_CELLS])
         return t
 
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
@@ -240,7 +275,6 @@ def _table(by: dict[str, dict[str, PlanResult]], models: list[str]) -> Table2:
         expand = sum(e.node_time_s * e.nodes_expanded for e in sel)
         pred, real, ok = _pooled_edges(sel)
         verified = bool(sel) and all(np.all(np.isfinite(_edges(e)[1])) for e in sel)
-        cont = [e.verification.continuous if e.verification is not None else None for e in sel]
         row = {
             "model": m,
             "ran": len(mine),
@@ -256,16 +290,49 @@ def _table(by: dict[str, dict[str, PlanResult]], models: list[str]) -> Table2:
             "r2": r2(real[ok], pred[ok]) if verified and ok.sum() > 1 else None,
             "predicted_energy": float(np.sum(pred)) if sel else None,
             "real_energy": float(np.sum(real)) if verified else None,
-            "continuous_energy": (float(sum(c["real_energy"] for c in cont))
-                                  if sel and all(isinstance(c, dict) and "real_energy" in c for c in cont) else None),
         }
+        row.update(_driven_counts(sel))
         rows.append(row)
+    driven = [p for p in common if all(_driven_ok(by[p][m]) for m in counted)]
+    for r in rows:
+        r.update(_driven_totals([by[p][r["model"]] for p in driven if r["model"] in by[p]]))
     sim = next((r for r in rows if r["model"] == "sim" and r["real_energy"]), None)
     for r in rows:
         known = sim is not None and r["real_energy"] is not None
         r["real_vs_sim"] = r["real_energy"] / sim["real_energy"] - 1.0 if known else None
         r["real_minus_sim"] = r["real_energy"] - sim["real_energy"] if known else None
-    return Table2(models, counted, len(problems), len(common), common, rows)
+    return Table2(models, counted, len(problems), len(common), common, rows, driven)
+
+
+def _driven_ok(plan: PlanResult) -> bool:
+    """Whether the plan's whole path was driven closed-loop and the drive completed."""
+    return plan.verification is not None and plan.verification.driven_complete
+
+
+def _driven_counts(plans: Sequence[PlanResult]) -> dict[str, Any]:
+    """``driven_ok``, ``driven_faulted`` and ``driven_faults`` ({status: count}) over the plans that were driven."""
+    status = [p.verification.driven_status for p in plans if p.verification is not None]
+    status = [s for s in status if s is not None]
+    faults: dict[str, int] = {}
+    for s in status:
+        if s != "ok":
+            faults[s] = faults.get(s, 0) + 1
+    return {"driven_ok": sum(s == "ok" for s in status), "driven_faulted": len(status) - status.count("ok"),
+            "driven_faults": dict(sorted(faults.items()))}
+
+
+def _driven_totals(plans: Sequence[PlanResult]) -> dict[str, Any]:
+    """The driven, predicted and per-edge totals [J] over ``plans`` (every one of them driven to completion) and
+    predicted / driven − 1; None when there are none."""
+    if not plans or not all(_driven_ok(p) for p in plans):
+        return {"driven_energy": None, "driven_predicted_energy": None, "driven_real_energy": None,
+                "predicted_vs_driven": None}
+    driven = float(sum(p.verification.driven_energy for p in plans))  # type: ignore[union-attr]
+    pred = float(sum(np.sum(p.energy_net) for p in plans))
+    real = [p.verification.real_energy for p in plans]  # type: ignore[union-attr]
+    return {"driven_energy": driven, "driven_predicted_energy": pred,
+            "driven_real_energy": float(sum(real)) if all(np.isfinite(real)) else None,
+            "predicted_vs_driven": pred / driven - 1.0 if driven != 0.0 else None}
 
 
 # --------------------------------------------------------------------------------------------------- the experiment

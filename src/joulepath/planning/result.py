@@ -14,28 +14,36 @@ import numpy as np
 REASONS = ("found", "no_path", "budget_exhausted")
 
 
+DRIVEN_KEYS = ("status", "energy", "energy_consumed", "energy_recovered", "per_edge", "goal_miss_m",
+               "cross_track_rms_m", "cross_track_max_m", "duration_s")
+"""Keys of plan.json's ``"driven"`` record (`joulepath.sim.simulator.PathDriveResult.to_json`)."""
+
+
 @dataclass
 class PlanVerification:
-    """Simulator energies of a plan's edges (`joulepath.planning.verify.verify_plan`).
+    """Simulator energies of a plan (`joulepath.planning.verify.verify_plan`): per edge, and driven.
 
     Attributes
     ----------
     energy_consumed, energy_recovered : (k,) float
-        Real E_c, E_r [J] of each edge driven alone from its nominal start pose.
+        *Per-edge* real E_c, E_r [J]: each edge driven alone from its nominal start pose (wheel motors only).
     status : (k,) object
         ``"ok"`` or the simulator's fault name per edge.
     end_poses : (k, 3) float
         Achieved end pose of each edge (NaN when read back from plan.json, which does not store them).
-    continuous : dict or None
-        Continuous drive of the whole path (``energy_consumed``, ``energy_recovered``, ``real_energy`` [J],
-        ``status``, ``edge_energy`` (k,) [J], ``end_pose``, ``goal_error_m``), or None when not driven.
+    driven : dict or None
+        The *driven* record: the whole path in one closed-loop drive (`Simulator.drive_path`), keys
+        `DRIVEN_KEYS`: ``status`` (``"ok"`` or the first fault), ``energy`` (net [J], wheels and steering motor,
+        up to the fault for a faulted drive), ``energy_consumed``, ``energy_recovered`` [J], ``per_edge`` (k,)
+        [J], ``goal_miss_m``, ``cross_track_rms_m``, ``cross_track_max_m`` [m], ``duration_s`` [s]. None when
+        not driven. Use `driven_energy` for a total: it is NaN unless the drive completed.
     """
 
     energy_consumed: np.ndarray
     energy_recovered: np.ndarray
     status: np.ndarray
     end_poses: np.ndarray
-    continuous: dict[str, Any] | None = field(default=None)
+    driven: dict[str, Any] | None = field(default=None)
 
     @property
     def energy_net(self) -> np.ndarray:
@@ -56,6 +64,25 @@ class PlanVerification:
     def ok(self) -> np.ndarray:
         """(k,) bool: the edge's simulation did not fault."""
         return np.asarray(self.status == "ok", dtype=bool)
+
+    @property
+    def driven_status(self) -> str | None:
+        """``"ok"``, the driven drive's fault name, or None when the path was not driven."""
+        d = self.driven
+        return None if not isinstance(d, Mapping) or "status" not in d else str(d["status"])
+
+    @property
+    def driven_complete(self) -> bool:
+        """Whether the whole path was driven closed-loop without a fault (only then is `driven_energy` a total)."""
+        return self.driven_status == "ok"
+
+    @property
+    def driven_energy(self) -> float:
+        """Net energy [J] of the whole path driven closed-loop (wheels and steering motor); NaN when the path was
+        not driven or the drive faulted (its energy up to the fault stays in ``driven["energy"]``, never a total)."""
+        if not self.driven_complete:
+            return math.nan
+        return _float(self.driven.get("energy"))  # type: ignore[union-attr]
 
 
 @dataclass
@@ -184,8 +211,8 @@ class PlanResult:
 
     def to_json(self) -> dict[str, Any]:
         """The plan.json entry: `to_dict`'s keys, then the verification (per edge ``real_energy_consumed``,
-        ``real_energy_recovered``, ``real_status``; ``real_energy`` [J], ``real_faults``, ``continuous``), then
-        ``problem`` (when set) and `meta`."""
+        ``real_energy_recovered``, ``real_status``; ``real_energy`` [J], ``real_faults``, and ``driven`` when the
+        path was driven closed-loop), then ``problem`` (when set) and `meta`."""
         d = self.to_dict()
         v = self.verification
         if v is not None:
@@ -195,7 +222,8 @@ class PlanResult:
                 e["real_status"] = str(s)
             d["real_energy"] = v.real_energy
             d["real_faults"] = v.faults
-            d["continuous"] = v.continuous
+            if v.driven is not None:
+                d["driven"] = _json_numbers(v.driven)
         if self.problem:
             d["problem"] = self.problem
         d.update(self.meta)
@@ -208,7 +236,8 @@ class PlanResult:
         Lenient with hand-written entries: missing statistics are 0, a missing ``reason`` is "found" or
         "no_path", missing start/goal are NaN. Keys `to_dict` adds from ``stats`` and unknown keys go back into
         ``stats``; keys named like a field of this class with a default are read into that field; ``terrain``,
-        ``distance`` and ``settings`` go into `meta`.
+        ``distance`` and ``settings`` go into `meta`. Files written before the closed-loop drive hold a
+        ``"continuous"`` record instead of ``"driven"``; it is read as the driven record (`_driven_record`).
         """
         d = dict(d)
         edges = list(d.pop("edges", None) or [])
@@ -238,7 +267,7 @@ class PlanResult:
             "problem": str(d.pop("problem", "") or ""),
         }
         d.pop("predicted_energy", None)  # derived from the edges
-        real_keys = ("real_energy", "real_faults", "continuous")
+        real_keys = ("real_energy", "real_faults", "driven", "continuous")
         verified = bool(edges) and all("real_energy_consumed" in e for e in edges) or (
             not edges and "real_energy" in d)
         if verified:
@@ -247,7 +276,7 @@ class PlanResult:
                 energy_recovered=np.array([e["real_energy_recovered"] for e in edges], dtype=np.float64),
                 status=np.array([str(e.get("real_status", "ok")) for e in edges], dtype=object),
                 end_poses=np.full((len(edges), 3), np.nan),
-                continuous=d.get("continuous"),
+                driven=_driven_record(d),
             )
         for k in real_keys:
             d.pop(k, None)
@@ -263,6 +292,34 @@ class PlanResult:
 
 META_KEYS = ("terrain", "distance", "settings")
 """plan.json keys that `PlanResult.from_json` reads into `PlanResult.meta` (what Table II writes per problem)."""
+
+
+def _driven_record(d: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The ``"driven"`` record of a plan.json entry; an old ``"continuous"`` record (``real_energy``,
+    ``edge_energy``, ``goal_error_m``, …) translated to `DRIVEN_KEYS`, what it did not measure NaN; None if
+    neither."""
+    rec = d.get("driven")
+    if isinstance(rec, Mapping):
+        return {k: (math.nan if v is None and k in DRIVEN_KEYS else v) for k, v in rec.items()}
+    old = d.get("continuous")
+    if not isinstance(old, Mapping):
+        return None
+    return {
+        "status": str(old.get("status", "ok")),
+        "energy": _float(old.get("real_energy")),
+        "energy_consumed": _float(old.get("energy_consumed")),
+        "energy_recovered": _float(old.get("energy_recovered")),
+        "per_edge": [float(v) for v in old.get("edge_energy") or []],
+        "goal_miss_m": _float(old.get("goal_error_m")),
+        "cross_track_rms_m": math.nan,
+        "cross_track_max_m": math.nan,
+        "duration_s": math.nan,
+    }
+
+
+def _json_numbers(rec: Mapping[str, Any]) -> dict[str, Any]:
+    """``rec`` with non-finite floats as None (plan.json is strict JSON; a new drive never has any)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in rec.items()}
 
 
 def _floats(v: Any, n: int) -> np.ndarray:

@@ -1,11 +1,14 @@
-"""Real energy of a plan: the simulator's energy of each edge from its nominal start pose, and a continuous drive.
+"""Real energy of a plan, two of the three named measures (DESIGN.md): *per-edge* and *driven*.
 
-* Per-edge (the Table II number): every edge ``i`` is driven alone from its nominal start pose ``poses[i]``
-  (settle, run-in, arc: exactly what `SimulatorModel` computes as a cost), all edges in one ``Simulator.drive``
-  batch. For a DynSim plan this equals its prediction, so its prediction error is exactly zero.
-* Continuous (stricter, reported separately): the whole primitive sequence driven in one go (``Simulator.drive_path``,
-  when the simulator offers it); the rover carries its speed and its tracking errors from edge to edge, and
-  ``goal_error_m`` says how far from the goal the achieved end pose is.
+* Per-edge (the paper's Table II "real"): every edge ``i`` is driven alone from its nominal start pose
+  ``poses[i]`` (settle, run-in, arc: exactly what `SimulatorModel` computes as a cost), all edges in one
+  ``Simulator.drive`` batch; wheel motors only. For a DynSim plan this equals its prediction, so its prediction
+  error is exactly zero.
+* Driven (what a battery pays): the whole path in one closed-loop drive (``Simulator.drive_path``, a path tracker
+  on the planned chain of arcs), every curvature change and the steering motor included; the
+  `joulepath.sim.simulator.PathDriveResult.to_json` record, plan.json's ``"driven"``. A faulted drive keeps its
+  status and its energy up to the fault; `PlanVerification.driven_energy` is NaN for it, so it is never totalled
+  as a path's energy.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 from joulepath.planning.result import PlanResult, PlanVerification
 from joulepath.terrain.bundle import Terrain
 
-__all__ = ["PlanVerification", "make_simulator", "verify_plan"]
+__all__ = ["PlanVerification", "drive_plan", "make_simulator", "verify_plan"]
 
 
 def make_simulator(terrain: Terrain, models: Sequence[Any] = (), **kwargs: Any) -> Any:
@@ -36,19 +39,20 @@ def make_simulator(terrain: Terrain, models: Sequence[Any] = (), **kwargs: Any) 
     return Simulator(terrain.heightmap, **kwargs)
 
 
-def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, continuous: bool = True
+def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, driven: bool = True
                 ) -> PlanVerification:
-    """Simulate a found plan's edges (one batch) and, if available, its continuous drive.
+    """Simulate a found plan's edges (one batch, per-edge) and drive the whole path closed-loop (driven).
 
     Parameters
     ----------
     result : PlanResult
-        A found plan (an empty path gives empty arrays).
+        A found plan (an empty path gives empty arrays and no driven record).
     terrain : Terrain
     simulator : Simulator, optional
         Reused when given (build one per terrain and share it between models); else built here.
-    continuous : bool
-        Also drive the whole path in one go when the simulator provides ``drive_path``.
+    driven : bool
+        Also drive the whole path in one closed-loop drive (`drive_plan`) when the simulator provides
+        ``drive_path``; the record goes to `PlanVerification.driven`.
     """
     k = len(result.primitives)
     if not result.found or k == 0:
@@ -62,21 +66,13 @@ def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, 
         status=np.asarray(res.status, dtype=object),
         end_poses=np.asarray(res.end_poses, dtype=np.float64),
     )
-    drive_path = getattr(sim, "drive_path", None)
-    if continuous and callable(drive_path):
-        out.continuous = _continuous(drive_path, result)
+    if driven and callable(getattr(sim, "drive_path", None)):
+        out.driven = drive_plan(result, sim).to_json()
     return out
 
 
-def _continuous(drive_path: Any, result: PlanResult) -> dict[str, Any]:
-    """Summarise ``Simulator.drive_path(poses (k, 3), primitives (k,)) -> DriveResult`` (per edge, one drive)."""
-    r = drive_path(result.poses, result.primitives, goal=result.goal)  # -> PathDriveResult (closed loop)
-    return {
-        "energy_consumed": r.energy_consumed,
-        "energy_recovered": r.energy_recovered,
-        "real_energy": r.energy,
-        "status": r.status,
-        "edge_energy": [float(v) for v in r.per_edge],
-        "end_pose": [float(v) for v in r.end_pose] if r.complete else None,
-        "goal_error_m": r.goal_miss_m if r.complete else None,
-    }
+def drive_plan(result: PlanResult, simulator: Any) -> Any:
+    """``simulator.drive_path(poses (k+1, 3), primitives (k,), goal=result.goal)``: one closed-loop drive of the
+    found plan -> `joulepath.sim.simulator.PathDriveResult` (``goal_miss_m`` measured to the requested goal)."""
+    goal = np.asarray(result.goal, dtype=np.float64)
+    return simulator.drive_path(result.poses, result.primitives, goal=goal if np.all(np.isfinite(goal)) else None)
