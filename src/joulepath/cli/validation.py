@@ -78,6 +78,8 @@ RANGES: dict[str, Range] = {
     "max_nodes": AT_LEAST_ONE,
     "sim_max_nodes": AT_LEAST_ONE,
     "max_reopen": NON_NEGATIVE,
+    "replan_every": AT_LEAST_ONE,  # edges driven per plan (joulepath drive)
+    "max_edges": AT_LEAST_ONE,
     "heading_bins": Range(4, 360),
     "epochs": AT_LEAST_ONE,
     "patience": AT_LEAST_ONE,
@@ -110,6 +112,7 @@ OUTPUTS: dict[str, dict[str, str]] = {
     "evaluate": {"json_out": "file", "markdown": "file", "plots": "dir"},
     "export-onnx": {"out": "file"},
     "plan": {"out": "file", "plot": "file"},
+    "drive": {"out": "file"},
     "benchmark-planner": {"out": "dir"},
     "reproduce": {"out": "dir"},
     "terrain generate": {"out": "file"},

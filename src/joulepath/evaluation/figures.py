@@ -360,3 +360,78 @@ def plotly_figure(hm: HeightMap, plans: Sequence[PlanResult], *, lattice: Lattic
         margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=620, legend={"x": 0.01, "y": 0.99},
     )
     return fig
+
+
+# --------------------------------------------------------------------------------------------------- missions
+
+
+def plot_mission(hm: HeightMap, mission: Any, path: str | Path, *, title: str = "",
+                 lattice: Lattice | None = None) -> Path:
+    """A receding-horizon mission (`joulepath.planning.mission.Mission`) as a PNG written to ``path``.
+
+    Left: the hillshade zoomed on the route (2 m margin), every plan's arcs (the first one solid, re-plans thinner;
+    the edges not driven dashed), the pivot's achieved pose at each edge end (● with its heading, ✕ where a drive
+    faulted; the simulator reports no denser trace), start ○ and goal × with its tolerance circle. Right:
+    cumulative predicted and measured net energy [J] along the route against arc length driven [m].
+    """
+    plt = _pyplot()
+    lat = lattice or Lattice()
+    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(12.5, 5.6), constrained_layout=True,
+                                   gridspec_kw={"width_ratios": [1.15, 1.0]})
+    extent = _extent(hm)
+    ax.imshow(hillshade(hm), origin="lower", extent=extent, cmap="gray", vmin=0, vmax=1)
+    s = np.linspace(0.0, lat.length, SAMPLES_PER_EDGE)
+    span = [np.asarray(mission.driven_path)[:, :2]]
+    driven_per_plan = [sum(e.plan == i for e in mission.edges) for i in range(len(mission.plans))]
+    for i, plan in enumerate(mission.plans):
+        if not plan.found or len(plan.primitives) == 0:
+            continue
+        arcs = lat.sample(plan.poses[:-1], plan.primitives, s)[..., :2]  # (k, samples, 2)
+        span.append(arcs.reshape(-1, 2))
+        colour = MODEL_COLOURS[i % len(MODEL_COLOURS)]
+        n = driven_per_plan[i]
+        lw = 2.6 if i == 0 else 1.6
+        for j, arc in enumerate(arcs):
+            ax.plot(arc[:, 0], arc[:, 1], c=colour, lw=lw, ls="-" if j < n else "--", alpha=0.9 if j < n else 0.55,
+                    label=(f"plan {i} ({len(plan.primitives)} edges, {n} driven)" if j == 0 else None))
+    route = np.asarray(mission.driven_path)
+    ok = np.array([e.status == "ok" for e in mission.edges], dtype=bool)
+    ends = route[1:][ok]
+    ax.plot(ends[:, 0], ends[:, 1], "o", c="k", ms=4, label="driven: pivot pose at each edge end")
+    ax.quiver(ends[:, 0], ends[:, 1], np.cos(ends[:, 2]), np.sin(ends[:, 2]), angles="xy", scale_units="xy",
+              scale=2.5, width=0.004, color="k")
+    if (~ok).any():
+        ax.plot(route[1:][~ok, 0], route[1:][~ok, 1], "X", c="#d62728", ms=10, label=f"fault: {mission.fault}")
+    ax.plot(mission.start[0], mission.start[1], "o", mfc="none", mec="k", ms=9)
+    ax.plot(mission.goal[0], mission.goal[1], "x", c="k", ms=9, mew=2)
+    ax.add_patch(plt.Circle(tuple(mission.goal), mission.tolerance, fill=False, ls=":", color="k"))
+    pts = np.concatenate(span)
+    lo, hi = pts.min(axis=0) - 2.0, pts.max(axis=0) + 2.0
+    ax.set_xlim(max(lo[0], extent[0]), min(hi[0], extent[1]))
+    ax.set_ylim(max(lo[1], extent[2]), min(hi[1], extent[3]))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title("planned vs driven", fontsize=10)
+    dist = lat.length * np.arange(len(mission.edges) + 1)
+    pred = np.concatenate([[0.0], np.cumsum([e.predicted_energy for e in mission.edges])])
+    meas = np.concatenate([[0.0], np.cumsum([e.measured_energy for e in mission.edges])])
+    ax_e.plot(dist, pred, "-o", ms=3, c="#4c72b0", label=f"predicted ({mission.model})")
+    ax_e.plot(dist, meas, "-o", ms=3, c="#dd8452", label="measured (closed-loop drive, wheels + steering)")
+    if (~ok).any():
+        ax_e.plot(dist[1:][~ok], meas[1:][~ok], "X", c="#d62728", ms=10, label="faulted edge (energy to the fault)")
+    for i in range(1, len(mission.plans)):
+        at = sum(driven_per_plan[:i])
+        ax_e.axvline(lat.length * at, c="0.6", lw=0.8, ls=":")
+    ax_e.axhline(0.0, c="k", lw=0.6)
+    ax_e.set_xlabel("arc length driven [m] (dotted: re-plans)")
+    ax_e.set_ylabel("cumulative net energy [J]")
+    ax_e.legend(loc="best", fontsize=8)
+    ax_e.set_title("energy along the route", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    path = Path(path)
+    fig.savefig(path, dpi=110, format="png")
+    plt.close(fig)
+    return path

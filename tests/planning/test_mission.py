@@ -1,0 +1,125 @@
+"""`run_mission`: the receding-horizon loop (plan, drive N edges, re-plan from the pose reached) with a fake
+simulator, so the bookkeeping is checked exactly and fast; `tests/cli/test_drive.py` drives the real one."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import ConstantModel, grid_map, make_terrain
+
+from joulepath.errors import PlanningError
+from joulepath.lattice import Lattice
+from joulepath.planning import NoSafetyCheck
+from joulepath.planning.mission import REASONS, run_mission
+from joulepath.sim.simulator import PathDriveResult
+
+LAT = Lattice()
+OPTS = {"safety": NoSafetyCheck()}
+
+
+class DriftingSimulator:
+    """Each edge costs ``per_edge`` J (wheels ``per_edge − 1``, steering 1 J) and ends ``drift`` m to the left of
+    its nominal end (so every re-plan starts off the previous plan); the ``fault_at``-th edge driven overall
+    faults half-way with ``fault`` (as `Simulator.drive_path`: energy up to the fault, 0 J after)."""
+
+    def __init__(self, per_edge: float = 15.0, drift: float = 0.05, fault_at: int | None = None,
+                 fault: str = "stall") -> None:
+        self.per_edge, self.drift, self.fault_at, self.fault = per_edge, drift, fault_at, fault
+        self.driven = 0
+        self.calls: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def drive_path(self, poses: np.ndarray, prims: np.ndarray, goal: np.ndarray | None = None) -> PathDriveResult:
+        poses, prims = np.asarray(poses), np.asarray(prims)
+        self.calls.append((poses.copy(), prims.copy()))
+        k = len(prims)
+        ends = LAT.end_poses(poses[:k], prims)
+        ends[:, 0] -= self.drift * np.sin(ends[:, 2])
+        ends[:, 1] += self.drift * np.cos(ends[:, 2])
+        wheel = np.full(k, self.per_edge - 1.0)
+        steer = np.ones(k)
+        done, status = k, "ok"
+        if self.fault_at is not None and self.driven <= self.fault_at < self.driven + k:
+            j = self.fault_at - self.driven
+            done, status = j, self.fault
+            wheel[j], steer[j] = 0.5 * wheel[j], 0.5
+            wheel[j + 1:], steer[j + 1:] = 0.0, 0.0
+        self.driven += done
+        edge_end = np.where(np.arange(k)[:, None] < done, ends, np.nan)
+        end = ends[-1] if status == "ok" else 0.5 * (poses[done] + ends[done])
+        miss = float(np.hypot(*(end[:2] - (ends[-1, :2] if goal is None else goal))))
+        return PathDriveResult(status, wheel, np.zeros(k), steer, np.zeros(k), miss, 0.01, 0.02,
+                               6.875 * done, done, edge_end, end)
+
+
+@pytest.fixture(scope="module")
+def flat():
+    return make_terrain(grid_map(14.0))
+
+
+def test_mission_replans_from_the_pose_reached_until_the_goal(flat):
+    sim = DriftingSimulator(per_edge=15.0, drift=0.05)
+    events = []
+    m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], sim, replan_every=2,
+                    planner_options=OPTS, progress=lambda ev, mission: events.append((ev, len(mission.edges))))
+    assert m.reached and m.reason == "reached" and m.fault is None
+    n = len(m.edges)
+    assert n >= 6 and np.hypot(*(m.driven_path[-1, :2] - [10.0, 7.0])) <= 0.5
+    # every drive is 2 edges (the last one may be shorter); one re-plan per drive after the first
+    assert [len(c[1]) for c in sim.calls[:-1]] == [2] * (len(sim.calls) - 1) and m.replans == len(sim.calls) - 1
+    # each re-plan starts exactly where the previous drive ended (drift included), not on the old plan
+    for plan, (prev_poses, prev_prims) in zip(m.plans[1:], sim.calls[:-1], strict=True):
+        nominal = LAT.end_poses(prev_poses[-2:-1], prev_prims[-1:])[0]  # where the old plan's edge should end
+        assert np.hypot(*(plan.start[:2] - nominal[:2])) == pytest.approx(0.05)
+    for i, plan in enumerate(m.plans[1:], start=1):
+        first = next(e for e in m.edges if e.plan == i)
+        last_before = [e for e in m.edges if e.plan == i - 1][-1]
+        np.testing.assert_array_equal(plan.start, last_before.end_pose)
+        np.testing.assert_array_equal(first.pose, plan.poses[0])
+    # predicted: the model's 10 J/m × 1.375 m, recorded from the plan; measured: the drive's 15 J per edge
+    assert all(e.predicted_energy == pytest.approx(13.75) and e.measured_energy == 15.0 for e in m.edges)
+    assert m.total_predicted_energy == pytest.approx(13.75 * n) and m.total_measured_energy == 15.0 * n
+    # one "plan" event per query, one "edge" event per edge, in order
+    assert [ev for ev, _ in events].count("plan") == len(m.plans)
+    assert [k for ev, k in events if ev == "edge"] == list(range(1, n + 1))
+    doc = json.loads(json.dumps(m.to_json(), allow_nan=False))
+    assert {"reached", "reason", "edges", "total_predicted_energy", "total_measured_energy", "replans",
+            "driven_path"} <= set(doc)
+    assert set(doc["edges"][0]) >= {"pose", "primitive", "predicted_energy", "measured_energy", "status"}
+    assert len(doc["driven_path"]) == n + 1 and doc["driven_path"][0] == [2.0, 7.0, 0.0]
+    assert [p["at_edge"] for p in doc["plans"]] == list(range(0, n, 2))
+
+
+def test_a_fault_ends_the_mission_and_is_left_out_of_the_totals(flat):
+    sim = DriftingSimulator(per_edge=15.0, fault_at=3, fault="off_path")
+    m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], sim, replan_every=2,
+                    planner_options=OPTS)
+    assert not m.reached and m.reason == "fault" and m.fault == "off_path"
+    assert [e.status for e in m.edges] == ["ok", "ok", "ok", "off_path"]
+    assert m.edges[-1].measured_energy == pytest.approx(7.5)  # up to the fault, in its own record
+    assert m.total_measured_energy == 45.0 and m.total_predicted_energy == pytest.approx(3 * 13.75)
+    doc = m.to_json()
+    assert doc["edges"][-1]["status"] == "off_path" and doc["reason"] == "fault" and doc["fault"] == "off_path"
+
+
+def test_max_edges_and_a_plan_longer_than_the_horizon(flat):
+    sim = DriftingSimulator()
+    m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], sim, replan_every=4, max_edges=3,
+                    planner_options=OPTS)
+    assert m.reason == "max_edges" and not m.reached and len(m.edges) == 3 and len(sim.calls) == 1
+    assert len(sim.calls[0][1]) == 3 and m.replans == 0
+    assert m.goal_miss_m > 3.0 and m.reason in REASONS
+
+
+def test_start_at_the_goal_refused_start_and_bad_counts(flat):
+    m = run_mission(ConstantModel(10.0), flat, [5.0, 7.0, 0.0], [5.2, 7.1], DriftingSimulator(),
+                    planner_options=OPTS)
+    assert m.reached and m.edges == [] and m.plans == [] and m.total_measured_energy == 0.0
+    assert math.isclose(m.goal_miss_m, np.hypot(0.2, 0.1))
+    with pytest.raises(PlanningError, match="off the map"):
+        run_mission(ConstantModel(10.0), flat, [-3.0, 7.0, 0.0], [10.0, 7.0], DriftingSimulator(),
+                    planner_options=OPTS)
+    with pytest.raises(PlanningError, match="at least 1"):
+        run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], DriftingSimulator(), replan_every=0)
