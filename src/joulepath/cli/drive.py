@@ -69,6 +69,7 @@ def drive(
     from joulepath.rover import default_spec
     from joulepath.terrain import load_terrain
 
+    out.parent.mkdir(parents=True, exist_ok=True)  # validated as creatable before the command ran
     start_pose = _floats(start, 3, "--start")
     goal_xy = _floats(goal, 2, "--goal")
     truth = _rover(rover)

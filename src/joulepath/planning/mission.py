@@ -45,6 +45,11 @@ a whole-path drive (each re-plan restarts the drive from rest), short enough to 
 DEFAULT_MAX_EDGES = 40
 """Most edges a mission drives (55 m of arcs) before it gives up with ``"max_edges"``."""
 
+GOAL_MARGIN = 0.1
+"""How much closer [m] than the goal tolerance each plan aims (its goal radius is ``tolerance − GOAL_MARGIN``, at
+least half the tolerance): plans end anywhere inside their radius, and a drive that ends a few centimetres off a
+plan ending on the rim would otherwise leave the rover just outside, to re-plan 1.375 m arcs around the goal."""
+
 MissionProgress = Callable[[str, "Mission"], None]
 """``progress(event, mission)``: ``event`` is ``"plan"`` after each planning query (`Mission.plans` grew) and
 ``"edge"`` after each edge driven (`Mission.edges` grew); ``mission`` is the record so far."""
@@ -219,7 +224,7 @@ def run_mission(
     max_edges : int
         Most edges driven (≥ 1).
     tolerance : float
-        Goal radius [m], for the planner and for "reached".
+        Goal radius [m] of "reached"; the planner aims within ``tolerance − GOAL_MARGIN`` (`GOAL_MARGIN`).
     planner_options : mapping, optional
         Keyword arguments of `Planner` (its defaults otherwise; ``tolerance`` is this function's).
     progress : callable(event, mission), optional
@@ -235,7 +240,7 @@ def run_mission(
     start = np.asarray(start, dtype=np.float64).reshape(3)
     goal = np.asarray(goal, dtype=np.float64).reshape(-1)[:2]
     opts = dict(planner_options or {})
-    opts["tolerance"] = float(tolerance)
+    opts["tolerance"] = max(float(tolerance) - GOAL_MARGIN, 0.5 * float(tolerance))
     planner = Planner(model, terrain, **opts)
     say = progress or (lambda _e, _m: None)
     mission = Mission(start=start, goal=goal, tolerance=float(tolerance), model=planner.model_name)
