@@ -62,8 +62,7 @@ def test_a_short_mission_reaches_the_goal_and_costs_what_was_predicted(default_m
 def test_a_heavier_simulated_rover_measures_more_energy(files, default_mission):
     terrain, heavy, d = files
     base, _ = default_mission
-    out = d / "heavy" / "mission.json"
-    out.parent.mkdir()
+    out = d / "heavy" / "mission.json"  # its directory does not exist yet: created
     assert run(["drive", "--terrain", str(terrain), *ARGS, "--rover", str(heavy), "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
     # the model (planning for the default rover) plans the same first path; the heavier truth pays more for it:
