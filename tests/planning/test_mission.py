@@ -123,3 +123,18 @@ def test_start_at_the_goal_refused_start_and_bad_counts(flat):
                     planner_options=OPTS)
     with pytest.raises(PlanningError, match="at least 1"):
         run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], DriftingSimulator(), replan_every=0)
+
+
+def test_report_of_a_faulted_mission(flat, tmp_path):
+    from joulepath.evaluation.mission_report import mission_summary, write_mission_report
+
+    m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], DriftingSimulator(fault_at=3),
+                    replan_every=2, planner_options=OPTS)
+    files = write_mission_report(m, flat.heightmap, tmp_path / "mission.json")
+    assert files == {"png": tmp_path / "mission.png", "html": tmp_path / "mission.html"}
+    assert files["png"].stat().st_size > 20_000
+    page = files["html"].read_text()
+    assert page.count("<tr><td>") == 4 and "stall" in page and "data:image/png;base64," in page
+    summary = dict(mission_summary(m))
+    assert summary["reason"] == "fault (stall)" and summary["measured [J]"] == "45.0"
+    assert summary["energy up to the fault [J]"].startswith("7.5")
