@@ -253,3 +253,101 @@ def make_heuristic(
     if name == "paper":
         return PaperHeuristic(G_up=c["G_up"], G_down=c["G_down"], beta=c["beta"], heightmap=heightmap), origin
     raise ValueError(f"unknown heuristic {name!r}; choose bound, zero, beta or paper")
+
+
+@dataclass(frozen=True, eq=False)
+class CostGridHeuristic:
+    """Nav2 smac_planner's 2-D heuristic on energy: a backward Dijkstra from the goal over coarse cells of reduced
+    cost per metre, plus Johnson's potential.
+
+    H(u) = ε·max(D(u), b·d(u)) + a·m·g·(z_goal − z̄(u)) where D is the least Σ ½(c_i + c_j)·|ij| [J] over 8-connected
+    paths of cell centres from u's cell (bilinear between centres) to a cell whose centre is within the goal disc
+    (+ half a cell diagonal), c [J/m] the per-cell reduced cost per metre, b·d and the potential as in
+    `BoundHeuristic` (``potential``, whose own ε is ignored). H = potential part on goal states (d = 0).
+
+    With c = the model's cheapest reduced cost per metre through the cell (the planner samples it) H is **not
+    admissible**: it is the model's estimate, not a bound; the plan's certificate (``suboptimality_bound``,
+    ``gap_j``) comes from the separate admissible `BoundHeuristic`, whatever orders the search. With c = b
+    everywhere D is b × the 8-connected grid distance, which exceeds the straight-line distance by up to 8 %:
+    no tighter than `BoundHeuristic`, and not admissible either without that factor and a cell's offset.
+
+    Attributes
+    ----------
+    cost : (ny, nx) float
+        Reduced cost per metre [J/m] of each coarse cell (finite, ≥ 0).
+    origin : (2,) float
+        (x, y) [m] of the centre of cell (0, 0); cell (i, j) is centred at origin + (j, i)·cell.
+    cell : float
+        Coarse cell size [m].
+    potential : BoundHeuristic
+        Supplies b, the potential and z_goal.
+    weight : float
+        ε on the non-negative part.
+    """
+
+    cost: np.ndarray
+    origin: np.ndarray
+    cell: float
+    potential: BoundHeuristic
+    weight: float = 1.0
+    name: str = "costgrid"
+
+    def __call__(self, poses: np.ndarray, goal: np.ndarray, tolerance: float) -> np.ndarray:
+        return self.prepare(goal, tolerance)(poses)
+
+    def distances(self, goal: np.ndarray, tolerance: float) -> np.ndarray:
+        """(ny, nx) D [J]: least 8-connected cost from each cell centre to the goal cells (inf where unreachable)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        c = np.asarray(self.cost, dtype=np.float64)
+        ny, nx = c.shape
+        idx = np.arange(ny * nx).reshape(ny, nx)
+        rows, cols, w = [], [], []
+        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            a = idx[max(0, -di) : ny - max(0, di), max(0, -dj) : nx - max(0, dj)]
+            b = idx[max(0, di) : ny + min(0, di) or None, max(0, dj) : nx + min(0, dj) or None]
+            ca = c.reshape(-1)[a.reshape(-1)]
+            cb = c.reshape(-1)[b.reshape(-1)]
+            rows.append(a.reshape(-1))
+            cols.append(b.reshape(-1))
+            w.append(0.5 * (ca + cb) * self.cell * np.hypot(di, dj) + 1e-12)
+        r, k, wt = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
+        graph = coo_matrix((wt, (r, k)), shape=(ny * nx, ny * nx)).tocsr()
+        yy, xx = np.meshgrid(self.origin[1] + np.arange(ny) * self.cell, self.origin[0] + np.arange(nx) * self.cell,
+                             indexing="ij")
+        dgoal = np.hypot(xx - goal[0], yy - goal[1])
+        src = np.flatnonzero(dgoal.reshape(-1) <= float(tolerance) + self.cell / np.sqrt(2.0))
+        if src.size == 0:
+            src = np.array([int(np.argmin(dgoal))])
+        d = dijkstra(graph, directed=False, indices=src, min_only=True)
+        return d.reshape(ny, nx)
+
+    def prepare(self, goal: np.ndarray, tolerance: float):  # noqa: ANN201 - returns a closure
+        """``h(poses (n, 3)) -> (n,)`` [J] for this goal: one Dijkstra, then bilinear look-ups."""
+        dist = self.distances(goal, tolerance)
+        finite = np.isfinite(dist)
+        dist = np.where(finite, dist, np.max(dist[finite]) if finite.any() else 0.0)
+        ny, nx = dist.shape
+        pot = self.potential.with_weight(0.0).prepare(goal, tolerance)
+        b, eps, cell, (x0, y0) = self.potential.per_metre, self.weight, self.cell, self.origin
+        gx, gy, tol = float(goal[0]), float(goal[1]), float(tolerance)
+
+        def h(poses: np.ndarray) -> np.ndarray:
+            poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+            d = np.maximum(np.hypot(poses[:, 0] - gx, poses[:, 1] - gy) - tol, 0.0)
+            fx = np.clip((poses[:, 0] - x0) / cell, 0.0, nx - 1.0)
+            fy = np.clip((poses[:, 1] - y0) / cell, 0.0, ny - 1.0)
+            j0 = np.minimum(fx.astype(np.int64), max(nx - 2, 0))
+            i0 = np.minimum(fy.astype(np.int64), max(ny - 2, 0))
+            tx, ty = fx - j0, fy - i0
+            j1, i1 = np.minimum(j0 + 1, nx - 1), np.minimum(i0 + 1, ny - 1)
+            dv = ((1 - tx) * (1 - ty) * dist[i0, j0] + tx * (1 - ty) * dist[i0, j1] + (1 - tx) * ty * dist[i1, j0]
+                  + tx * ty * dist[i1, j1])
+            return np.where(d > 0, eps * np.maximum(dv, b * d), 0.0) + pot(poses)
+
+        return h
+
+    def with_weight(self, weight: float) -> CostGridHeuristic:
+        """The same heuristic with ε = ``weight`` on its non-negative part."""
+        return replace(self, weight=float(weight))

@@ -19,7 +19,7 @@ from joulepath.features.edges import EdgeBatch
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyModel
 from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds
-from joulepath.planning.heuristics import BoundHeuristic, Heuristic, make_heuristic
+from joulepath.planning.heuristics import BoundHeuristic, CostGridHeuristic, Heuristic, make_heuristic
 from joulepath.planning.result import PlanResult
 from joulepath.planning.search import Successors, astar
 from joulepath.planning.terrain_query import height_at
@@ -52,6 +52,23 @@ plan reports the ε it certifies (this one, or the tighter one its lower bound p
 DEFAULT_TOLERANCE = 0.5
 """Goal radius [m]: the goal is reached when the pivot is within this horizontal distance of the goal (x, y)."""
 
+RASTER_MIN_DENSITY = 128.0
+"""Least cloud density [points/m² of the height map's valid area] at which the planner uses the raster feature
+path (`joulepath.features.raster`); sparser clouds keep the exact path (docs/planning.md, "Edge cost")."""
+
+COSTGRID_CELL = 1.0
+"""Coarse cell [m] of the "costgrid" heuristic (Nav2 smac_planner's 2-D heuristic on the model's costs)."""
+
+COSTGRID_HEADINGS = 8
+"""Headings of the straight edge sampled through each coarse cell's centre for the "costgrid" heuristic."""
+
+COSTGRID_MARGIN = 4.0
+"""The "costgrid" window: the start–goal bounding box grown by this [m] (clipped to the map); outside it H is
+the bound heuristic's b·d part."""
+
+CACHE_LIMIT = 400_000
+"""Most states whose edge costs a `Planner` keeps across queries (≈ 1 KB each); beyond it the cache is cleared."""
+
 START_KEY = ("start",)
 """The start is its own state, so its exact (unsnapped) pose never shares a cache entry with a cell centre."""
 
@@ -65,7 +82,9 @@ class Planner:
         Supplies edge costs: ``predict(EdgeBatch).net`` [J].
     terrain : Terrain
     heuristic : str or Heuristic
-        "bound" (default, `BoundHeuristic`), "zero", "beta", "paper" or any callable
+        "bound" (default, `BoundHeuristic`), "costgrid" (`CostGridHeuristic` on the model's own cheapest reduced
+        cost per metre through each `COSTGRID_CELL` cell: straight edges at `COSTGRID_HEADINGS` headings, batched,
+        cached per planner; not admissible), "zero", "beta", "paper" or any callable
         ``h(poses (n,3), goal (2,), tolerance) -> (n,)``.
     heuristic_constants : dict, path, model or None
         Source of G_up, G_down, beta (see `heuristics.heuristic_constants`); None: the shipped ramp model.
@@ -98,6 +117,11 @@ class Planner:
         towards 1 (ε ← 1 + 0.8·(ε − 1): 12 → 9.8 → 8.0 → 6.6 → … → 1), reusing every cached edge cost, until
         this many seconds of the query have passed or a pass proves its path optimal; the plan is the cheapest
         found and the certified lower bound the best of all passes. None (default): one search.
+    feature_path : "exact", "raster" or None
+        How the search computes the edges' features (`EdgeBatch.feature_path`). None (default): "raster" when the
+        terrain's cloud has at least `RASTER_MIN_DENSITY` points per m² (`cloud_density`), else "exact". With
+        "raster" the final path's edges are re-predicted on the exact path, so ``predicted_energy`` and the
+        per-edge energies keep their definition (the search's own sum is ``stats["search_energy_j"]``).
     clamp : bool or None
         Raise every edge cost to the physics lower bound (`joulepath.rover.bounds`), which makes the "bound"
         heuristic consistent and the certified gap valid. None (default): clamp every model except the simulator
@@ -123,6 +147,7 @@ class Planner:
         batched: bool = True,
         clamp: bool | None = None,
         anytime_s: float | None = None,
+        feature_path: str | None = None,
     ) -> None:
         if mode not in ("lattice", "hybrid"):
             raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
@@ -140,7 +165,9 @@ class Planner:
         self.batched = batched
         # the most an edge moves the pivot towards the goal: the arc (chord ≤ arc) plus the snapping offset
         step = self.lattice.length + (self.grid.cell / np.sqrt(2.0) if mode == "lattice" else 0.0)
-        if isinstance(heuristic, str):
+        if heuristic == "costgrid":
+            self.heuristic, self.heuristic_origin = _ModelCostGrid(), "model costs per metre on a coarse grid"
+        elif isinstance(heuristic, str):
             self.heuristic, self.heuristic_origin = make_heuristic(
                 heuristic, terrain.heightmap, heuristic_constants, spec=self.spec, step=step
             )
@@ -159,7 +186,13 @@ class Planner:
         self.anytime_s = None if anytime_s is None else float(anytime_s)
         self.bounds = SwathBounds(terrain.heightmap, self.lattice, self.spec)
         self._local_ends = self.lattice.end_poses(np.zeros((self.lattice.n, 3)), np.arange(self.lattice.n))
+        if feature_path is None:
+            feature_path = "raster" if cloud_density(terrain) >= RASTER_MIN_DENSITY else "exact"
+        if feature_path not in ("exact", "raster"):
+            raise ValueError(f"feature_path must be 'exact' or 'raster', got {feature_path!r}")
+        self.feature_path = feature_path
         self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._cell_cost: np.ndarray | None = None
         self._succ_cache: dict[Hashable, Successors] = {}
         self.counters: dict[str, float] = {}
         self._reset_counters()
@@ -174,7 +207,7 @@ class Planner:
              "edges_clamped", "edges_below_bound"),
             0,
         )
-        self.counters.update(model_time_s=0.0, safety_time_s=0.0)
+        self.counters.update(model_time_s=0.0, safety_time_s=0.0, heuristic_time_s=0.0, heuristic_edges=0)
 
     # --- injected pieces -------------------------------------------------------------------------------------
 
@@ -218,7 +251,7 @@ class Planner:
         m = prims.size
         ec, er = np.zeros(m), np.zeros(m)
         ok = np.zeros(m, dtype=bool)
-        batch = EdgeBatch(poses, prims, self.terrain, self.lattice, self.spec)
+        batch = EdgeBatch(poses, prims, self.terrain, self.lattice, self.spec, feature_path=self.feature_path)
         t0 = time.perf_counter()
         safe = np.asarray(self.safety(batch), dtype=bool).reshape(m)
         t1 = time.perf_counter()
@@ -249,6 +282,7 @@ class Planner:
         if self.mode == "lattice":
             hit = self._succ_cache.get(key)
             if hit is not None:
+                self.counters["cache_hits"] += 1
                 return hit
         ec, er, valid = self.edge_energies(pose, key)
         idx = np.flatnonzero(valid)
@@ -284,11 +318,20 @@ class Planner:
     def validate(self, start: np.ndarray, goal: np.ndarray) -> None:
         """Raise `PlanningError` (one line) for a start or goal off the map, or an untraversable start or goal.
 
-        Starts a new query: the edge-cost caches and counters are reset (the start's edges, evaluated here, stay
-        cached for the search).
+        Starts a new query: the counters are reset and the start's cache entries dropped (the start's edges,
+        evaluated here, stay cached for the search). The edge costs of lattice states (a function of the state: its
+        pose is the cell centre) and of hybrid mode's exact poses stay cached across queries on this planner;
+        they are cleared when the model, terrain, features path, grid, mode or clamping changed.
         """
-        self._cache.clear()
-        self._succ_cache.clear()
+        fingerprint = (id(self.model), id(self.terrain), self.feature_path, self.grid, self.mode, self.clamp,
+                       id(self.safety), self.batched)
+        if fingerprint != getattr(self, "_fingerprint", None) or len(self._cache) > CACHE_LIMIT:
+            self._cache.clear()
+            self._succ_cache.clear()
+            self._cell_cost = None
+            self._fingerprint = fingerprint
+        self._cache.pop(START_KEY, None)
+        self._succ_cache.pop(START_KEY, None)
         self._reset_counters()
         hm = self.terrain.heightmap
         xmin, ymin, xmax, ymax = hm.bounds
@@ -353,8 +396,9 @@ class Planner:
         expand_time = 0.0
         for i, w in enumerate(weights):
             run = astar(
-                start, START_KEY, self.expand, self._priority_heuristic(goal, w), is_goal, max_nodes=self.max_nodes,
-                max_reopen=self.max_reopen, lower_bound=lower, deadline=deadline if i else None,
+                start, START_KEY, self.expand, self._priority_heuristic(start, goal, w), is_goal,
+                max_nodes=self.max_nodes, max_reopen=self.max_reopen, lower_bound=lower,
+                deadline=deadline if i else None,
             )
             passes.append({"weight": w, "reason": run.reason, "nodes_expanded": run.nodes_expanded,
                            "cost_j": float(run.cost) if run.reason == "found" else None})
@@ -384,6 +428,10 @@ class Planner:
         ckeys = [self._cache_key(p, k) for p, k in zip(poses[:-1], keys, strict=True)]
         ec = np.array([self._cache[k][0][p] for k, p in zip(ckeys, prims, strict=True)], dtype=np.float64)
         er = np.array([self._cache[k][1][p] for k, p in zip(ckeys, prims, strict=True)], dtype=np.float64)
+        search_energy = float(np.sum(ec - er))
+        exact_unsafe = 0
+        if self.feature_path == "raster" and prims.size and self._reads_features():
+            ec, er, exact_unsafe = self._exact_energies(poses[:-1], prims)
         # the guarantee (docs/planning.md): exact on the fixed lattice graph for costs ≥ the bound
         certified = found and self.mode == "lattice" and (self.clamp or self.counters["edges_below_bound"] == 0)
         gap = max(out.cost - out.lower_bound, 0.0) if certified else float("nan")
@@ -399,6 +447,9 @@ class Planner:
             heading_bins=self.grid.heading_bins,
             clamp=self.clamp,
             lower_bound_j=float(out.lower_bound) if np.isfinite(out.lower_bound) else None,
+            feature_path=self.feature_path,
+            search_energy_j=search_energy,
+            path_edges_unsafe_exact=int(exact_unsafe),
         )
         if self.anytime_s is not None:
             stats["anytime_passes"] = passes
@@ -426,6 +477,76 @@ class Planner:
             gap_j=gap,
         )
 
+    def cost_grid(self, start: np.ndarray, goal: np.ndarray) -> CostGridHeuristic:
+        """The "costgrid" heuristic for a query: the model's cheapest reduced cost per metre [J/m] through each
+        `COSTGRID_CELL` cell of the start–goal window (`COSTGRID_MARGIN`).
+
+        Per cell, the straight primitive centred on the cell's centre at `COSTGRID_HEADINGS` headings goes through
+        the same pruning and model as the search's edges (all cells of the window in batches of 4096 edges); its
+        cost, clamped to the bound like the search's, is reduced by Johnson's potential and divided by the arc
+        length; the cell keeps the least. Cells with no valid edge cost twice the window's dearest cell. Cell
+        costs are cached on the planner across queries; the time goes to ``stats["heuristic_time_s"]``.
+        """
+        t0 = time.perf_counter()
+        hm, cell = self.terrain.heightmap, COSTGRID_CELL
+        xmin, ymin, xmax, ymax = hm.bounds
+        nx, ny = int(np.floor((xmax - xmin) / cell)) + 1, int(np.floor((ymax - ymin) / cell)) + 1
+        if self._cell_cost is None:
+            self._cell_cost = np.full((ny, nx), np.nan)
+        lo = np.minimum(start[:2], goal[:2]) - COSTGRID_MARGIN
+        hi = np.maximum(start[:2], goal[:2]) + COSTGRID_MARGIN
+        j0, i0 = (int(v) for v in np.clip(np.floor((lo - (xmin, ymin)) / cell), 0, (nx - 1, ny - 1)))
+        j1, i1 = (int(v) for v in np.clip(np.ceil((hi - (xmin, ymin)) / cell), 0, (nx - 1, ny - 1)))
+        win = self._cell_cost[i0 : i1 + 1, j0 : j1 + 1]
+        todo = np.argwhere(np.isnan(win))
+        if todo.size:
+            cx = xmin + (j0 + todo[:, 1]) * cell
+            cy = ymin + (i0 + todo[:, 0]) * cell
+            yaw = np.arange(COSTGRID_HEADINGS) * (2.0 * np.pi / COSTGRID_HEADINGS)
+            half = 0.5 * self.lattice.length
+            yy = np.tile(yaw, cx.size)
+            poses = np.stack([np.repeat(cx, yaw.size) - half * np.cos(yy), np.repeat(cy, yaw.size) - half * np.sin(yy),
+                              np.mod(yy + np.pi, 2 * np.pi) - np.pi], axis=1)
+            prims = np.full(len(poses), self.lattice.n // 2)
+            per_m = np.full(len(poses), np.inf)
+            inside = np.flatnonzero(self.bounds.poses_inside(poses, prims))
+            saved = dict(self.counters)
+            for k in range(0, inside.size, 4096):
+                sel = inside[k : k + 4096]
+                ec, er, ok = self._evaluate(poses[sel], prims[sel])
+                ends = self.lattice.end_poses(poses[sel], prims[sel])
+                z0 = wheel_height(hm, poses[sel], self.spec)
+                z1 = wheel_height(hm, ends, self.spec)
+                net = np.maximum(ec - er, self.energy_bound.net(z1 - z0, self.lattice.length))
+                phi = self.lower_bound.potential_factor * self.energy_bound.weight
+                red = (net + phi * (z0 - z1)) / self.lattice.length
+                per_m[sel] = np.where(ok & np.isfinite(red), red, np.inf)
+            edges = int(inside.size)
+            self.counters = saved
+            self.counters["heuristic_edges"] += edges
+            win[todo[:, 0], todo[:, 1]] = per_m.reshape(-1, yaw.size).min(axis=1)
+        cost = np.maximum(win, self.lower_bound.per_metre)
+        finite = np.isfinite(cost)
+        cost = np.where(finite, cost, 2.0 * cost[finite].max() if finite.any() else self.lower_bound.per_metre)
+        self.counters["heuristic_time_s"] += time.perf_counter() - t0
+        return CostGridHeuristic(cost, np.array([xmin + j0 * cell, ymin + i0 * cell]), cell, self.lower_bound)
+
+    def _reads_features(self) -> bool:
+        """Whether the model's costs depend on the features path (the simulator's do not: it drives the map)."""
+        from joulepath.models.sim import SimulatorModel
+
+        return not isinstance(self.model, SimulatorModel)
+
+    def _exact_energies(self, poses: np.ndarray, prims: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """(E_c (k,), E_r (k,)) [J] of the path's edges from poses (k, 3) re-predicted on the exact features path in
+        one batch, and how many of them the exact safety check rejects (counted, the energies kept)."""
+        batch = EdgeBatch(poses, prims, self.terrain, self.lattice, self.spec, feature_path="exact")
+        unsafe = int((~np.asarray(self.safety(batch), dtype=bool).reshape(-1)).sum())
+        pred = self.model.predict(batch)
+        ec = np.asarray(pred.energy_consumed, dtype=np.float64).reshape(-1)
+        er = np.asarray(pred.energy_recovered, dtype=np.float64).reshape(-1)
+        return ec, er, unsafe
+
     def _epsilon(self, start: np.ndarray, goal: np.ndarray, cost: float, lower: float, weight: float) -> float:
         """Certified factor ε on the reduced cost: the least of the weight (a priori, for the "bound" heuristic)
         and (C + Δ) / (L + Δ) with L the certified lower bound and Δ = φ(start) − min φ over goal states
@@ -436,14 +557,16 @@ class Planner:
         )
         post = (cost + delta) / (lower + delta) if lower + delta > 0 else float("inf")
         heur = self.heuristic
-        prior = weight * heur.weight if isinstance(heur, BoundHeuristic) else np.inf
+        prior = weight * heur.weight if type(heur) is BoundHeuristic else np.inf
         eps = max(min(prior, post), 1.0)
         return eps if np.isfinite(eps) else float("nan")
 
-    def _priority_heuristic(self, goal: np.ndarray, weight: float):  # noqa: ANN202 - returns a closure
+    def _priority_heuristic(self, start: np.ndarray, goal: np.ndarray, weight: float):  # noqa: ANN202 - closure
         """``h(poses (m, 3)) -> (m,)`` that orders the search: ε = ``weight`` on the reduced part for
-        `BoundHeuristic`, ε·H for any other heuristic."""
+        `BoundHeuristic` and "costgrid", ε·H for any other heuristic."""
         heur = self.heuristic
+        if isinstance(heur, _ModelCostGrid):
+            return self.cost_grid(start, goal).with_weight(weight).prepare(goal, self.tolerance)
         if isinstance(heur, BoundHeuristic):
             return heur.with_weight(weight * heur.weight).prepare(goal, self.tolerance)
         prepare = getattr(heur, "prepare", None)
@@ -458,6 +581,20 @@ class Planner:
             return v if weight == 1.0 else weight * v
 
         return h
+
+
+class _ModelCostGrid:
+    """Marker for the "costgrid" heuristic, built per query by `Planner.cost_grid`."""
+
+    name = "costgrid"
+
+
+def cloud_density(terrain: Terrain) -> float:
+    """Points per m² [1/m²] of ``terrain``'s cloud over the height map's valid (finite) area; 0 without a cloud."""
+    cloud = getattr(terrain, "cloud", None)
+    hm = terrain.heightmap
+    area = float(np.isfinite(hm.z).sum()) * hm.resolution**2
+    return len(cloud) / area if cloud is not None and area > 0 else 0.0
 
 
 def _fmt(p: np.ndarray) -> str:
