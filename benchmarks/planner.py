@@ -15,12 +15,19 @@ steady-state coefficients of the 25 kg rover. ``sim`` (DynSim) runs on a few nod
 
 Prints the figures and writes benchmarks/results/planner.json.
 
-``--range`` measures search at range instead (issue 9), on a 44 m map: expansions and wall time per problem
-against straight-line distance (5, 15, 30, 50 m) for conv1d and ramp with the default search (lattice mode,
-bound heuristic, ε = `DEFAULT_WEIGHT`), the previous default (hybrid mode, paper heuristic, plain A*) in the
-same run as the baseline, and, on the small problems, the default's cost against the exact optimum of the
-same lattice graph (A* with ε = 1 and unlimited re-opening, whose certified gap is 0: Dijkstra on the reduced,
-non-negative costs ordered by an admissible heuristic). Writes benchmarks/results/planner_range.json.
+``--feature-path exact|raster`` forces the planner's features path (default: its density rule) for the
+before/after node-time split.
+
+``--range`` measures search at range instead (issue 9), on a 44 m map: expansions, wall time (cold, and warm: the
+query repeated on the same planner, whose edge-cost cache then serves it), node-time split and cost per problem
+against straight-line distance (5, 15, 30, 50 m) for conv1d and ramp with the searches of `VARIANTS` (the
+default, the default on exact features, "costgrid" at ε = 2 and 1.5), optionally the pre-issue-9 default (hybrid
+mode, paper heuristic, plain A*; ``--baseline-nodes 0`` skips it), and, on the small problems, each variant's cost
+against the exact optimum of the same lattice graph (A* with ε = 1 and unlimited re-opening, whose certified gap is
+0) with its empirical ε on the reduced cost. Writes benchmarks/results/planner_range.json.
+
+``--density`` compares the raster and exact features paths against cloud density (the planner's
+`RASTER_MIN_DENSITY` rule); writes benchmarks/results/planner_density.json.
 """
 
 from __future__ import annotations
@@ -84,6 +91,7 @@ def run_queries(planner: Planner, problems: list) -> dict[str, float]:
     expand = safety = model = 0.0
     found = 0
     for p in problems:
+        planner.clear_cache()  # node time of cold queries: no edge cost from an earlier run or problem
         r = planner.plan(np.array(p.start), np.array(p.goal))
         nodes += r.nodes_expanded
         expand += r.expand_time_s
@@ -105,6 +113,7 @@ def run_queries(planner: Planner, problems: list) -> dict[str, float]:
 
 
 def peak_memory(planner: Planner, problem) -> float:
+    planner.clear_cache()
     tracemalloc.start()
     planner.plan(np.array(problem.start), np.array(problem.goal))
     _, peak = tracemalloc.get_traced_memory()
@@ -125,10 +134,36 @@ def range_problems(size: float, distances: tuple[float, ...]) -> list[tuple[floa
 def one(planner: Planner, start: np.ndarray, goal: np.ndarray) -> dict[str, float | str | None]:
     t0 = time.perf_counter()
     r = planner.plan(start, goal)
+    n = max(r.nodes_expanded, 1)
+    st = r.stats
     return {"reason": r.reason, "nodes_expanded": r.nodes_expanded, "wall_s": time.perf_counter() - t0,
-            "node_time_ms": 1e3 * r.node_time_s, "cost_j": float(r.search_cost) if r.found else None,
+            "node_time_ms": 1e3 * r.node_time_s, "safety_ms_per_node": 1e3 * st["safety_time_s"] / n,
+            "model_ms_per_node": 1e3 * st["model_time_s"] / n,
+            "search_ms_per_node": 1e3 * (r.expand_time_s - st["safety_time_s"] - st["model_time_s"]) / n,
+            "heuristic_s": st.get("heuristic_time_s", 0.0), "feature_path": st.get("feature_path"),
+            "cost_j": float(r.search_cost) if r.found else None,
+            "predicted_j": float(r.predicted_energy) if r.found else None,
             "suboptimality_bound": float(r.suboptimality_bound) if np.isfinite(r.suboptimality_bound) else None,
             "gap_j": float(r.gap_j) if np.isfinite(r.gap_j) else None}
+
+
+VARIANTS = {
+    "default": {},
+    "exact_features": {"feature_path": "exact"},
+    "costgrid_e2": {"heuristic": "costgrid", "weight": 2.0},
+    "costgrid_e1.5": {"heuristic": "costgrid", "weight": 1.5},
+}
+"""Searches compared by ``--range``: the default (raster features on this dense cloud), the default on the exact
+features path (the default before raster planning: the baseline of the node-time split), and the "costgrid"
+heuristic at two weights. Each problem gets fresh planners (cold caches) and then repeats the query on the same
+planner ("warm": the cross-query edge-cost cache)."""
+
+
+def reduced_delta(planner: Planner, start: np.ndarray, goal: np.ndarray) -> float:
+    """Δ = φ(start) − least goal potential [J]: a cost C is C + Δ ≥ 0 on the reduced graph."""
+    lb = planner.lower_bound
+    return float(lb.potential(start.reshape(1, 3))[0]) - lb.potential_factor * lb.bound.weight * lb.goal_height(
+        goal, planner.tolerance)
 
 
 def range_benchmark(args: argparse.Namespace) -> None:
@@ -140,32 +175,92 @@ def range_benchmark(args: argparse.Namespace) -> None:
     budget = 2000 if args.quick else args.baseline_nodes
     rows = []
     ms = models()
-    for name in ("conv1d", "ramp"):
+    load0 = os.getloadavg()[0]
+    for name in args.models.split(","):
         model = ms[name][0]
-        default = Planner(model, terrain)
-        baseline = Planner(model, terrain, heuristic_constants=ms["ramp"][0], max_nodes=budget, **BASELINE)
-        one(default, *range_problems(size, (5.0,))[0][1:])  # warm-up
+        one(Planner(model, terrain), *range_problems(size, (5.0,))[0][1:])  # warm-up: raster, sessions
+        one(Planner(model, terrain, feature_path="exact"), *range_problems(size, (5.0,))[0][1:])  # spatial index
         for d, start, goal in range_problems(size, distances):
-            a, b = one(default, start, goal), one(baseline, start, goal)
-            rows.append({"model": name, "distance_m": d, "start": start.tolist(), "goal": goal.tolist(),
-                         "default": a, "baseline": b})
-            print(f"{name:6s} {d:4.0f} m  default {a['reason']:5s} {a['nodes_expanded']:6d} nodes {a['wall_s']:6.1f} s"
-                  f" ε {a['suboptimality_bound']} gap {a['gap_j']}  | baseline {b['reason']} "
-                  f"{b['nodes_expanded']} nodes {b['wall_s']:.1f} s")
+            row = {"model": name, "distance_m": d, "start": start.tolist(), "goal": goal.tolist()}
+            for label, kw in VARIANTS.items():
+                planner = Planner(model, terrain, **kw)
+                row[label] = one(planner, start, goal)
+                row[label + "_warm"] = one(planner, start, goal)
+            if budget > 0:
+                baseline = Planner(model, terrain, heuristic_constants=ms["ramp"][0], max_nodes=budget,
+                                   feature_path="exact", **BASELINE)
+                row["baseline"] = one(baseline, start, goal)
+            rows.append(row)
+            line = "  ".join(f"{lb} {row[lb]['reason'][:5]} {row[lb]['nodes_expanded']} n {row[lb]['wall_s']:.2f} s "
+                             f"(warm {row[lb + '_warm']['wall_s']:.2f}) {row[lb]['cost_j'] or float('nan'):.0f} J "
+                             f"ε {row[lb]['suboptimality_bound'] or float('nan'):.2f}" for lb in VARIANTS)
+            print(f"{name:6s} {d:4.0f} m  {line}", flush=True)
         for d, start, goal in range_problems(size, (3.0, 5.0))[:: 1 if not args.quick else 4]:
             exact = Planner(model, terrain, weight=1.0, max_reopen=None, max_nodes=args.exact_nodes)
-            e, a = one(exact, start, goal), one(default, start, goal)
-            rel = None if e["cost_j"] is None or a["cost_j"] is None else a["cost_j"] - e["cost_j"]
-            rows.append({"model": name, "distance_m": d, "start": start.tolist(), "goal": goal.tolist(),
-                         "default": a, "exact": e, "default_minus_optimum_j": rel})
-            print(f"{name:6s} {d:4.0f} m  optimum {e['cost_j']} J ({e['reason']}, {e['nodes_expanded']} nodes, gap "
-                  f"{e['gap_j']}), default {a['cost_j']} J: excess {rel} J")
+            e = one(exact, start, goal)
+            delta = reduced_delta(exact, start, goal)
+            row = {"model": name, "distance_m": d, "start": start.tolist(), "goal": goal.tolist(), "exact": e,
+                   "delta_j": delta}
+            for label, kw in VARIANTS.items():
+                a = one(Planner(model, terrain, **kw), start, goal)
+                ok = e["cost_j"] is not None and a["cost_j"] is not None and e["reason"] == "found"
+                row[label] = a
+                row[label + "_minus_optimum_j"] = a["cost_j"] - e["cost_j"] if ok else None
+                row[label + "_empirical_eps"] = (a["cost_j"] + delta) / (e["cost_j"] + delta) if ok else None
+            rows.append(row)
+            print(f"{name:6s} {d:4.0f} m  optimum {e['cost_j']} J ({e['reason']}, {e['nodes_expanded']} nodes) "
+                  + "  ".join(f"{lb}: +{row[lb + '_minus_optimum_j']} J, ε {row[lb + '_empirical_eps']}"
+                              for lb in VARIANTS), flush=True)
     doc = {"benchmark": "planner_range", "terrain": {"family": args.family, "size_m": size, "seed": args.seed},
-           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
-           "baseline": BASELINE, "baseline_max_nodes": budget, "rows": rows}
+           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min_start": load0,
+                       "load_avg_1min_end": os.getloadavg()[0]},
+           "variants": VARIANTS, "baseline": BASELINE, "baseline_max_nodes": budget, "rows": rows}
     OUT_RANGE.parent.mkdir(parents=True, exist_ok=True)
     OUT_RANGE.write_text(json.dumps(doc, indent=1) + "\n")
     print(f"wrote {OUT_RANGE}")
+
+
+def density_sweep(args: argparse.Namespace) -> None:
+    """Raster vs exact features against cloud density (the planner's `RASTER_MIN_DENSITY` rule): conv1d ΔE and
+    flipped safety verdicts on 800 random edges of 20 m met and quarry maps, next to the exact path's own change
+    from a 256 pts/m² reference sampling. Writes benchmarks/results/planner_density.json."""
+    from joulepath.features.grid import edge_features
+    from joulepath.features.raster import raster_features
+    from joulepath.lattice import Lattice
+
+    spec, lat = default_spec(), Lattice()
+    model = models()["conv1d"][0]
+    n, size = 800, 20.0
+    rng = np.random.default_rng(2)
+    poses = np.c_[rng.uniform(3, size - 3, (n, 2)), rng.uniform(-np.pi, np.pi, n)]
+    prims = rng.integers(0, 9, n)
+    curv = lat.curvature(prims)
+
+    def net(f):  # noqa: ANN001, ANN202
+        p = model.predict_grids(f.grids, curvature=curv, speed=spec.control.speed)
+        return p.energy_consumed - p.energy_recovered
+
+    rows = []
+    for fam in ("met", "quarry"):
+        hm = generate(fam, size=size, seed=1)
+        ref = edge_features(Terrain.from_heightmap(hm, density=256.0, seed=2).cloud, poses, prims, lat, spec)
+        e_ref = net(ref)
+        for dens in (32.0, 64.0, 128.0, 256.0):
+            cloud = Terrain.from_heightmap(hm, density=dens, seed=1).cloud
+            ex = edge_features(cloud, poses, prims, lat, spec)
+            ra = raster_features(cloud, poses, prims, lat, spec)
+            ok = ex.traversable & ref.traversable
+            e_ex, e_ra = net(ex), net(ra)
+            row = {"family": fam, "density": dens, "edges_safe_both": int(ok.sum()),
+                   "raster_vs_exact_dE_mean_j": float(np.abs(e_ra - e_ex)[ok].mean()) if ok.any() else None,
+                   "raster_vs_exact_flips": int((ra.traversable != ex.traversable).sum()),
+                   "exact_vs_ref256_dE_mean_j": float(np.abs(e_ex - e_ref)[ok].mean()) if ok.any() else None,
+                   "exact_vs_ref256_flips": int((ex.traversable != ref.traversable).sum())}
+            rows.append(row)
+            print(row, flush=True)
+    out = OUT.parent / "planner_density.json"
+    out.write_text(json.dumps({"benchmark": "planner_density", "edges": n, "rows": rows}, indent=1) + "\n")
+    print(f"wrote {out}")
 
 
 def main() -> None:
@@ -175,6 +270,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1, help="--range: terrain seed")
     ap.add_argument("--baseline-nodes", type=int, default=5000, help="--range: the baseline's expansion budget")
     ap.add_argument("--exact-nodes", type=int, default=20000, help="--range: the exact search's budget")
+    ap.add_argument("--models", default="conv1d,ramp", help="--range: models, comma-separated")
+    ap.add_argument("--density", action="store_true", help="raster vs exact features against cloud density")
+    ap.add_argument("--feature-path", default=None, help="node-time run: exact or raster (default: the planner's)")
     ap.add_argument("--problems", type=int, default=6)
     ap.add_argument("--max-nodes", type=int, default=1500)
     ap.add_argument("--sim-nodes", type=int, default=3)
@@ -183,6 +281,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.range:
         range_benchmark(args)
+        return
+    if args.density:
+        density_sweep(args)
         return
     n_problems = 2 if args.quick else args.problems
     max_nodes = 300 if args.quick else args.max_nodes
@@ -198,7 +299,7 @@ def main() -> None:
     ms = models()
     ramp_model = ms["ramp"][0]
     for name, (model, origin) in ms.items():
-        kw = dict(heuristic_constants=ramp_model, **BASELINE)  # node time on the searches measured before issue 9
+        kw = dict(heuristic_constants=ramp_model, feature_path=args.feature_path, **BASELINE)  # as before issue 9
         if name == "sim":
             planner = Planner(model, terrain, max_nodes=args.sim_nodes, **kw)
             res = run_queries(planner, problems[:1])

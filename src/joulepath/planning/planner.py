@@ -193,6 +193,7 @@ class Planner:
         self.feature_path = feature_path
         self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._cell_cost: np.ndarray | None = None
+        self._fingerprint: tuple | None = None
         self._succ_cache: dict[Hashable, Successors] = {}
         self.counters: dict[str, float] = {}
         self._reset_counters()
@@ -208,6 +209,10 @@ class Planner:
             0,
         )
         self.counters.update(model_time_s=0.0, safety_time_s=0.0, heuristic_time_s=0.0, heuristic_edges=0)
+
+    def clear_cache(self) -> None:
+        """Forget every cached edge cost, successor set and "costgrid" cell cost (the next query starts cold)."""
+        self._fingerprint = None
 
     # --- injected pieces -------------------------------------------------------------------------------------
 
@@ -323,9 +328,12 @@ class Planner:
         pose is the cell centre) and of hybrid mode's exact poses stay cached across queries on this planner;
         they are cleared when the model, terrain, features path, grid, mode or clamping changed.
         """
-        fingerprint = (id(self.model), id(self.terrain), self.feature_path, self.grid, self.mode, self.clamp,
-                       id(self.safety), self.batched)
-        if fingerprint != getattr(self, "_fingerprint", None) or len(self._cache) > CACHE_LIMIT:
+        objects = (self.model, self.terrain, self.safety)  # compared by identity (the objects are kept alive here)
+        fingerprint = (objects, (self.feature_path, self.grid, self.mode, self.clamp, self.batched))
+        old = self._fingerprint
+        same = old is not None and all(a is b for a, b in zip(old[0], objects, strict=True))
+        same = same and old[1] == fingerprint[1]
+        if not same or len(self._cache) > CACHE_LIMIT:
             self._cache.clear()
             self._succ_cache.clear()
             self._cell_cost = None
