@@ -4,6 +4,7 @@ from joulepath.planning.collision import FeatureSafetyCheck, NoSafetyCheck, Safe
 from joulepath.planning.heuristics import (
     BetaHeuristic,
     BoundHeuristic,
+    CostGridHeuristic,
     Heuristic,
     PaperHeuristic,
     ZeroHeuristic,
@@ -31,6 +32,7 @@ __all__ = [
     "DEFAULT_WEIGHT",
     "BetaHeuristic",
     "BoundHeuristic",
+    "CostGridHeuristic",
     "FeatureSafetyCheck",
     "HYBRID_GRID",
     "Heuristic",
