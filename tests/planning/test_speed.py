@@ -129,3 +129,18 @@ def test_costgrid_search_keeps_a_valid_certificate(seed):
     delta = float(lb.potential(start.reshape(1, 3))[0]) - lb.potential_factor * lb.bound.weight * lb.goal_height(
         goal, ref.tolerance)
     assert res.search_cost + delta <= res.suboptimality_bound * (opt + delta) + 1e-6
+
+
+def test_golden_raster_search_lattice_mode():
+    # Golden values of the default search on the raster path (recorded 2026-12-15, lattice mode, default bound
+    # heuristic, ε = 12, FeatureSafetyCheck): smooth_random_map(seed=7) sampled at 256 pts/m² (seed 0),
+    # RoughnessModel. Pinned exactly (the lattice graph is fixed); they change only when the raster features, the
+    # search order or the discretisation change on purpose. The exact path finds the same path here.
+    hm = smooth_random_map(seed=7)
+    terrain = Terrain.from_heightmap(hm, density=256.0, seed=0)
+    res = Planner(RoughnessModel(), terrain).plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
+    assert res.found and res.stats["feature_path"] == "raster"
+    assert res.nodes_expanded == 244
+    assert res.primitives.tolist() == [4, 4, 4, 3, 4, 6, 4, 1, 6]
+    assert res.search_cost == pytest.approx(132.0134117424887, abs=1e-6)  # raster costs, clamped to the bound
+    assert res.predicted_energy == pytest.approx(90.37236297168167, abs=1e-6)  # the model's, exact features
