@@ -69,7 +69,8 @@ def sample_problems(
     from joulepath.planning.planner import Planner
 
     rng = np.random.default_rng(seed)
-    checkers = [Planner(_FlatCost(), t, heuristic="zero", safety=safety or FeatureSafetyCheck()) for t in terrains]
+    checkers = [Planner(_FlatCost(), t, heuristic="zero", safety=safety or FeatureSafetyCheck(), feature_path="exact")
+                for t in terrains]
     out: list[Problem] = []
     for i in range(int(n)):
         ti = i % len(terrains)
