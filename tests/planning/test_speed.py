@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ConstantModel, grid_map, make_terrain, smooth_random_map
+from planning_support import ConstantModel, grid_map, make_terrain, smooth_random_map
 from test_bound_search import NoisyModel, _bellman_ford
 
 from joulepath.features.edges import EdgeBatch

@@ -16,7 +16,7 @@ from rich.table import Table
 from joulepath.cli import app, console
 from joulepath.errors import PlanningError
 
-HEURISTICS = ("bound", "paper", "beta", "zero")
+HEURISTICS = ("bound", "costgrid", "paper", "beta", "zero")
 MODES = ("lattice", "hybrid")
 
 
@@ -95,7 +95,9 @@ def plan(
     goal: Annotated[str, typer.Option("--goal", help="Goal position X,Y [m].")],
     model: Annotated[list[str], typer.Option("--model", help="Model name (conv1d, conv1d+, ramp, sim) or file; "
                                              "repeatable.")],
-    heuristic: Annotated[str, typer.Option("--heuristic", help="bound, paper, beta or zero.")] = "bound",
+    heuristic: Annotated[str, typer.Option("--heuristic", help=(
+        "bound (admissible: certified eps and gap), costgrid (the model's cost-to-go; empirical), paper, beta or "
+        "zero."))] = "bound",
     heuristic_constants: Annotated[Path | None, typer.Option(
         "--heuristic-constants", help="RampModel JSON with G_up, G_down, beta (default: the shipped ramp).")] = None,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Expansion budget per model.")] = 50_000,
