@@ -108,6 +108,12 @@ def plan(
     verify: Annotated[bool, typer.Option("--verify", help="Simulate each plan's edges (real energy).")] = False,
     out: Annotated[Path | None, typer.Option("--out", help="Write plan.json here.")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the paths on the hillshade (PNG).")] = None,
+    battery_wh: Annotated[float | None, typer.Option(
+        "--battery-wh", help="Battery budget [Wh]: least expected energy with P(energy ≤ budget) ≥ --confidence "
+        "(docs/battery.md).")] = None,
+    confidence: Annotated[float, typer.Option("--confidence", help="P of staying within --battery-wh.")] = 0.95,
+    hotel_power: Annotated[float, typer.Option(
+        "--hotel-power", help="Avionics load [W] over the driving time (with --battery-wh).")] = 0.0,
 ) -> None:
     """Plan an energy-optimal path with one or more energy models (A* over the 9-arc lattice)."""
     from joulepath.planning.verify import make_simulator, verify_plan
@@ -127,7 +133,8 @@ def plan(
     for m in models:
         planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen,
                            grid)
-        res = planner.plan(start_pose, goal_xy)
+        res = planner.plan(start_pose, goal_xy) if battery_wh is None else _budget_plan(
+            m, model[len(results)], terr, battery_wh, confidence, hotel_power, planner, start_pose, goal_xy)
         if verify and res.found:
             sim = sim or make_simulator(terr, models)
             res.verification = verify_plan(res, terr, sim)
@@ -147,6 +154,25 @@ def plan(
         plot.parent.mkdir(parents=True, exist_ok=True)
         plot_paths(terr.heightmap, results, plot, layout="overlay", title=f"{terrain.name}: {start} → {goal}")
         console.print(f"wrote {plot}")
+
+
+def _budget_plan(m: Any, source: str, terr: Any, battery_wh: float, confidence: float, hotel_power: float,
+                 planner: Any, start_pose: np.ndarray, goal_xy: np.ndarray) -> Any:
+    """`BudgetPlanner` with the same search settings as ``planner``; prints its one-line verdict."""
+    from joulepath.models.uncertainty import with_uncertainty
+    from joulepath.planning.budget import WH, BudgetPlanner
+
+    bp = BudgetPlanner(with_uncertainty(m, source), terr, battery_j=battery_wh * WH, confidence=confidence,
+                       hotel_w=hotel_power, heuristic=planner.heuristic, grid=planner.grid, mode=planner.mode,
+                       max_nodes=planner.max_nodes, tolerance=planner.tolerance, weight=planner.weight,
+                       max_reopen=planner.max_reopen)
+    res = bp.plan(start_pose, goal_xy)
+    if res.found and res.within_budget:
+        console.print(f"{res.model}: within {battery_wh:g} Wh at P = {confidence:g}: {res.energy_quantile:.1f} J at "
+                      f"P, P(within) = {res.p_within_budget:.3f}")
+    else:
+        console.print(f"[yellow]{res.model}:[/] {res.budget.get('message', 'not within budget')}")
+    return res
 
 
 @app.command("benchmark-planner")

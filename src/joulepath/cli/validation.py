@@ -93,6 +93,9 @@ RANGES: dict[str, Range] = {
     "weight": Range(1.0, 100.0),  # heuristic inflation ε ≥ 1
     "min_distance": POSITIVE,  # m
     "max_distance": POSITIVE,  # m
+    "battery_wh": Range(0.0, 1e6, lo_open=True),  # Wh, battery budget of `plan`
+    "confidence": Range(0.0, 1.0, lo_open=True, hi_open=True),  # probability of staying within the budget
+    "hotel_power": Range(0.0, 1e4),  # W, avionics load while driving
     # learning
     "fraction": Range(0.0, 1.0, lo_open=True),
     "learning_rate": Range(0.0, 1.0, lo_open=True),

@@ -122,6 +122,16 @@ class PlanResult:
     non-negative for costs ≥ the bound) is ≤ ε × the optimum's, on the lattice graph; NaN: no such guarantee."""
     gap_j: float = float("nan")
     """Found cost minus the certified lower bound on the optimum [J] (raw, clamped costs); NaN: not certified."""
+    energy_quantile: float = float("nan")
+    """Battery budget (`joulepath.planning.budget`): the path's energy [J] at the requested confidence P (hotel
+    load included); NaN without a budget."""
+    p_within_budget: float = float("nan")
+    """P(path energy ≤ battery budget) in [0, 1]; NaN without a budget."""
+    within_budget: bool | None = None
+    """p_within_budget ≥ P; None when no budget was asked (then the budget keys are not written)."""
+    budget: dict[str, Any] = field(default_factory=dict)
+    """The budget query and the path's distribution (battery_j, confidence, hotel_w, energy_mean_j,
+    energy_std_j, …, and a one-line ``message`` when not within budget)."""
 
     @property
     def energy_net(self) -> np.ndarray:
@@ -180,6 +190,11 @@ class PlanResult:
         d.update(self.stats)
         d["suboptimality_bound"] = _num(self.suboptimality_bound)
         d["gap_j"] = _num(self.gap_j)
+        if self.within_budget is not None:
+            d["energy_quantile"] = _num(self.energy_quantile)
+            d["p_within_budget"] = _num(self.p_within_budget)
+            d["within_budget"] = bool(self.within_budget)
+            d["budget"] = self.budget
         return d
 
     def to_json(self) -> dict[str, Any]:

@@ -1,0 +1,116 @@
+"""`AdaptiveEnergyModel`: the closed-form Bayesian update is exact, and with no data it is the prior."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from joulepath.features.edges import EdgeBatch
+from joulepath.models.adaptive import AdaptiveEnergyModel, default_basis
+from joulepath.models.base import EnergyPrediction
+
+
+class PoseModel:
+    """Predicts E_c = 2·x + 5 [J], E_r = 0.5·|y| [J] from the start pose (no features needed)."""
+
+    name = "pose"
+
+    def predict(self, edges: EdgeBatch) -> EnergyPrediction:
+        x, y = edges.poses[:, 0], edges.poses[:, 1]
+        return EnergyPrediction(2.0 * x + 5.0, 0.5 * np.abs(y))
+
+
+def _edges(rng: np.random.Generator, n: int) -> EdgeBatch:
+    poses = np.column_stack([rng.uniform(0, 10, n), rng.uniform(-5, 5, n), rng.uniform(-np.pi, np.pi, n)])
+    return EdgeBatch(poses, rng.integers(0, 9, n), terrain=None)  # type: ignore[arg-type]
+
+
+def _pose_basis(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarray:
+    return np.column_stack([np.ones(len(edges)), edges.poses[:, 0], edges.poses[:, 1]])
+
+
+def test_update_matches_closed_form_posterior_on_linear_gaussian_toy():
+    rng = np.random.default_rng(0)
+    base = PoseModel()
+    w_true = np.array([3.0, -0.7, 0.4])
+    sigma, prior_std = 2.0, np.array([5.0, 1.0, 0.5])
+    edges = _edges(rng, 40)
+    phi = _pose_basis(edges, base.predict(edges))
+    y = base.predict(edges).net + phi @ w_true + sigma * rng.standard_normal(40)
+    # closed form (Bishop PRML 3.50-3.51), written independently of the implementation
+    s0_inv = np.diag(1.0 / prior_std**2)
+    s_n = np.linalg.inv(s0_inv + phi.T @ phi / sigma**2)
+    m_n = s_n @ (phi.T @ (y - base.predict(edges).net) / sigma**2)
+
+    batch = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis).update(edges, y)
+    np.testing.assert_allclose(batch.mean_, m_n, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(batch.cov_, s_n, rtol=1e-9, atol=1e-14)
+    # edge by edge (in two uneven chunks and singly) is the same posterior
+    seq = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis)
+    for i in range(40):
+        seq.update(edges.subset(np.array([i])), y[i : i + 1])
+    np.testing.assert_allclose(seq.mean_, m_n, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(seq.cov_, s_n, rtol=1e-8, atol=1e-12)
+    assert seq.n_updates_ == 40
+    # predictive distribution of new edges: N(net + φ m_n, σ² + φ S_n φᵀ)
+    new = _edges(rng, 7)
+    p_new = _pose_basis(new, base.predict(new))
+    mean, var, _ = batch.predict_net(new)
+    np.testing.assert_allclose(mean, base.predict(new).net + p_new @ m_n, rtol=1e-10)
+    np.testing.assert_allclose(var, sigma**2 + np.einsum("ij,jk,ik->i", p_new, s_n, p_new), rtol=1e-10)
+    # and the posterior concentrates on the truth with enough data
+    many = _edges(rng, 4000)
+    pm = _pose_basis(many, base.predict(many))
+    ym = base.predict(many).net + pm @ w_true + sigma * rng.standard_normal(4000)
+    big = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis).update(many, ym)
+    np.testing.assert_allclose(big.mean_, w_true, atol=0.15)
+
+
+def test_no_data_is_the_prior_and_reset_returns_to_it():
+    rng = np.random.default_rng(1)
+    base = PoseModel()
+    edges = _edges(rng, 12)
+    ad = AdaptiveEnergyModel(base, noise_std=3.0, prior_std=0.5)
+    p, q = base.predict(edges), ad.predict(edges)
+    np.testing.assert_array_equal(q.energy_consumed, p.energy_consumed)
+    np.testing.assert_array_equal(q.energy_recovered, p.energy_recovered)
+    _, var, _ = ad.predict_net(edges)
+    phi = default_basis(edges, p)
+    np.testing.assert_allclose(var, 9.0 + 0.25 * np.sum(phi**2, axis=1), rtol=1e-12)
+    ad.update(edges, p.net + 4.0)
+    assert not np.allclose(ad.predict(edges).net, p.net)
+    ad.reset()
+    np.testing.assert_array_equal(ad.predict(edges).net, p.net)
+    assert ad.n_updates_ == 0
+
+
+def test_payload_like_scaling_is_learned_and_energies_stay_non_negative():
+    """A rover 50 % heavier consumes about 1.5× what the prior model predicts: the default basis learns it."""
+    rng = np.random.default_rng(2)
+    base = PoseModel()
+    train = _edges(rng, 20)
+    p = base.predict(train)
+    measured = 1.5 * p.energy_consumed - p.energy_recovered + rng.normal(0, 1.0, 20)
+    ad = AdaptiveEnergyModel(base, noise_std=1.0).update(train, measured)
+    test = _edges(rng, 50)
+    pt = base.predict(test)
+    truth = 1.5 * pt.energy_consumed - pt.energy_recovered
+    err_prior = np.mean(np.abs(pt.net - truth))
+    err_adapted = np.mean(np.abs(ad.predict(test).net - truth))
+    assert err_adapted < 0.2 * err_prior
+    q = ad.predict(test)
+    assert np.all(q.energy_consumed >= 0) and np.all(q.energy_recovered >= 0)
+    mean, _, _ = ad.predict_net(test)
+    np.testing.assert_allclose(q.net, mean, rtol=1e-12)
+
+
+def test_faulted_measurements_are_skipped_and_shapes_checked():
+    rng = np.random.default_rng(3)
+    base = PoseModel()
+    edges = _edges(rng, 5)
+    ad = AdaptiveEnergyModel(base).update(edges, np.full(5, np.nan))
+    assert ad.n_updates_ == 0
+    ad.update(edges, np.array([1.0, np.nan, 2.0, 3.0, 4.0]))
+    assert ad.n_updates_ == 4
+    with pytest.raises(ValueError, match="measurements"):
+        ad.update(edges, np.ones(3))
