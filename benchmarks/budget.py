@@ -10,11 +10,12 @@
 
    The `ResidualSpread` of each model is fitted on met-150 and its calibration (fraction of edges inside their
    central P-interval, P = 0.5, 0.8, 0.95; NLL) measured on met-151, against a constant-σ baseline.
-2. Held-out drives: ``--paths`` seeded start–goal problems (``--min-distance``–``--max-distance`` m) on met-151,
-   planned with conv1d (the default planner), every edge driven alone from its nominal pose (per-edge) and the
-   whole path in one closed-loop drive (driven). The correlation of consecutive edges' standardised residuals
-   (per-edge truth) checks the independence assumption; path-level calibration: the fraction of driven paths
-   within their P-quantile, with ρ = 0 and with the measured ρ.
+2. Held-out drives: ``--paths`` seeded start–goal problems (``--min-distance``–``--max-distance`` m) on each
+   terrain, planned with conv1d (the default planner), every edge driven alone from its nominal pose (per-edge) and
+   the whole path in one closed-loop drive (driven). On met-150's paths: the correlation of consecutive edges'
+   standardised residuals (per-edge truth; checks the independence assumption, gives ρ) and the `DriveOverhead`
+   (driven minus per-edge energy of each edge, against the curvature change). On met-151's paths: path-level
+   calibration, the fraction of driven paths within their P-quantile, for ρ = 0, the measured ρ and ρ = 1.
 3. Writes each model's spread (with its measured ρ) to ``src/joulepath/models/shipped/<model>.spread.json`` and
    the figures to ``--out``.
 
@@ -32,6 +33,8 @@ import numpy as np
 from scipy.stats import norm
 
 from joulepath.dataset import dataset_terrain
+from joulepath.features.edges import EdgeBatch
+from joulepath.lattice import Lattice
 from joulepath.models import load_model
 from joulepath.models.data import load_dataset
 from joulepath.models.uncertainty import (
@@ -43,7 +46,7 @@ from joulepath.models.uncertainty import (
     spread_path,
 )
 from joulepath.planning import Planner
-from joulepath.planning.budget import path_energy
+from joulepath.planning.budget import NO_OVERHEAD, DriveOverhead, path_energy
 from joulepath.planning.problems import sample_problems
 from joulepath.rover import default_spec
 from joulepath.sim import Simulator
@@ -58,6 +61,32 @@ def _lag_corr(seqs: list[np.ndarray], lag: int) -> tuple[float, int]:
     if a.size < 3:
         return float("nan"), int(a.size)
     return float(np.corrcoef(a, b)[0, 1]), int(a.size)
+
+
+def _drive_paths(data_dir: Path, model: object, spec: object, args: argparse.Namespace, seed: int) -> list[dict]:
+    """Plan ``args.paths`` seeded problems on a dataset's terrain with ``model``; drive each path per edge and whole."""
+    terrain = dataset_terrain(data_dir)
+    from joulepath.dataset import read_manifest
+
+    sim = Simulator(terrain.heightmap, spec, timestep=read_manifest(data_dir)["config"].get("timestep"))
+    problems = sample_problems([terrain], args.paths, seed=seed, min_distance=args.min_distance,
+                               max_distance=args.max_distance)
+    planner = Planner(model, terrain)
+    out = []
+    for pr in problems:
+        res = planner.plan(np.array(pr.start), np.array(pr.goal))
+        if not res.found or len(res.primitives) < 2:
+            continue
+        per = sim.drive(res.poses[:-1], res.primitives)
+        drv = sim.drive_path(res.poses, res.primitives, goal=res.goal)
+        out.append({"problem": pr.id, "poses": res.poses, "prims": res.primitives, "terrain": terrain,
+                    "per_edge": np.asarray(per.energy_consumed - per.energy_recovered, dtype=float),
+                    "per_ok": bool(np.all(np.asarray(per.status) == "ok")),
+                    "driven": float(drv.energy), "driven_ok": bool(drv.complete),
+                    "driven_edges": np.asarray(drv.per_edge, dtype=float)})
+        print(f"{data_dir.name} {pr.id}: {len(res.primitives)} edges, per-edge {out[-1]['per_edge'].sum():.1f} J, "
+              f"driven {drv.energy:.1f} J ({drv.status})", flush=True)
+    return out
 
 
 def main() -> None:
@@ -89,16 +118,19 @@ def main() -> None:
         sp = ResidualSpread().fit(*rows["fit"])
         sp.meta = {"model": name, "fitted_on": f"{args.data.name}/{args.fit}", "n": len(fit)}
         spreads[name] = sp
-        x, r = rows["test"]
+        x, r_raw = rows["test"]
+        r = r_raw - sp.bias(x)  # residual about the spread's (bias-corrected) mean
         std = sp.std(x)
         const = np.full(r.size, float(np.std(rows["fit"][1])))
         report["models"][name] = {
             "coef": sp.coef_.tolist(),
-            "test_residual_mean_j": float(np.mean(r)), "test_residual_std_j": float(np.std(r)),
-            "test_mae_j": float(np.mean(np.abs(r))),
+            "mean_coef": sp.mean_coef_.tolist(),
+            "test_residual_mean_j": float(np.mean(r_raw)), "test_residual_std_j": float(np.std(r_raw)),
+            "test_mae_j": float(np.mean(np.abs(r_raw))), "test_mae_bias_corrected_j": float(np.mean(np.abs(r))),
             "coverage_spread": interval_coverage(r, std, LEVELS), "nll_spread": gaussian_nll(r, std),
-            "coverage_constant": interval_coverage(r, const, LEVELS), "nll_constant": gaussian_nll(r, const),
-            "coverage_spread_fit": interval_coverage(rows["fit"][1], sp.std(rows["fit"][0]), LEVELS),
+            "coverage_constant": interval_coverage(r_raw, const, LEVELS), "nll_constant": gaussian_nll(r_raw, const),
+            "coverage_spread_fit": interval_coverage(rows["fit"][1] - sp.bias(rows["fit"][0]),
+                                                     sp.std(rows["fit"][0]), LEVELS),
             "mean_std_j": float(np.mean(std)), "constant_std_j": float(const[0]),
         }
         row = report["models"][name]
@@ -106,75 +138,70 @@ def main() -> None:
               f"(const {row['nll_constant']:.3f})",
               flush=True)
 
-    # --- held-out drives on the test terrain -------------------------------------------------------------------
-    terrain = dataset_terrain(args.data / args.test)
-    sim = Simulator(terrain.heightmap, spec, timestep=test.timestep)
-    problems = sample_problems([terrain], args.paths, seed=args.seed, min_distance=args.min_distance,
-                               max_distance=args.max_distance)
-    planner = Planner(models["conv1d"], terrain)
-    paths = []
-    for pr in problems:
-        res = planner.plan(np.array(pr.start), np.array(pr.goal))
-        if not res.found or len(res.primitives) < 2:
-            continue
-        per = sim.drive(res.poses[:-1], res.primitives)
-        drv = sim.drive_path(res.poses, res.primitives, goal=res.goal)
-        paths.append({"problem": pr.id, "poses": res.poses, "prims": res.primitives,
-                      "per_edge": np.asarray(per.energy_consumed - per.energy_recovered, dtype=float),
-                      "per_ok": bool(np.all(np.asarray(per.status) == "ok")),
-                      "driven": float(drv.energy), "driven_ok": bool(drv.complete),
-                      "driven_edges": np.asarray(drv.per_edge, dtype=float)})
-        print(f"{pr.id}: {len(res.primitives)} edges, per-edge {paths[-1]['per_edge'].sum():.1f} J, driven "
-              f"{drv.energy:.1f} J ({drv.status})", flush=True)
-    from joulepath.features.edges import EdgeBatch
-
-    report["paths"] = {"n": len(paths), "planned_with": "conv1d (default planner)",
-                       "problems": f"{args.paths} seeded ({args.seed}), {args.min_distance}-{args.max_distance} m"}
+    # --- held-out drives: fit ρ and the drive overhead on the fit terrain, check calibration on the test terrain ---
+    paths = {key: _drive_paths(args.data / name, models["conv1d"], spec, args, seed)
+             for key, name, seed in (("fit", args.fit, args.seed), ("test", args.test, args.seed + 1))}
+    report["paths"] = {k: {"n": len(v), "driven_ok": int(sum(p["driven_ok"] for p in v))} for k, v in paths.items()}
+    report["paths"]["planned_with"] = "conv1d (default planner: lattice, bound heuristic, eps 12)"
+    report["paths"]["problems"] = f"{args.paths} per terrain, {args.min_distance}-{args.max_distance} m"
+    both = [p for p in paths["fit"] if p["driven_ok"] and p["per_ok"]]
+    lat = Lattice()
+    o_rows = [(np.abs(np.diff(np.concatenate([[0.0], lat.curvature(p["prims"])]))), p["driven_edges"] - p["per_edge"])
+              for p in both]
+    dk = np.concatenate([r[0] for r in o_rows])
+    o = np.concatenate([r[1] for r in o_rows])
+    a_mat = np.column_stack([np.ones_like(dk), dk])
+    coef, *_ = np.linalg.lstsq(a_mat, o, rcond=None)
+    tau = float(np.std(o - a_mat @ coef, ddof=2))
+    overhead = DriveOverhead(offset_j=float(coef[0]), per_turn_j=float(coef[1]), std_j=tau)
+    report["drive_overhead"] = {"offset_j": overhead.offset_j, "per_turn_j": overhead.per_turn_j,
+                                "std_j": overhead.std_j, "edges": int(o.size),
+                                "mean_overhead_j": float(np.mean(o)),
+                                "lag1_corr": _lag_corr([r[1] - np.column_stack([np.ones_like(r[0]), r[0]]) @ coef
+                                                        for r in o_rows], 1)[0]}
+    print("drive overhead", json.dumps(report["drive_overhead"]), flush=True)
     for name, model in models.items():
         um = UncertainEnergyModel(model, spreads[name])
-        z_seq, zd_seq, stats = [], [], []
-        for p in paths:
-            edges = EdgeBatch(p["poses"][:-1], p["prims"], terrain, spec=spec)
-            pred, std = um.predict_distribution(edges)
-            p.setdefault("pred", {})[name] = (np.asarray(pred.net), std)
-            if p["per_ok"]:
-                z_seq.append((p["per_edge"] - pred.net) / std)
-            if p["driven_ok"]:
-                zd_seq.append((p["driven_edges"] - pred.net) / std)
-        rho1, n1 = _lag_corr(z_seq, 1)
-        rho2, n2 = _lag_corr(z_seq, 2)
-        rho1d, _ = _lag_corr(zd_seq, 1)
+        for key in paths:
+            for p in paths[key]:
+                edges = EdgeBatch(p["poses"][:-1], p["prims"], p["terrain"], spec=spec)
+                pred, std = um.predict_distribution(edges)
+                p.setdefault("pred", {})[name] = (np.asarray(pred.net), std)
+        z_fit = [(p["per_edge"] - p["pred"][name][0]) / p["pred"][name][1] for p in paths["fit"] if p["per_ok"]]
+        z_test = [(p["per_edge"] - p["pred"][name][0]) / p["pred"][name][1] for p in paths["test"] if p["per_ok"]]
+        rho1, n1 = _lag_corr(z_fit, 1)
+        rho2, n2 = _lag_corr(z_fit, 2)
+        rho1t, n1t = _lag_corr(z_test, 1)
         rho = float(np.clip(rho1, 0.0, 0.99)) if np.isfinite(rho1) else 0.0
         spreads[name].edge_correlation = rho
         calib = {}
-        for label, r in (("independent", 0.0), ("ar1_measured", rho), ("full", 1.0)):
+        variants = (("independent_no_overhead", 0.0, NO_OVERHEAD), ("independent", 0.0, overhead),
+                    ("ar1_measured", rho, overhead), ("full_correlation", 1.0, overhead))
+        test_ok = [p for p in paths["test"] if p["driven_ok"]]
+        for label, r, ov in variants:
             within = {f"{lv:g}": [] for lv in LEVELS}
-            for p in paths:
-                if not p["driven_ok"]:
-                    continue
-                mu, s = p["pred"][name]
-                dist = path_energy(mu, s, rho=r)
+            for p in test_ok:
+                mu, sd = p["pred"][name]
+                dist = path_energy(mu, sd, rho=r, curvatures=lat.curvature(p["prims"]), overhead=ov)
                 for lv in LEVELS:
                     within[f"{lv:g}"].append(p["driven"] <= dist.quantile(lv))
             calib[label] = {k: float(np.mean(v)) if v else float("nan") for k, v in within.items()}
-        pe_paths = [p for p in paths if p["per_ok"]]
-        pe_cal = {}
-        for lv in LEVELS:
-            pe_cal[f"{lv:g}"] = float(np.mean([p["per_edge"].sum() <= path_energy(*p["pred"][name], rho=rho)
-                                               .quantile(lv) for p in pe_paths])) if pe_paths else float("nan")
-        stats = {"lag1_corr_per_edge": rho1, "lag1_pairs": n1, "lag2_corr_per_edge": rho2, "lag2_pairs": n2,
-                 "lag1_corr_driven": rho1d, "rho_used": rho,
-                 "path_within_quantile_driven": calib, "path_within_quantile_per_edge_ar1": pe_cal,
-                 "driven_paths": int(sum(p["driven_ok"] for p in paths)),
-                 "path_z_driven": [float((p["driven"] - p["pred"][name][0].sum())
-                                         / path_energy(*p["pred"][name], rho=rho).std)
-                                   for p in paths if p["driven_ok"]]}
-        report["models"][name]["paths"] = stats
-        print(name, f"rho1 {rho1:.3f} (n {n1}) rho2 {rho2:.3f} driven rho1 {rho1d:.3f}", json.dumps(calib), flush=True)
+        per_ok = [p for p in paths["test"] if p["per_ok"]]
+        pe_cal = {f"{lv:g}": float(np.mean([p["per_edge"].sum() <= path_energy(*p["pred"][name], rho=rho)
+                                            .quantile(lv) for p in per_ok])) if per_ok else float("nan")
+                  for lv in LEVELS}
+        report["models"][name]["paths"] = {
+            "lag1_corr_fit": rho1, "lag1_pairs_fit": n1, "lag2_corr_fit": rho2, "lag2_pairs_fit": n2,
+            "lag1_corr_test": rho1t, "lag1_pairs_test": n1t, "rho_used": rho,
+            "driven_within_quantile_test": calib, "per_edge_total_within_quantile_test": pe_cal,
+            "driven_paths_test": len(test_ok)}
+        print(name, f"rho1 {rho1:.3f} (n {n1}) rho2 {rho2:.3f} test rho1 {rho1t:.3f}", json.dumps(calib),
+              json.dumps(pe_cal), flush=True)
     report["z_for_levels"] = {f"{lv:g}": float(norm.ppf(lv)) for lv in LEVELS}
     report["wall_s"] = time.perf_counter() - t0
     if not args.no_write_spreads:
         for name, sp in spreads.items():
+            sp.meta["drive_overhead"] = report["drive_overhead"]
             sp.save(spread_path(name))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1) + "\n")

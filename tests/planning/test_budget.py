@@ -8,10 +8,10 @@ from planning_support import grid_map, make_terrain
 from scipy.stats import norm
 
 from joulepath.features.edges import EdgeBatch
-from joulepath.lattice import StateGrid
+from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyPrediction
 from joulepath.planning import NoSafetyCheck, Planner
-from joulepath.planning.budget import WH, BudgetPlanner, PathEnergy, path_energy
+from joulepath.planning.budget import DRIVE_OVERHEAD, NO_OVERHEAD, WH, BudgetPlanner, PathEnergy, path_energy
 from joulepath.planning.result import PlanResult
 
 
@@ -62,6 +62,7 @@ class BlobModel:
 
 
 KW = {"safety": NoSafetyCheck(), "grid": StateGrid(cell=0.25, heading_bins=16), "max_nodes": 100_000}
+BKW = {**KW, "overhead": NO_OVERHEAD}
 START, GOAL = np.array([1.5, 6.0, 0.0]), np.array([10.5, 6.0])
 
 
@@ -71,7 +72,7 @@ def terrain():
 
 
 def _mean_plan(terrain) -> tuple[PlanResult, PathEnergy]:
-    bp = BudgetPlanner(BlobModel(), terrain, battery_j=1e9, confidence=0.95, rho=0.0, **KW)
+    bp = BudgetPlanner(BlobModel(), terrain, battery_j=1e9, confidence=0.95, rho=0.0, **BKW)
     res = bp.plan(START, GOAL)
     return res, path_energy(res.energy_net, BlobModel().predict_distribution(
         EdgeBatch(res.poses[:-1], res.primitives, terrain))[1])
@@ -81,7 +82,7 @@ def test_loose_budget_gives_the_mean_optimal_path(terrain):
     res, dist = _mean_plan(terrain)
     plain = Planner(BlobModel(), terrain, **KW).plan(START, GOAL)
     assert res.found and res.within_budget is True
-    assert res.budget["lambda_chosen"] == 0.0 and res.budget["lambdas_tried"] == [0.0]
+    assert res.budget["lambda_chosen"] == 0.0 and res.budget["lambdas_tried"][0] == 0.0
     np.testing.assert_array_equal(res.primitives, plain.primitives)
     assert res.predicted_energy == pytest.approx(plain.predicted_energy)
     assert res.energy_quantile == pytest.approx(dist.quantile(0.95))
@@ -94,7 +95,7 @@ def test_tight_budget_trades_mean_for_certainty(terrain):
     _, d0 = _mean_plan(terrain)
     budget = d0.mean + 45.0  # the mean path stays within it with P = Φ(45 / σ) < 0.95
     assert d0.prob_within(budget) < 0.95
-    bp = BudgetPlanner(BlobModel(), terrain, battery_j=budget, confidence=0.95, rho=0.0, **KW)
+    bp = BudgetPlanner(BlobModel(), terrain, battery_j=budget, confidence=0.95, rho=0.0, **BKW)
     res = bp.plan(START, GOAL)
     assert res.found and res.within_budget is True
     assert res.p_within_budget >= 0.95
@@ -112,7 +113,12 @@ def test_impossible_budget_is_a_result_with_the_best_quantile(terrain):
     assert res.energy_quantile >= res.budget["energy_mean_j"]
     # hotel load: 5 W over 1.375 m / 0.2 m/s per edge, inside the mean
     assert res.budget["hotel_energy_j"] == pytest.approx(5.0 * 6.875 * len(res.primitives))
-    assert res.budget["energy_mean_j"] == pytest.approx(res.predicted_energy + res.budget["hotel_energy_j"])
+    assert res.budget["energy_mean_j"] == pytest.approx(
+        res.predicted_energy + res.budget["hotel_energy_j"] + res.budget["drive_overhead_j"])
+    # the default continuous-drive overhead: offset per edge plus the turning term (the rover starts straight)
+    kappa = np.concatenate([[0.0], Lattice().curvature(res.primitives)])
+    expected = DRIVE_OVERHEAD.offset_j * res.primitives.size + DRIVE_OVERHEAD.per_turn_j * np.abs(np.diff(kappa)).sum()
+    assert res.budget["drive_overhead_j"] == pytest.approx(expected)
     assert "no path stays within 0.002 Wh" in res.budget["message"]
     # all candidates were tried; the reported one has the least quantile among them
     assert len(res.budget["lambdas_tried"]) == len(bp.lambdas)
@@ -134,3 +140,64 @@ def test_arguments_are_checked(terrain):
                {"battery_j": 1.0, "confidence": 0.9, "hotel_w": -1.0}):
         with pytest.raises(ValueError):
             BudgetPlanner(BlobModel(), terrain, **kw)
+
+
+# --- the CLI on a 10 m MET problem with the shipped conv1d and its fitted spread (issue 13's done-means) --------
+
+
+@pytest.fixture(scope="module")
+def met_file(tmp_path_factory):
+    from joulepath.cli import _register
+    from joulepath.terrain import io
+    from joulepath.terrain.families import generate
+
+    path = tmp_path_factory.mktemp("met") / "met.npz"
+    io.write(generate("met", size=14.0, seed=7), path)
+    _register()
+    return path
+
+
+def _plan_cli(met_file, tmp_path, wh: float, extra: tuple[str, ...] = ()) -> dict:
+    """The single plan entry of ``plan --battery-wh WH --confidence 0.95`` on the 10 m problem."""
+    import json
+
+    from joulepath.cli import run
+
+    out = tmp_path / f"plan-{wh}.json"
+    rc = run(["plan", "--terrain", str(met_file), "--start", "2,7,0", "--goal", "12,7", "--model", "conv1d",
+              "--battery-wh", str(wh), "--confidence", "0.95", "--out", str(out), *extra])
+    assert rc == 0
+    (plan,) = json.loads(out.read_text())["plans"]
+    return plan
+
+
+def test_cli_one_wh_on_a_10m_met_problem(met_file, tmp_path):
+    e = _plan_cli(met_file, tmp_path, 1.0)
+    assert e["found"]
+    assert 0.0 <= e["p_within_budget"] <= 1.0
+    assert e["energy_quantile"] >= e["budget"]["energy_mean_j"] >= e["predicted_energy"]
+    assert e["within_budget"] == (e["energy_quantile"] <= 3600.0)
+    assert e["budget"]["hotel_energy_j"] == 0.0
+
+
+def test_cli_tiny_budget_is_reported_not_within(met_file, tmp_path, capsys):
+    e = _plan_cli(met_file, tmp_path, 0.002, ("--hotel-power", "10"))
+    assert e["found"] and e["within_budget"] is False
+    # a hotel load of 10 W adds 10 W × 6.875 s per edge to the mean
+    assert e["budget"]["hotel_energy_j"] == pytest.approx(10.0 * 6.875 * len(e["primitives"]))
+    assert e["energy_quantile"] > 0.002 * 3600.0
+    assert 0.0 <= e["p_within_budget"] < 0.05
+    assert "no path stays within 0.002 Wh" in e["budget"]["message"]
+    assert "no path stays within 0.002 Wh" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("args", "needle"), [(["--battery-wh", "-1"], "--battery-wh"),
+                                                (["--battery-wh", "1", "--confidence", "1.5"], "--confidence"),
+                                                (["--battery-wh", "1", "--hotel-power", "-2"], "--hotel-power")])
+def test_cli_budget_options_are_validated(met_file, args, needle, capsys):
+    from joulepath.cli import run
+
+    rc = run(["plan", "--terrain", str(met_file), "--start", "2,7,0", "--goal", "12,7", "--model", "conv1d", *args])
+    assert rc == 2
+    captured = capsys.readouterr()
+    assert needle in captured.out + captured.err

@@ -169,9 +169,9 @@ def _budget_plan(m: Any, source: str, terr: Any, battery_wh: float, confidence: 
     res = bp.plan(start_pose, goal_xy)
     if res.found and res.within_budget:
         console.print(f"{res.model}: within {battery_wh:g} Wh at P = {confidence:g}: {res.energy_quantile:.1f} J at "
-                      f"P, P(within) = {res.p_within_budget:.3f}")
+                      f"P, P(within) = {res.p_within_budget:.3f}", soft_wrap=True)
     else:
-        console.print(f"[yellow]{res.model}:[/] {res.budget.get('message', 'not within budget')}")
+        console.print(f"[yellow]{res.model}:[/] {res.budget.get('message', 'not within budget')}", soft_wrap=True)
     return res
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from joulepath.features.edges import EdgeBatch
 from joulepath.models.base import EnergyModel, EnergyPrediction
-from joulepath.models.uncertainty import ResidualSpread, spread_features
+from joulepath.models.uncertainty import ResidualSpread, shift_net, spread_features
 
 Basis = Callable[[EdgeBatch, EnergyPrediction], np.ndarray]
 
@@ -130,18 +130,12 @@ class AdaptiveEnergyModel:
         """The corrected prediction (an `EnergyModel`): a positive correction adds to E_c, a negative one to E_r,
         so ``net`` is the predictive mean and both stay ≥ 0."""
         mean, _, pred = self.predict_net(edges)
-        delta = mean - np.asarray(pred.net, dtype=np.float64)
-        c = np.asarray(pred.energy_consumed, dtype=np.float64) + np.maximum(delta, 0.0)
-        r = np.asarray(pred.energy_recovered, dtype=np.float64) + np.maximum(-delta, 0.0)
-        return EnergyPrediction(c, r)
+        return shift_net(pred, mean - np.asarray(pred.net, dtype=np.float64))
 
     def predict_distribution(self, edges: EdgeBatch) -> tuple[EnergyPrediction, np.ndarray]:
         """(corrected prediction, predictive std (n,) [J]) — the `DistributionModel` interface."""
         mean, var, pred = self.predict_net(edges)
-        delta = mean - np.asarray(pred.net, dtype=np.float64)
-        c = np.asarray(pred.energy_consumed, dtype=np.float64) + np.maximum(delta, 0.0)
-        r = np.asarray(pred.energy_recovered, dtype=np.float64) + np.maximum(-delta, 0.0)
-        return EnergyPrediction(c, r), np.sqrt(var)
+        return shift_net(pred, mean - np.asarray(pred.net, dtype=np.float64)), np.sqrt(var)
 
     def state(self) -> dict[str, Any]:
         """JSON-ready posterior (for a mission log)."""

@@ -1,14 +1,16 @@
 """Per-edge predictive uncertainty of an energy model: a heteroscedastic residual spread.
 
 `ResidualSpread` models the residual r = (simulated net energy − predicted net energy) [J] of an edge as
-N(0, σ²) with ``log σ = φ(edge) · w``, φ the model's own features (`spread_features`: its predicted energy, the
-edge's curvature, the plane fit's pitch, roll and RMS residual). ``w`` is fitted by maximum likelihood (Newton's
-method on the convex Gaussian negative log-likelihood) on simulated drives the model did not train on
-(``benchmarks/budget.py``). The fitted spread of a shipped model is a small JSON file beside it
-(``shipped/<model>.spread.json``, `spread_path`); the model files themselves are untouched.
+N(φ·b, σ²) with ``log σ = φ(edge) · w``, φ the model's own features (`spread_features`: its predicted energy, the
+edge's curvature, the plane fit's pitch, roll and RMS residual). The bias ``b`` (optional, ``fit_mean``: weighted
+least squares) and ``w`` (maximum likelihood: Newton's method on the convex Gaussian negative log-likelihood) are
+fitted alternately on simulated drives the model did not train on (``benchmarks/budget.py``). The fitted spread
+of a shipped model is a small JSON file beside it (``shipped/<model>.spread.json``, `spread_path`); the model
+files themselves are untouched.
 
 `UncertainEnergyModel` pairs a model with its spread: an `EnergyModel` (same ``predict``) that also gives
-``predict_distribution(edges) -> (prediction, std (n,) [J])``, the interface `joulepath.planning.budget` plans with.
+``predict_distribution(edges) -> (prediction + bias, std (n,) [J])``, the interface `joulepath.planning.budget`
+plans with.
 """
 
 from __future__ import annotations
@@ -52,10 +54,12 @@ def spread_features(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarra
 
 @dataclass
 class ResidualSpread:
-    """Heteroscedastic Gaussian residual model: σ(φ) = exp(φ · w) [J].
+    """Heteroscedastic Gaussian residual model: r ~ N(φ · b, exp(2 φ · w)) [J].
 
     Parameters
     ----------
+    fit_mean : bool
+        Also fit the bias ``b`` (else b = 0: the model's own prediction is the mean).
     ridge : float
         L2 penalty on the non-constant weights (regularises small data sets).
     min_std : float
@@ -65,22 +69,26 @@ class ResidualSpread:
     ----------
     coef_ : (6,) float64
         ``w`` after `fit`.
+    mean_coef_ : (6,) float64
+        ``b`` after `fit` (zeros without ``fit_mean``).
     n_fit_ : int
         Residuals it was fitted on.
     meta : dict
         Where it was fitted (datasets, model), written to and read from its JSON file.
     """
 
+    fit_mean: bool = True
     ridge: float = 1e-3
     min_std: float = 0.25
     coef_: np.ndarray | None = None
+    mean_coef_: np.ndarray | None = None
     n_fit_: int = 0
     edge_correlation: float = 0.0
     """Correlation of consecutive edges' residuals along one driven path (measured, not fitted by `fit`)."""
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def fit(self, features: np.ndarray, residual: np.ndarray, *, max_iter: int = 100) -> ResidualSpread:
-        """Maximum-likelihood ``w`` for residuals ``r ~ N(0, exp(2 φ·w))``; returns self.
+    def fit(self, features: np.ndarray, residual: np.ndarray, *, rounds: int = 5) -> ResidualSpread:
+        """``b`` and ``w`` for residuals ``r ~ N(φ·b, exp(2 φ·w))``, alternating WLS and ML; returns self.
 
         Parameters
         ----------
@@ -90,9 +98,23 @@ class ResidualSpread:
             Simulated minus predicted net energy [J].
         """
         x = np.asarray(features, dtype=np.float64)
-        r2 = np.asarray(residual, dtype=np.float64).reshape(-1) ** 2
-        if x.ndim != 2 or x.shape[0] != r2.size or r2.size < x.shape[1]:
-            raise ValueError(f"need (n, k) features with n ≥ k and (n,) residuals, got {x.shape} and {r2.shape}")
+        r = np.asarray(residual, dtype=np.float64).reshape(-1)
+        if x.ndim != 2 or x.shape[0] != r.size or r.size < x.shape[1]:
+            raise ValueError(f"need (n, k) features with n ≥ k and (n,) residuals, got {x.shape} and {r.shape}")
+        b = np.zeros(x.shape[1])
+        self.coef_ = self._fit_log_std(x, r**2)
+        for _ in range(rounds if self.fit_mean else 0):
+            wt = 1.0 / self.std(x) ** 2
+            pen = np.full(x.shape[1], self.ridge * r.size * float(np.mean(wt)))
+            pen[0] = 0.0
+            b = np.linalg.solve((x * wt[:, None]).T @ x + np.diag(pen), x.T @ (wt * r))
+            self.coef_ = self._fit_log_std(x, (r - x @ b) ** 2)
+        self.mean_coef_ = b
+        self.n_fit_ = int(r.size)
+        return self
+
+    def _fit_log_std(self, x: np.ndarray, r2: np.ndarray, max_iter: int = 100) -> np.ndarray:
+        """Newton's method for the ML ``w`` of zero-mean residuals with squares ``r2``."""
         k = x.shape[1]
         pen = np.full(k, self.ridge * r2.size)
         pen[0] = 0.0
@@ -121,9 +143,13 @@ class ResidualSpread:
             w, f_old, f = cand, f, fc
             if f_old - f < 1e-10 * max(1.0, abs(f)):
                 break
-        self.coef_ = w
-        self.n_fit_ = int(r2.size)
-        return self
+        return w
+
+    def bias(self, features: np.ndarray) -> np.ndarray:
+        """(n,) float64 expected residual φ·b [J] (add it to the model's net prediction)."""
+        if self.mean_coef_ is None:
+            return np.zeros(np.asarray(features).shape[0])
+        return np.asarray(features, dtype=np.float64) @ self.mean_coef_
 
     def std(self, features: np.ndarray) -> np.ndarray:
         """(n,) float64 predictive standard deviation σ [J] of the net-energy residual."""
@@ -135,15 +161,19 @@ class ResidualSpread:
     def to_dict(self) -> dict[str, Any]:
         if self.coef_ is None:
             raise ValueError("ResidualSpread is not fitted")
+        b = np.zeros_like(self.coef_) if self.mean_coef_ is None else self.mean_coef_
         return {"kind": "residual_spread", "version": SPREAD_VERSION, "features": list(FEATURE_NAMES),
-                "coef": [float(v) for v in self.coef_], "ridge": self.ridge, "min_std": self.min_std,
+                "coef": [float(v) for v in self.coef_], "mean_coef": [float(v) for v in b],
+                "fit_mean": self.fit_mean, "ridge": self.ridge, "min_std": self.min_std,
                 "n_fit": self.n_fit_, "edge_correlation": self.edge_correlation, "meta": self.meta}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ResidualSpread:
         if d.get("kind") != "residual_spread" or list(d.get("features", [])) != list(FEATURE_NAMES):
             raise ValueError("not a residual_spread file of this version")
-        return cls(ridge=float(d["ridge"]), min_std=float(d["min_std"]), coef_=np.asarray(d["coef"], dtype=float),
+        return cls(fit_mean=bool(d.get("fit_mean", True)), ridge=float(d["ridge"]), min_std=float(d["min_std"]),
+                   coef_=np.asarray(d["coef"], dtype=float),
+                   mean_coef_=np.asarray(d.get("mean_coef", np.zeros(len(FEATURE_NAMES))), dtype=float),
                    n_fit_=int(d.get("n_fit", 0)), edge_correlation=float(d.get("edge_correlation", 0.0)),
                    meta=dict(d.get("meta", {})))
 
@@ -195,12 +225,21 @@ class UncertainEnergyModel:
         return self.model.predict(edges)
 
     def predict_distribution(self, edges: EdgeBatch) -> tuple[EnergyPrediction, np.ndarray]:
+        """(prediction with the spread's bias added to its net energy, σ (n,) [J]): the predictive
+        distribution of each edge's net energy is N(prediction.net, σ²)."""
         pred = self.model.predict(edges)
-        if isinstance(self.spread, ResidualSpread):
-            std = self.spread.std(spread_features(edges, pred))
-        else:
-            std = np.full(len(edges), float(self.spread))
-        return pred, std
+        if not isinstance(self.spread, ResidualSpread):
+            return pred, np.full(len(edges), float(self.spread))
+        x = spread_features(edges, pred)
+        return shift_net(pred, self.spread.bias(x)), self.spread.std(x)
+
+
+def shift_net(pred: EnergyPrediction, delta: np.ndarray) -> EnergyPrediction:
+    """``pred`` with ``delta`` (n,) [J] added to its net energy: a positive shift adds to E_c, a negative one to E_r,
+    so both stay ≥ 0."""
+    d = np.asarray(delta, dtype=np.float64)
+    return EnergyPrediction(np.asarray(pred.energy_consumed, dtype=np.float64) + np.maximum(d, 0.0),
+                            np.asarray(pred.energy_recovered, dtype=np.float64) + np.maximum(-d, 0.0))
 
 
 def spread_path(model_name: str) -> Path:
