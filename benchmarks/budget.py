@@ -16,7 +16,9 @@
    standardised residuals (per-edge truth; checks the independence assumption, gives ρ) and the `DriveOverhead`
    (driven minus per-edge energy of each edge, against the curvature change). On met-151's paths: path-level
    calibration, the fraction of driven paths within their P-quantile, for ρ = 0, the measured ρ and ρ = 1.
-3. Writes each model's spread (with its measured ρ) to ``src/joulepath/models/shipped/<model>.spread.json`` and
+3. ``--adapt-only FILE``: the online adaptation core (`AdaptiveEnergyModel`) on rovers the models were not made
+   for (12 kg payload; 3× rolling resistance), per-edge error after 5, 10, 20 measured edges (`_adaptation`).
+4. Writes each model's spread (with its measured ρ) to ``src/joulepath/models/shipped/<model>.spread.json`` and
    the figures to ``--out``.
 
     PYTHONPATH=src python benchmarks/budget.py --data runs/battery/data --out benchmarks/results/budget.json
@@ -89,6 +91,58 @@ def _drive_paths(data_dir: Path, model: object, spec: object, args: argparse.Nam
     return out
 
 
+def _adaptation(args: argparse.Namespace, spec: object) -> dict:
+    """Per-edge error of `AdaptiveEnergyModel` after 5, 10, 20 measured edges on a rover the model was not made for.
+
+    ``args.adapt_edges`` edges of the test dataset (its poses and primitives) are driven by the simulator with a
+    changed rover (12 kg payload on the axles; three times the rolling resistance); the model keeps predicting with
+    its own rover's features. For each of ``args.adapt_orders`` random orders, the first n edges update the model and
+    the error is measured on the edges after the first 20 (the same edges for every n).
+    """
+    import dataclasses
+
+    from joulepath.models.adaptive import AdaptiveEnergyModel
+
+    test = load_dataset(args.data / args.test, spec=spec)
+    idx = np.random.default_rng(args.seed).choice(len(test), size=min(args.adapt_edges, len(test)), replace=False)
+    data = test.take(np.sort(idx))
+    terrain = dataset_terrain(args.data / args.test)
+    rovers = {
+        "payload_12kg": dataclasses.replace(spec, mass=dataclasses.replace(
+            spec.mass, front_axle=spec.mass.front_axle + 6.0, rear_axle=spec.mass.rear_axle + 6.0)),
+        "rolling_x3": dataclasses.replace(spec, contact=dataclasses.replace(
+            spec.contact, rolling_friction=3.0 * spec.contact.rolling_friction)),
+    }
+    out: dict = {"edges": len(data), "orders": args.adapt_orders, "dataset": args.test, "rovers": {}}
+    for rname, rover in rovers.items():
+        sim = Simulator(terrain.heightmap, rover, timestep=test.timestep)
+        res = sim.drive(data.poses, data.primitives)
+        ok = np.asarray(res.status) == "ok"
+        truth = np.asarray(res.energy_consumed - res.energy_recovered, dtype=float)
+        row: dict = {"ok": int(ok.sum()), "mean_net_j": float(np.mean(truth[ok]))}
+        for name in ("conv1d", "ramp"):
+            model = load_model(name, spec=spec)
+            spread = ResidualSpread.load(spread_path(name))
+            sub = data.take(np.flatnonzero(ok))
+            y = truth[ok]
+            edges = sub.edges()
+            errs = {n: [] for n in (0, 5, 10, 20)}
+            rng = np.random.default_rng(args.seed + 1)
+            for _ in range(args.adapt_orders):
+                order = rng.permutation(len(sub))
+                held = order[20:]
+                for n in errs:
+                    ad = AdaptiveEnergyModel(model, spread=spread)
+                    if n:
+                        ad.update(edges.subset(order[:n]), y[order[:n]])
+                    pred = ad.predict(edges.subset(held)).net
+                    errs[n].append(float(np.mean(np.abs(pred - y[held]))))
+            row[name] = {f"mae_after_{n}_j": float(np.mean(v)) for n, v in errs.items()}
+            print(rname, name, json.dumps(row[name]), flush=True)
+        out["rovers"][rname] = row
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=Path("runs/battery/data"))
@@ -100,7 +154,19 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/budget.json"))
     ap.add_argument("--no-write-spreads", action="store_true")
+    ap.add_argument("--adapt-only", type=Path, default=None,
+                    help="Only measure the online adaptation (needs the shipped spreads); write its JSON here.")
+    ap.add_argument("--adapt-edges", type=int, default=120)
+    ap.add_argument("--adapt-orders", type=int, default=20)
     args = ap.parse_args()
+    if args.adapt_only is not None:
+        t0 = time.perf_counter()
+        res = _adaptation(args, default_spec())
+        res["wall_s"] = time.perf_counter() - t0
+        args.adapt_only.parent.mkdir(parents=True, exist_ok=True)
+        args.adapt_only.write_text(json.dumps(res, indent=1) + "\n")
+        print(f"wrote {args.adapt_only} ({res['wall_s']:.0f} s)")
+        return
     t0 = time.perf_counter()
     spec = default_spec()
     fit, test = (load_dataset(args.data / n, spec=spec) for n in (args.fit, args.test))
@@ -116,7 +182,7 @@ def main() -> None:
             res = (data.energy_consumed - data.energy_recovered) - pred.net
             rows[key] = (spread_features(edges, pred), res)
         sp = ResidualSpread().fit(*rows["fit"])
-        sp.meta = {"model": name, "fitted_on": f"{args.data.name}/{args.fit}", "n": len(fit)}
+        sp.meta = {"model": name, "fitted_on": str(args.data / args.fit), "n": len(fit)}
         spreads[name] = sp
         x, r_raw = rows["test"]
         r = r_raw - sp.bias(x)  # residual about the spread's (bias-corrected) mean

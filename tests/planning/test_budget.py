@@ -201,3 +201,25 @@ def test_cli_budget_options_are_validated(met_file, args, needle, capsys):
     assert rc == 2
     captured = capsys.readouterr()
     assert needle in captured.out + captured.err
+
+
+def test_an_adapted_model_plans_on_its_posterior(terrain):
+    """`AdaptiveEnergyModel` is a `DistributionModel`: after measuring edges that cost 5 J more than predicted, the
+    budget planner's expected path energy rises by about 5 J per edge and its σ shrinks towards the noise."""
+    from planning_support import ConstantModel
+
+    from joulepath.models.adaptive import AdaptiveEnergyModel
+
+    base = ConstantModel(per_metre=8.0)
+    prior = AdaptiveEnergyModel(base, noise_std=1.0, prior_std=2.0)
+    adapted = AdaptiveEnergyModel(base, noise_std=1.0, prior_std=2.0)
+    edges = EdgeBatch(np.column_stack([np.linspace(2, 9, 30), np.full(30, 6.0), np.zeros(30)]), np.full(30, 4),
+                      terrain)
+    adapted.update(edges, base.predict(edges).net + 5.0)
+    kw = {**BKW, "battery_j": 1e6, "confidence": 0.9, "rho": 0.0}
+    a = BudgetPlanner(prior, terrain, **kw).plan(START, GOAL)
+    b = BudgetPlanner(adapted, terrain, **kw).plan(START, GOAL)
+    assert a.found and b.found
+    per_edge_shift = b.budget["energy_mean_j"] / len(b.primitives) - a.budget["energy_mean_j"] / len(a.primitives)
+    assert per_edge_shift == pytest.approx(5.0, abs=0.3)
+    assert b.budget["energy_std_j"] / np.sqrt(len(b.primitives)) < a.budget["energy_std_j"] / np.sqrt(len(a.primitives))

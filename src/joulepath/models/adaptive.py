@@ -31,6 +31,9 @@ from joulepath.models.uncertainty import ResidualSpread, shift_net, spread_featu
 
 Basis = Callable[[EdgeBatch, EnergyPrediction], np.ndarray]
 
+DEFAULT_PRIOR_STD = np.array([10.0, 1.0, 1.0])
+"""Prior σ of the default basis's weights: offset [J per edge], scale on E_c / 10 J, scale on E_r / 10 J."""
+
 
 def default_basis(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarray:
     """(n, 3) float64: [1, E_c / 10 J, E_r / 10 J] of the wrapped model's prediction."""
@@ -50,9 +53,10 @@ class AdaptiveEnergyModel:
         Per-edge noise σ of a measurement about the corrected prediction; None: ``noise_std`` for every edge.
     noise_std : float
         Constant σ [J] when ``spread`` is None.
-    prior_std : float or (k,) float
-        Prior standard deviation of each weight (S₀ = diag(prior_std²)); the default 1.0 allows ±10 J per
-        10 J of predicted energy (a factor 2 either way) and ±1 J of offset per edge at one σ.
+    prior_std : float or (k,) float or None
+        Prior standard deviation of each weight (S₀ = diag(prior_std²)); None: `DEFAULT_PRIOR_STD` for the
+        default basis (±10 J of offset per edge and a factor 2 either way on E_c and E_r at one σ), 1.0 for any
+        other.
     basis : callable or None
         ``basis(edges, prediction) -> (n, k)``; None: `default_basis` (k = 3).
     prior_mean : (k,) float or None
@@ -69,12 +73,14 @@ class AdaptiveEnergyModel:
     """
 
     def __init__(self, model: EnergyModel, *, spread: ResidualSpread | None = None, noise_std: float = 5.0,
-                 prior_std: float | np.ndarray = 1.0, basis: Basis | None = None,
+                 prior_std: float | np.ndarray | None = None, basis: Basis | None = None,
                  prior_mean: np.ndarray | None = None, k: int = 3) -> None:
         self.model = model
         self.spread = spread
         self.noise_std = float(noise_std)
         self.basis: Basis = basis or default_basis
+        if prior_std is None:
+            prior_std = DEFAULT_PRIOR_STD if basis is None else 1.0
         ps = np.broadcast_to(np.asarray(prior_std, dtype=np.float64), (k,)).copy()
         self.prior_mean = np.zeros(k) if prior_mean is None else np.asarray(prior_mean, dtype=np.float64).reshape(k)
         self.prior_cov = np.diag(ps**2)
