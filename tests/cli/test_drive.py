@@ -99,3 +99,22 @@ def test_drive_bad_input_exits_2_with_one_line(files, tmp_path, capsys, args, ne
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
     assert not (tmp_path / "m.json").exists()
+
+
+def test_adapt_to_a_heavier_rover_says_so_and_learns_from_the_first_edges(files, capsys):
+    """--adapt with the heavier truth: the output names both rovers; the first plan's edges keep the unadapted
+    prediction (recorded before driving), and after them the predictions rise towards what the heavier rover
+    measured (the update is monotone in the residual: every residual so far was positive)."""
+    terrain, heavy, d = files
+    out = d / "adapt" / "mission.json"
+    assert run(["drive", "--terrain", str(terrain), *ARGS, "--rover", str(heavy), "--adapt", "--out", str(out)]) == 0
+    said = " ".join(capsys.readouterr().out.split())
+    assert "adapting ramp (made for marcel" in said and "to the simulated rover heavy" in said
+    doc = json.loads(out.read_text())
+    edges = doc["edges"]
+    assert doc["reached"] and len(edges) >= 3
+    first = edges[:2]
+    assert all(e["measured_energy"] > e["predicted_energy"] for e in first)  # the heavier rover pays more
+    later = edges[2]
+    plain_ratio = np.mean([e["predicted_energy"] / e["measured_energy"] for e in first])
+    assert later["predicted_energy"] / later["measured_energy"] > plain_ratio

@@ -138,3 +138,22 @@ def test_report_of_a_faulted_mission(flat, tmp_path):
     summary = dict(mission_summary(m))
     assert summary["reason"] == "fault (stall)" and summary["measured [J]"] == "45.0"
     assert summary["energy up to the fault [J]"].startswith("7.5")
+
+
+def test_adapt_learns_the_measured_energy_and_records_predictions_before_driving(flat):
+    """The fake rover pays 15 J per edge; the model predicts 6 J/m × 1.375 m = 8.25 J (above the physics bound the
+    planner clamps to). Without --adapt every prediction stays 8.25 J; with it, each re-plan's predictions move
+    towards 15 J, while every edge keeps the prediction made before it was driven (the first plan's: the prior's)."""
+    prior = 6.0 * LAT.length
+    plain = run_mission(ConstantModel(6.0), flat, (2.0, 7.0, 0.0), (12.0, 7.0), DriftingSimulator(15.0),
+                        replan_every=2, planner_options=OPTS)
+    adapted = run_mission(ConstantModel(6.0), flat, (2.0, 7.0, 0.0), (12.0, 7.0), DriftingSimulator(15.0),
+                          replan_every=2, planner_options=OPTS, adapt=True)
+    assert plain.reached and adapted.reached
+    assert {round(e.predicted_energy, 6) for e in plain.edges} == {round(prior, 6)}
+    pred = [e.predicted_energy for e in adapted.edges]
+    assert pred[0] == pytest.approx(prior) and pred[1] == pytest.approx(prior)  # before any measurement
+    later = pred[2:]
+    assert later and all(p > 9.0 for p in later)  # the posterior moved towards the measured 15 J
+    err = lambda m: np.mean([abs(e.measured_energy - e.predicted_energy) for e in m.edges[2:]])  # noqa: E731
+    assert err(adapted) < 0.5 * err(plain)

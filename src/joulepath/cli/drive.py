@@ -60,6 +60,9 @@ def drive(
     max_edges: Annotated[int, typer.Option("--max-edges", help="Most edges driven.")] = 40,
     tolerance: Annotated[float, typer.Option("--tolerance", help="Goal radius [m].")] = 0.5,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Expansion budget per plan.")] = 50_000,
+    adapt: Annotated[bool, typer.Option(
+        "--adapt", help="Update the model from each driven edge's measured energy (closed-form Bayesian "
+        "correction) and re-plan with it (docs/battery.md).")] = False,
 ) -> None:
     """Drive to a goal in the simulator: plan, drive N edges closed-loop, re-plan from the pose reached."""
     from joulepath.evaluation.mission_report import mission_summary, write_mission_report
@@ -78,9 +81,13 @@ def drive(
     if rover is not None:
         console.print(f"simulated rover: {truth.name} from {rover} (spec {truth.hash}, {truth.mass.total:.1f} kg); "
                       f"the model plans for {default_spec().name} ({default_spec().hash})", highlight=False)
+    if adapt:
+        console.print(f"adapting {model} (made for {default_spec().name}, spec {default_spec().hash}) to the "
+                      f"simulated rover {truth.name} (spec {truth.hash}) from each driven edge", highlight=False,
+                      soft_wrap=True)
     mission = run_mission(energy_model, terr, start_pose, goal_xy, rover=truth, replan_every=replan_every,
                           max_edges=max_edges, tolerance=tolerance, planner_options={"max_nodes": max_nodes},
-                          progress=lambda ev, m: _show(ev, m, max_edges))
+                          progress=lambda ev, m: _show(ev, m, max_edges), adapt=adapt)
     write_json(out, mission.to_json())
     files = write_mission_report(mission, terr.heightmap, out,
                                  title=f"{terrain.name}: {start} → {goal} ({model}, {truth.name})")

@@ -201,6 +201,7 @@ def run_mission(
     tolerance: float = DEFAULT_TOLERANCE,
     planner_options: Mapping[str, Any] | None = None,
     progress: MissionProgress | None = None,
+    adapt: bool = False,
 ) -> Mission:
     """Drive from ``start`` to ``goal`` in the simulator, re-planning every ``replan_every`` edges.
 
@@ -229,6 +230,11 @@ def run_mission(
         Keyword arguments of `Planner` (its defaults otherwise; ``tolerance`` is this function's).
     progress : callable(event, mission), optional
         See `MissionProgress`.
+    adapt : bool
+        Online adaptation: the model is wrapped in an `AdaptiveEnergyModel` (a closed-form Bayesian correction of
+        its net energy, `joulepath.models.adaptive`), every completed edge's measured energy updates it, and the
+        next plan is made with the updated model (the planner's edge-cost cache is cleared after each update).
+        Each edge's ``predicted_energy`` is still the one its plan recorded before the edge was driven.
 
     Raises
     ------
@@ -241,6 +247,10 @@ def run_mission(
     goal = np.asarray(goal, dtype=np.float64).reshape(-1)[:2]
     opts = dict(planner_options or {})
     opts["tolerance"] = max(float(tolerance) - GOAL_MARGIN, 0.5 * float(tolerance))
+    if adapt:
+        from joulepath.models.adaptive import AdaptiveEnergyModel
+
+        model = AdaptiveEnergyModel(model)
     planner = Planner(model, terrain, **opts)
     say = progress or (lambda _e, _m: None)
     mission = Mission(start=start, goal=goal, tolerance=float(tolerance), model=planner.model_name)
@@ -298,7 +308,21 @@ def _drive(mission: Mission, planner: Planner, simulator: Any, replan_every: int
         if not drive.complete:
             mission.reason, mission.fault = "fault", str(drive.status)
             break
+        _adapt(planner, plan, drive, n)
         pose = np.asarray(drive.end_pose, dtype=np.float64).reshape(3)
+
+
+def _adapt(planner: Planner, plan: Any, drive: Any, n: int) -> None:
+    """Feed the ``n`` edges just driven (their measured energies [J]) to an adaptive model, then forget the
+    planner's cached costs, which the update made stale. No-op for other models."""
+    update = getattr(planner.model, "update", None)
+    if update is None or n == 0:
+        return
+    from joulepath.features.edges import EdgeBatch
+
+    edges = EdgeBatch(plan.poses[:n], plan.primitives[:n], planner.terrain, planner.lattice, planner.spec)
+    update(edges, np.asarray(drive.per_edge[:n], dtype=np.float64))
+    planner.clear_cache()
 
 
 def _list(a: Any) -> list[Any]:
