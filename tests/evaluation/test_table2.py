@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from joulepath.evaluation.table2 import Table2, table2
@@ -115,22 +114,6 @@ def test_no_driven_total_unless_every_model_drove_the_problem():
 
 
 # --------------------------------------------------------------------------------------------------- run_table2
-
-
-@pytest.fixture(scope="module")
-def ramp_bench(tmp_path_factory):
-    """A 10 m map rising 5° towards +x and a hand-made RampModel (a 25 kg rover, the paper's constants)."""
-    from joulepath.models.ramp import Heuristic, RampCoefficients, RampModel
-    from joulepath.terrain import HeightMap, io
-
-    d = tmp_path_factory.mktemp("table2")
-    x = np.arange(81) * 0.125
-    hm = HeightMap(np.tan(np.radians(5.0)) * np.meshgrid(x, x)[0], 0.125, (0.0, 0.0))
-    terrain = io.write(hm, d / "ramp5.npz")
-    model = RampModel()
-    model.coef_ = RampCoefficients(a_g=245.25, a_rr=4.905, a_k=0.5, s=2.0)
-    model.heuristic_ = Heuristic(G_up=6.13, G_down=1.18, beta=1.90)
-    return terrain, model, model.save(d / "ramp.json")
 
 
 def test_run_table2_is_quiet_reports_progress_and_resumes(ramp_bench, tmp_path, capsys):

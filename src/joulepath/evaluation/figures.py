@@ -258,11 +258,8 @@ def _overlay(plt: Any, hm: HeightMap, plans: Sequence[PlanResult], title: str, l
         label = f"{e.model}: predicted {e.predicted_energy:.1f} J"
         label += f", real {e.real_energy:.1f} J" if e.verification is not None else ""
         ax.plot([], [], c=colour, lw=5, label=label)
-    if span:  # zoom on the paths with a 2 m margin
-        pts = np.concatenate(span)
-        lo, hi = pts.min(axis=0) - 2.0, pts.max(axis=0) + 2.0
-        ax.set_xlim(max(lo[0], extent[0]), min(hi[0], extent[1]))
-        ax.set_ylim(max(lo[1], extent[2]), min(hi[1], extent[3]))
+    if span:
+        _zoom(ax, span, extent)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -425,10 +422,7 @@ def plot_mission(hm: HeightMap, mission: Any, path: str | Path, *, title: str = 
     ax.plot(mission.start[0], mission.start[1], "o", mfc="none", mec="k", ms=9)
     ax.plot(mission.goal[0], mission.goal[1], "x", c="k", ms=9, mew=2)
     ax.add_patch(plt.Circle(tuple(mission.goal), mission.tolerance, fill=False, ls=":", color="k"))
-    pts = np.concatenate(span)
-    lo, hi = pts.min(axis=0) - 2.0, pts.max(axis=0) + 2.0
-    ax.set_xlim(max(lo[0], extent[0]), min(hi[0], extent[1]))
-    ax.set_ylim(max(lo[1], extent[2]), min(hi[1], extent[3]))
+    _zoom(ax, span, extent)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -455,3 +449,12 @@ def plot_mission(hm: HeightMap, mission: Any, path: str | Path, *, title: str = 
     fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
     return path
+
+
+def _zoom(ax: Any, span: list[np.ndarray], extent: Sequence[float], margin: float = 2.0) -> None:
+    """Limit ``ax`` to the points of ``span`` ((n_i, 2) arrays [m]) plus ``margin`` [m], within the map ``extent``
+    (x0, x1, y0, y1)."""
+    pts = np.concatenate(span)
+    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    ax.set_xlim(max(lo[0], extent[0]), min(hi[0], extent[1]))
+    ax.set_ylim(max(lo[1], extent[2]), min(hi[1], extent[3]))
