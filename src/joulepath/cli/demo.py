@@ -1,4 +1,4 @@
-"""``joulepath demo``: terrain → plans by conv1d, ramp and the simulator → simulator check → report."""
+"""``joulepath demo``: a 25–40 m mission → plans by conv1d and ramp → driven closed-loop in the simulator → report."""
 
 from __future__ import annotations
 
@@ -13,7 +13,11 @@ from joulepath.cli import app, console
 from joulepath.errors import JoulepathError
 
 SHORT_HEADERS = {"predicted_energy": "pred J", "real_energy": "real J", "error": "err J", "error_pct": "err %",
-                 "edge_mae": "edge MAE J", "planning_time_s": "plan s", "node_time_s": "node s"}
+                 "edge_mae": "edge MAE J", "planning_time_s": "plan s", "node_time_s": "node s",
+                 "driven_ok": "drv ok", "driven_energy": "driven J", "driven_error": "pred−drv J"}
+CONSOLE_COLUMNS = ("model", "found", "predicted_energy", "real_energy", "driven_ok", "driven_energy",
+                   "driven_error", "edge_mae", "planning_time_s", "nodes_expanded")
+"""The headline columns the console shows (the report has them all)."""
 
 
 def headline_rich(headline: list[dict], title: str = "headline") -> Table:
@@ -21,13 +25,15 @@ def headline_rich(headline: list[dict], title: str = "headline") -> Table:
     fits 80 columns)."""
     from joulepath.evaluation.report import HEADLINE_COLUMNS, format_cell
 
+    cols = [c for c in HEADLINE_COLUMNS if c[0] in CONSOLE_COLUMNS]
     t = Table(title=title, box=box.SIMPLE_HEAD, padding=(0, 1), pad_edge=False,
-              caption="net energy E_c − E_r summed over each model's problems; real = simulator")
-    for key, header, _ in HEADLINE_COLUMNS:
+              caption="net energy E_c − E_r over each model's problems; real = simulator per edge; driven = "
+                      "closed-loop drive")
+    for key, header, _ in cols:
         t.add_column(SHORT_HEADERS.get(key, header), justify="left" if key == "model" else "right",
                      no_wrap=key == "model", min_width=6 if key == "error" else None)
     for row in headline:
-        t.add_row(*(format_cell(row, k, f) for k, _, f in HEADLINE_COLUMNS))
+        t.add_row(*(format_cell(row, k, f) for k, _, f in cols))
     return t
 
 
@@ -37,17 +43,21 @@ def demo(
     terrain: Annotated[Path | None, typer.Option(
         "--terrain", help="Real terrain file (TIF, LAZ, NPY, …): a 16 m window is resampled to 6.25 cm.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the terrain, problems and roughness.")] = 0,
-    models: Annotated[str, typer.Option("--models", help="Comma-separated model names or files.")] =
-        "conv1d,ramp,sim",
-    problems: Annotated[int, typer.Option("--problems", help="Number of start–goal problems.")] = 3,
+    models: Annotated[str, typer.Option(
+        "--models", help="Comma-separated model names or files; add sim for DynSim on a short leg.")] =
+        "conv1d,ramp",
+    problems: Annotated[int, typer.Option(
+        "--problems", help="Number of seeded 25–40 m missions (averaged, with the spread).")] = 1,
     sim_nodes: Annotated[int, typer.Option("--sim-nodes", help="Node budget of the simulator planner.")] = 40,
     sim_problems: Annotated[int, typer.Option(
-        "--sim-problems", help="How many (shortest) problems the simulator planner solves.")] = 1,
+        "--sim-problems", help="0: no DynSim leg even with sim in --models.")] = 1,
+    battery_wh: Annotated[float, typer.Option(
+        "--battery-wh", help="Battery budget per mission [Wh] (default 0.5 Wh = 1800 J).")] = 0.5,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Node budget of the other models.")] = 20_000,
     topic: Annotated[str | None, typer.Option(
         "--topic", help="PointCloud2 topic when --terrain is a ROS bag (default: its only one).")] = None,
 ) -> None:
-    """Plan a few problems with conv1d, ramp and the simulator, verify them in the simulator, write a report."""
+    """Plan a 25–40 m mission with conv1d and ramp, drive each plan closed-loop in the simulator, write a report."""
     from joulepath.evaluation.demo import run_demo
 
     names = [m.strip() for m in models.split(",") if m.strip()]
@@ -73,14 +83,18 @@ def demo(
             status.update(f"[cyan]demo[/] {msg[:70]}")
 
         res = run_demo(out, terrain=terrain, seed=seed, models=names, n_problems=problems,
-                       sim_max_nodes=sim_nodes, sim_problems=sim_problems,
+                       sim_max_nodes=sim_nodes, sim_problems=sim_problems, battery_wh=battery_wh,
                        max_nodes=max_nodes, progress=progress)
-    console.print(headline_rich(res.headline, title="joulepath demo: energy per model (all problems)"))
+    from joulepath.evaluation.report import headline_lines
+
+    console.print(headline_rich(res.headline, title="joulepath demo: energy per model (the same missions)"))
+    for line in headline_lines(res.summary, res.battery):
+        console.print(line, highlight=False)
     faults = sum(e.verification.faults for e in res.plans if e.verification is not None)
     if faults:
         console.print(f"[yellow]note:[/] {faults} planned edges faulted in the simulator check (see report.md)")
     t = res.timings
-    console.print(f"time: {t['total_s']:.1f} s (planning {t['planning_s']:.1f} s, simulator check "
-                  f"{t['verification_s']:.1f} s)")
-    console.print(f"report: [bold]{res.files['html']}[/] (also {res.files['markdown'].name}, "
-                  f"{res.files['paths_png'].name}, {res.files['energy_png'].name})")
+    console.print(f"time: {t['total_s']:.1f} s (planning {t['planning_s']:.1f} s, per-edge check "
+                  f"{t['verification_s']:.1f} s, closed-loop drives {t['driving_s']:.1f} s)")
+    pngs = ", ".join(res.files[k].name for k in ("paths_png", "energy_png", "route_png") if k in res.files)
+    console.print(f"report: [bold]{res.files['html']}[/] (also {res.files['markdown'].name}, {pngs})")

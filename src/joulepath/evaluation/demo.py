@@ -1,14 +1,17 @@
-"""The one-command demo: a terrain, a few start–goal problems, plans by several energy models, simulator check, report.
+"""The one-command demo: a 25–40 m mission over rough and smooth ground, planned by Conv1D and RampModel, driven.
 
-`run_demo` generates a ``met``-like terrain (or prepares a real survey, `real_terrain`), picks ``n_problems``
-short start–goal problems on traversable ground (`demo_problems`), plans each with every model through the
-`Planner`, drives every planned edge in the simulator from its nominal start pose (`verify_plan`: the real
-energy, as in the paper's Table II, so DynSim's own error is exactly zero), and writes the report of
-`joulepath.evaluation.report`.
+`run_demo` makes a mission terrain (`mission_terrain`: a procedural map whose rough, rocky parts and smooth parts
+are laid out by a seeded low-frequency mask; or a window of a real survey, `real_terrain`), picks ``n_problems``
+seeded start–goal missions of 25–40 m on traversable ground (`demo_problems`), plans each with every model through
+the default `Planner` (lattice mode, `BoundHeuristic`, ε-weighted), and checks every plan in the simulator twice
+(DESIGN.md's named measures): *per-edge* (each edge alone from its nominal start pose, `verify_plan`, the paper's
+Table II "real") and *driven* (the whole path in one closed-loop drive, `Simulator.drive_path`, steering motor
+metered: what the battery pays). The driven record, `PathDriveResult.to_json`, is each plan's ``"driven"``.
 
-The simulator as a planner (DynSim) costs a physics rollout of 9 primitives per expanded node, so the demo keeps
-its problems short (3–5 m) and gives DynSim a node budget (``sim_max_nodes``); when DynSim runs out of budget
-on a problem, the report says so ("budget_exhausted") rather than waiting.
+The simulator as a planner (DynSim, model ``sim``) costs a physics rollout of 9 primitives per expanded node
+(~2 s per node on 2 free cores), so it never plans the whole mission: when asked for, it plans a short *leg*
+(the first `SIM_LEG` m of the first mission, towards its goal), which every other model also plans, so that
+leg is compared like with like; its node budget is ``sim_max_nodes`` ("budget_exhausted" when it runs out).
 """
 
 from __future__ import annotations
@@ -23,27 +26,49 @@ from typing import Any
 import numpy as np
 
 from joulepath.errors import JoulepathError, PlanningError, TerrainFileError
-from joulepath.evaluation.report import headline_table, write_report
+from joulepath.evaluation.report import (
+    battery_summary,
+    driven_record,
+    headline_table,
+    mission_summary,
+    set_driven,
+    write_report,
+)
 from joulepath.planning.result import PlanResult
 from joulepath.terrain.bundle import Terrain
 from joulepath.terrain.heightmap import HeightMap
 
 DEMO_FAMILY = "met"
-DEMO_SIZE = 16.0
-"""Side [m] of the demo terrain (and of the window cut from a real survey)."""
+"""Procedural family of the rough parts of the mission terrain (`mission_terrain`)."""
+DEMO_SIZE = 40.0
+"""Side [m] of the demo terrain (and of the window cut from a real survey): room for a 25–40 m traverse."""
 DEMO_RESOLUTION = 0.0625
 """Height-map cell [m]: the 6.25 cm of the wheel-trace grids."""
 DEMO_DENSITY = 256.0
 """Points per m² of the cloud sampled from the map (the paper's clouds)."""
-DEMO_MODELS = ("conv1d", "ramp", "sim")
-DEMO_DISTANCES = (3.0, 4.0, 5.0)
-"""Start–goal distances [m] of the demo problems (cycled when more problems are asked for)."""
+DEMO_MODELS = ("conv1d", "ramp")
+"""Default models: the learned model and its baseline. Add ``sim`` for DynSim on the short leg."""
+DEMO_DISTANCES = (30.0, 26.0, 34.0)
+"""Start–goal distances [m] of the demo missions (cycled when more problems are asked for)."""
+DEMO_PROBLEMS = 1
+"""Default number of missions (each ~1 s of planning and ~10 s of closed-loop driving per model)."""
+SIM_LEG = 3.0
+"""Length [m] of the leg (from the first mission's start towards its goal) that DynSim plans."""
 SIM_MAX_NODES = 40
-"""Default expansion budget of the simulator planner per problem."""
+"""Default expansion budget of the simulator planner on its leg."""
 SIM_PROBLEMS = 1
-"""Default number of problems (the shortest first) the simulator planner solves; the other models solve all."""
+"""Kept for the old call signature: DynSim plans only the leg."""
 MAX_NODES = 20_000
 """Default expansion budget of the learned models per problem."""
+BATTERY_WH = 0.5
+"""Default battery budget [Wh] of one mission (1800 J): the usable energy allotted to one traverse."""
+
+SMOOTH_PARAMS = {"slope_rms": math.radians(4.0), "rock_density": 0.0, "texture": 0.001}
+"""`met` parameters of the smooth parts of the mission terrain: gentle ground, no rocks, little texture."""
+MASK_SCALE = 6.0
+"""Correlation length [m] (Gaussian σ) of the field that lays out rough and smooth parts."""
+MASK_EDGE = 0.35
+"""Width (in the field's standard deviations) of the soft transition between rough and smooth ground."""
 
 ROUGHNESS_RMS = 0.005
 """RMS height [m] of the seeded small-scale roughness added to a real survey resampled to 6.25 cm."""
@@ -69,7 +94,8 @@ class DemoProblem:
 
 @dataclass
 class DemoResult:
-    """What `run_demo` produced."""
+    """What `run_demo` produced: ``summary`` is `mission_summary` (driven energy per model, saving), ``battery``
+    `battery_summary`."""
 
     terrain: Terrain
     problems: list[DemoProblem]
@@ -78,19 +104,49 @@ class DemoResult:
     files: dict[str, Path]
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    summary: dict[str, Any] = field(default_factory=dict)
+    battery: dict[str, Any] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------------------------------- terrain
 
 
-def demo_terrain(seed: int = 0, size: float = DEMO_SIZE, family: str = DEMO_FAMILY,
-                 resolution: float = DEMO_RESOLUTION, density: float = DEMO_DENSITY) -> Terrain:
-    """A procedural terrain (default ``met``, 16 m × 16 m at 6.25 cm) with a 256 pts/m² cloud sampled from it."""
-    from joulepath.terrain import sample_cloud
+def rough_mask(shape: tuple[int, int], resolution: float, seed: int = 0, scale: float = MASK_SCALE,
+               edge: float = MASK_EDGE) -> np.ndarray:
+    """(ny, nx) float in [0, 1]: 1 where the mission terrain is rough, 0 where smooth, about half of each.
+
+    White noise (``default_rng(seed + 1)``) smoothed by a Gaussian of σ = ``scale`` m, standardised, then a
+    logistic step of width ``edge`` standard deviations: patches a few metres across with soft borders.
+    """
+    from scipy.ndimage import gaussian_filter
+
+    rng = np.random.default_rng(seed + 1)
+    f = gaussian_filter(rng.standard_normal(shape), sigma=scale / resolution, mode="reflect")
+    f = (f - f.mean()) / max(float(f.std()), 1e-12)
+    return 1.0 / (1.0 + np.exp(-f / edge))
+
+
+def mission_heightmap(seed: int = 0, size: float = DEMO_SIZE, family: str = DEMO_FAMILY,
+                      resolution: float = DEMO_RESOLUTION) -> HeightMap:
+    """A ``size`` m square map with rough and smooth parts: the ``family`` map (rocks, 10° RMS slope for ``met``)
+    where `rough_mask` is 1, the same family with `SMOOTH_PARAMS` (4° RMS slope, no rocks) where it is 0, blended
+    across the soft border. Both share the seed, so their large-scale ground has the same shape."""
     from joulepath.terrain.families import generate
 
-    hm = generate(family, size=size, resolution=resolution, seed=seed)
-    return Terrain(sample_cloud(hm, density=density, seed=seed), hm, f"{family}-seed{seed}")
+    rough = generate(family, size=size, resolution=resolution, seed=seed)
+    smooth = generate(family, size=size, resolution=resolution, seed=seed, **SMOOTH_PARAMS)
+    w = rough_mask(rough.shape, resolution, seed)
+    return HeightMap(w * rough.z + (1.0 - w) * smooth.z, resolution, rough.origin)
+
+
+def demo_terrain(seed: int = 0, size: float = DEMO_SIZE, family: str = DEMO_FAMILY,
+                 resolution: float = DEMO_RESOLUTION, density: float = DEMO_DENSITY) -> Terrain:
+    """The mission terrain (`mission_heightmap`, 40 m × 40 m at 6.25 cm by default) with a 256 pts/m² cloud
+    sampled from it (same seed)."""
+    from joulepath.terrain import sample_cloud
+
+    hm = mission_heightmap(seed, size=size, family=family, resolution=resolution)
+    return Terrain(sample_cloud(hm, density=density, seed=seed), hm, f"{family}-mixed-seed{seed}")
 
 
 def add_roughness(hm: HeightMap, rms: float = ROUGHNESS_RMS, correlation: float = ROUGHNESS_CORRELATION,
@@ -223,12 +279,37 @@ def _is_sim(model: Any) -> bool:
     return isinstance(model, SimulatorModel)
 
 
+def leg_problem(planner: Any, mission: DemoProblem, length: float = SIM_LEG) -> DemoProblem | None:
+    """The first ``length`` m of ``mission`` towards its goal (same start), named ``<mission>-leg``; when that goal
+    fails ``planner.validate``, the lengths ``length`` ± 0.5, ± 1 m are tried; None if none passes."""
+    d = mission.goal - mission.start[:2]
+    u = d / max(float(np.hypot(*d)), 1e-12)
+    for dl in (0.0, 0.5, -0.5, 1.0, -1.0):
+        goal = np.round(mission.start[:2] + (length + dl) * u, 4)
+        try:
+            planner.validate(mission.start, goal)
+        except PlanningError:
+            continue
+        return DemoProblem(f"{mission.name}-leg", mission.start.copy(), goal)
+    return None
+
+
+def _drive(res: PlanResult, simulator: Any) -> None:
+    """Drive a found plan closed-loop (`Simulator.drive_path`) and attach its record (`set_driven`): the
+    `PathDriveResult.to_json` keys, plus the pivot's pose at every edge end (for the drawn driven path)."""
+    goal = np.asarray(res.goal, dtype=np.float64)
+    r = simulator.drive_path(res.poses, res.primitives, goal=goal if np.all(np.isfinite(goal)) else None)
+    set_driven(res, r.to_json(), path=np.vstack([res.poses[:1], r.edge_end_poses]))
+
+
 def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None, seed: int = 0,
-             models: Sequence[Any] = DEMO_MODELS, n_problems: int = 3, distances: Sequence[float] = DEMO_DISTANCES,
-             max_nodes: int = MAX_NODES, sim_max_nodes: int = SIM_MAX_NODES, sim_problems: int = SIM_PROBLEMS,
-             size: float = DEMO_SIZE,
+             models: Sequence[Any] = DEMO_MODELS, n_problems: int = DEMO_PROBLEMS,
+             distances: Sequence[float] = DEMO_DISTANCES, max_nodes: int = MAX_NODES,
+             sim_max_nodes: int = SIM_MAX_NODES, sim_problems: int = SIM_PROBLEMS, sim_leg: float = SIM_LEG,
+             battery_wh: float = BATTERY_WH, size: float = DEMO_SIZE, drive: bool = True,
              problems: Sequence[DemoProblem] | None = None, progress: Progress | None = None) -> DemoResult:
-    """Generate (or load) a terrain, plan ``n_problems`` problems with every model, verify, write the report.
+    """Make (or load) a terrain, plan ``n_problems`` missions with every model, check them in the simulator
+    (per-edge and driven), write the report.
 
     Parameters
     ----------
@@ -237,11 +318,19 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     terrain : Terrain, path or None
         None: `demo_terrain(seed)`; a path: `real_terrain(path, seed=seed)`.
     models : names or EnergyModel objects
-        Default the shipped ``conv1d``, ``ramp`` and the simulator ``sim``.
+        Default the shipped ``conv1d`` and ``ramp``; a `SimulatorModel` (``sim``) plans only the leg.
+    n_problems : int
+        Seeded missions (`demo_problems`, distances cycled from ``distances`` [m]).
     max_nodes, sim_max_nodes : int
-        Expansion budgets of the learned models and of the simulator planner, per problem.
+        Expansion budgets of the learned models (per problem) and of the simulator planner (on the leg).
     sim_problems : int
-        The simulator planner solves only the first ``sim_problems`` problems (the shortest; ~1–2 s per node).
+        0 skips the leg even when ``sim`` is among the models; otherwise DynSim plans the one leg.
+    sim_leg : float
+        Length [m] of the leg (`leg_problem`).
+    battery_wh : float
+        Battery budget [Wh] of one mission (`battery_summary`).
+    drive : bool
+        Drive every found plan closed-loop (the *driven* energy). False only for quick tests.
     problems : optional fixed problems (else `demo_problems`).
     progress : callable(str), optional
         Told what is happening (the CLI prints it).
@@ -265,7 +354,8 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     t0 = time.perf_counter()
     if terrain is None:
         terr = demo_terrain(seed, size=size)
-        origin = f"procedural `{DEMO_FAMILY}` terrain, seed {seed}"
+        origin = (f"procedural mission terrain, seed {seed}: `{DEMO_FAMILY}` (10° RMS slope, rocks) where a "
+                  f"seeded {MASK_SCALE:g} m mask says rough, gentle rock-free ground (4° RMS slope) elsewhere")
     elif isinstance(terrain, Terrain):
         terr = terrain
         origin = f"terrain `{terr.name}`"
@@ -283,20 +373,25 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     t0 = time.perf_counter()
     probs = list(problems) if problems is not None else demo_problems(
         planners[id(cheap)], n=n_problems, distances=distances, seed=seed)
-    timings["problems_s"] = time.perf_counter() - t0
     probs = sorted(probs, key=lambda p: p.distance)
     for i, p in enumerate(probs):
         p.name = f"P{i + 1}"
-    say("problems: " + "; ".join(f"{p.name} {p.distance:.1f} m" for p in probs))
-
     sim_model = next((m for m in loaded if _is_sim(m)), None)
+    leg = None
+    if sim_model is not None and sim_problems > 0:
+        leg = leg_problem(planners[id(cheap)], probs[0], sim_leg)
+    timings["problems_s"] = time.perf_counter() - t0
+    say("problems: " + "; ".join(f"{p.name} {p.distance:.1f} m" for p in probs)
+        + (f"; DynSim leg {leg.name} {leg.distance:.1f} m" if leg is not None else ""))
+
     simulator = sim_model.simulator(hm) if sim_model is not None else Simulator(hm, spec=spec)
     entries: list[PlanResult] = []
-    t_plan = t_verify = 0.0
-    for i, prob in enumerate(probs):
-        for m in loaded:
-            if _is_sim(m) and i >= sim_problems:
-                continue
+    t_plan = t_verify = t_drive = 0.0
+    jobs = [(p, [m for m in loaded if not _is_sim(m)]) for p in probs]
+    if leg is not None:
+        jobs.append((leg, loaded))
+    for prob, which in jobs:
+        for m in which:
             name = str(getattr(m, "name", type(m).__name__))
             t0 = time.perf_counter()
             res = planners[id(m)].plan(prob.start, prob.goal)
@@ -306,27 +401,46 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
             if res.found and len(res.primitives):  # each edge from its exact nominal start pose
                 res.verification = verify_plan(res, terr, simulator, continuous=False)
             t_verify += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            if drive and res.found and len(res.primitives):
+                _drive(res, simulator)
+            t_drive += time.perf_counter() - t0
+            rec = driven_record(res)
             say(f"{prob.name} {name}: {res.reason}, {len(res.primitives)} edges, {res.nodes_expanded} nodes in "
-                f"{res.total_time_s:.2f} s; predicted {_j(res.predicted_energy)}, real {_j(res.real_energy)}")
+                f"{res.total_time_s:.2f} s; predicted {_j(res.predicted_energy)}, per-edge {_j(res.real_energy)}"
+                + (f", driven {_j(float(rec['energy']))} ({rec['status']})" if rec else ""))
             entries.append(res)
     timings["planning_s"] = t_plan
     timings["verification_s"] = t_verify
-    head = headline_table(entries)
+    timings["driving_s"] = t_drive
+    mission_ids = [p.name for p in probs]
+    missions = [e for e in entries if e.problem in mission_ids]
+    head = headline_table(missions)
+    summary = mission_summary(missions)
+    battery = battery_summary(missions, battery_wh)
+    names = [str(getattr(m, "name", type(m).__name__)) for m in loaded if not _is_sim(m)]
     notes = [f"Terrain: {origin}.",
-             f"{len(probs)} problems ({', '.join(f'{p.name}: {p.distance:.1f} m' for p in probs)}); node budget "
-             f"{max_nodes} per problem ({sim_max_nodes} for the simulator planner); goal radius "
-             f"{next(iter(planners.values())).tolerance:g} m."
-             + (f" The simulator planner (sim) solves only the {min(sim_problems, len(probs))} shortest "
-                "problem(s): it simulates 9 primitives per expanded node." if sim_model is not None
-                and sim_problems < len(probs) else ""),
-             "Real energy: the MuJoCo simulator drives every planned edge from its nominal start pose."]
+             f"{len(probs)} mission(s) ({', '.join(f'{p.name}: {p.distance:.1f} m' for p in probs)}), seed {seed}, "
+             f"planned by {', '.join(names)} with the default planner (lattice, bound heuristic, ε-weighted; "
+             f"node budget {max_nodes}, goal radius {next(iter(planners.values())).tolerance:g} m).",
+             "Per-edge: the simulator drives every planned edge alone from its nominal start pose (the paper's "
+             "Table II). Driven: the whole path in one closed-loop drive (path tracker, steering motor metered), "
+             "what the battery pays; a faulted drive is reported as faulted, never totalled."]
+    if leg is not None:
+        notes.append(f"DynSim (sim) plans only the leg {leg.name} ({leg.distance:.1f} m from {probs[0].name}'s "
+                     f"start towards its goal; node budget {sim_max_nodes}): at ~2 s per node it cannot plan the "
+                     "whole mission within the demo's time. Every model plans that leg; it is tabled separately.")
+    elif sim_model is not None:
+        notes.append("DynSim (sim) was asked for, but no traversable leg was found; it planned nothing.")
     t0 = time.perf_counter()
-    files = write_report(out_dir, terr, entries, head, title="joulepath demo", notes=notes)
+    files = write_report(out_dir, terr, entries, head, title="joulepath demo", notes=notes, summary=summary,
+                         battery=battery, missions=mission_ids)
     timings["report_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_all
     if sim_model is None and hasattr(simulator, "close"):
         simulator.close()
-    return DemoResult(terr, probs, entries, head, files, timings, notes)
+    return DemoResult(terr, probs + ([leg] if leg is not None else []), entries, head, files, timings, notes,
+                      summary, battery)
 
 
 def _j(v: float) -> str:

@@ -380,3 +380,162 @@ def plotly_figure(hm: HeightMap, plans: Sequence[PlanResult], *, lattice: Lattic
         margin={"l": 0, "r": 0, "t": 30, "b": 0}, height=620, legend={"x": 0.01, "y": 0.99},
     )
     return fig
+
+
+# --------------------------------------------------------------------------------------------------- missions
+
+
+def add_driven_paths(fig: Any, hm: HeightMap, plans: Sequence[PlanResult], driven: Sequence[np.ndarray | None], *,
+                     lift: float = LIFT) -> Any:
+    """Add to the 3D figure of `plotly_figure` each plan's *driven* path: the pivot poses (k+1, 3) of its
+    closed-loop drive (start, then every edge end crossed; NaN rows, edges not reached, are dropped), a dashed
+    line in the model's colour ``lift`` [m] above the surface, legend entry "<model> driven". Returns ``fig``."""
+    import plotly.graph_objects as go
+
+    colours = model_colours([e.model for e in plans])
+    shown: set[str] = set()
+    for e, path in zip(plans, driven, strict=True):
+        if path is None or not len(path):
+            continue
+        xy = path[np.all(np.isfinite(path[:, :2]), axis=1), :2]
+        if len(xy) < 2:
+            continue
+        z = hm.height(xy[:, 0], xy[:, 1]) + lift
+        fig.add_trace(go.Scatter3d(
+            x=np.round(xy[:, 0], 4).tolist(), y=np.round(xy[:, 1], 4).tolist(),
+            z=np.where(np.isfinite(z), np.round(z, 4), None).tolist(), mode="lines",
+            line={"color": colours[e.model], "width": 4, "dash": "dash"}, name=f"{e.model} driven",
+            legendgroup=f"{e.model} driven", showlegend=e.model not in shown, hoverinfo="name"))
+        shown.add(e.model)
+    return fig
+
+
+def route_series(plan: PlanResult, driven_per_edge: np.ndarray | None,
+                 lattice: Lattice | None = None) -> dict[str, np.ndarray]:
+    """Cumulative energies along a plan's route, each (k+1,) from 0 at the start: ``s`` distance along the route
+    [m] (k arcs of the lattice length), ``predicted`` (the model's net edge energies), ``driven`` (the closed-loop
+    drive's per-edge net energies; per-edge real where ``driven_per_edge`` is None and the plan was verified,
+    else NaN) [J], and ``what`` (0-d str array: "driven", "per-edge" or "none")."""
+    lat = lattice or Lattice()
+    k = len(plan.primitives)
+    s = np.arange(k + 1) * lat.length
+    pred = np.concatenate([[0.0], np.cumsum(plan.energy_net)])
+    if driven_per_edge is not None and len(driven_per_edge) == k:
+        drv, what = np.concatenate([[0.0], np.cumsum(driven_per_edge)]), "driven"
+    elif plan.verification is not None and plan.verification.energy_net.shape == (k,):
+        drv, what = np.concatenate([[0.0], np.cumsum(plan.verification.energy_net)]), "per-edge"
+    else:
+        drv, what = np.full(k + 1, np.nan), "none"
+    return {"s": s, "predicted": pred, "driven": drv, "what": np.array(what)}
+
+
+def plot_problem_energy(plans: Sequence[PlanResult], driven: Sequence[float], path: str | Path) -> Path:
+    """Bars of each plan's energy [J], grouped by problem (one group per problem, one bar pair per model: the
+    predicted and the measured energy, driven where the plan was driven to completion, else per-edge real), so
+    every comparison in the figure is between models on the same problem. Writes a PNG to ``path``."""
+    plt = _pyplot()
+    found = [(e, d) for e, d in zip(plans, driven, strict=True) if e.found]
+    problems = list(dict.fromkeys(e.problem or "–" for e, _ in found)) or ["(no plans)"]
+    models = list(dict.fromkeys(e.model for e, _ in found))
+    colours = model_colours(models)
+    fig, ax = plt.subplots(figsize=(max(4.5, 1.2 * len(problems) * max(len(models), 1) + 2), 3.8),
+                           constrained_layout=True)
+    w = 0.8 / max(len(models), 1)
+    for j, m in enumerate(models):
+        for i, pid in enumerate(problems):
+            hit = [(e, d) for e, d in found if e.model == m and (e.problem or "–") == pid]
+            if not hit:
+                continue
+            e, d = hit[0]
+            meas = d if math.isfinite(d) else e.real_energy
+            x = i - 0.4 + w * (j + 0.5)
+            ax.bar(x - w / 4, e.predicted_energy, w / 2, color=colours[m], alpha=0.45, hatch="//",
+                   edgecolor=colours[m], label=f"{m} predicted" if i == 0 else None)
+            if math.isfinite(meas):
+                ax.bar(x + w / 4, meas, w / 2, color=colours[m],
+                       label=(f"{m} {'driven' if math.isfinite(d) else 'per-edge real'}") if i == 0 else None)
+                ax.text(x + w / 4, meas, f"{meas:.0f}", ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(np.arange(len(problems)), problems)
+    ax.set_ylabel("net energy [J]")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.legend(fontsize=7, ncol=max(len(models), 1))
+    ax.set_title("Energy per problem and model (same problems side by side)")
+    path = Path(path)
+    try:
+        savefig(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def plot_route_energy(plans: Sequence[PlanResult], driven: Sequence[np.ndarray | None], path: str | Path, *,
+                      budget_j: float | None = None, lattice: Lattice | None = None) -> Path:
+    """One column per problem: top, cumulative predicted (dashed) and driven (solid) net energy [J] against the
+    distance along the route [m], per model; bottom (when ``budget_j`` is given), the battery state: budget minus
+    the driven energy so far [J]. Writes a PNG to ``path``."""
+    plt = _pyplot()
+    problems = list(dict.fromkeys(e.problem or "–" for e in plans)) or ["–"]
+    colours = model_colours([e.model for e in plans])
+    rows = 2 if budget_j is not None else 1
+    fig, axes = plt.subplots(rows, len(problems), figsize=(4.8 * len(problems) + 0.6, 3.2 * rows + 0.4),
+                             squeeze=False, constrained_layout=True)
+    for c, pid in enumerate(problems):
+        ax = axes[0, c]
+        for e, d in zip(plans, driven, strict=True):
+            if (e.problem or "–") != pid:
+                continue
+            r = route_series(e, d, lattice)
+            ax.plot(r["s"], r["predicted"], "--", color=colours[e.model], label=f"{e.model} predicted")
+            ax.plot(r["s"], r["driven"], "-", color=colours[e.model], label=f"{e.model} {r['what']}")
+            if rows == 2:
+                axes[1, c].plot(r["s"], budget_j - r["driven"], "-", color=colours[e.model], label=e.model)
+        ax.set_title(f"{pid}: cumulative energy (interval pending)", fontsize=9)
+        ax.set_xlabel("distance along the route [m]")
+        ax.set_ylabel("net energy [J]")
+        ax.legend(fontsize=7)
+        if rows == 2:
+            b = axes[1, c]
+            b.axhline(0, color="k", lw=0.8)
+            b.axhline(budget_j, color="0.5", lw=0.6, ls=":")
+            b.set_title(f"{pid}: battery left of {budget_j:.0f} J", fontsize=9)
+            b.set_xlabel("distance along the route [m]")
+            b.set_ylabel("remaining [J]")
+            b.legend(fontsize=7)
+    path = Path(path)
+    try:
+        savefig(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def plotly_route_figure(plans: Sequence[PlanResult], driven: Sequence[np.ndarray | None], *,
+                        budget_j: float | None = None, lattice: Lattice | None = None, title: str = "") -> Any:
+    """The report's 2D chart of one route: cumulative predicted (dotted) and driven (solid) energy [J] per model
+    against the distance along the route [m], and below it (when ``budget_j`` is given) the battery state."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    rows = 2 if budget_j is not None else 1
+    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.08,
+                        subplot_titles=["cumulative net energy [J] (predicted interval pending)"]
+                        + (["battery left [J]"] if rows == 2 else []))
+    colours = model_colours([e.model for e in plans])
+    for e, d in zip(plans, driven, strict=True):
+        r = route_series(e, d, lattice)
+        s = np.round(r["s"], 4).tolist()
+        fig.add_trace(go.Scatter(x=s, y=np.round(r["predicted"], 3).tolist(), mode="lines",
+                                 line={"color": colours[e.model], "dash": "dot"}, name=f"{e.model} predicted"),
+                      row=1, col=1)
+        fin = np.isfinite(r["driven"])
+        if fin.any():
+            fig.add_trace(go.Scatter(x=s, y=np.where(fin, np.round(r["driven"], 3), None).tolist(), mode="lines",
+                                     line={"color": colours[e.model]}, name=f"{e.model} {r['what']}"),
+                          row=1, col=1)
+            if rows == 2:
+                fig.add_trace(go.Scatter(x=s, y=np.where(fin, np.round(budget_j - r["driven"], 3), None).tolist(),
+                                         mode="lines", line={"color": colours[e.model]}, showlegend=False,
+                                         name=f"{e.model} battery"), row=2, col=1)
+    fig.update_xaxes(title_text="distance along the route [m]", row=rows, col=1)
+    fig.update_layout(height=300 * rows + 80, margin={"l": 60, "r": 10, "t": 50, "b": 40}, title=title)
+    return fig
