@@ -128,3 +128,75 @@ def test_hillshade_flat_and_facing_light():
     s = hillshade(HeightMap(z, 0.1))
     assert np.all(s > hillshade(HeightMap(-z, 0.1)))
     np.testing.assert_allclose(s, 1.0, atol=1e-9)
+
+
+def _driven(p: dict, energies: list[float], status: str = "ok") -> dict:
+    """``p`` with a driven record whose per-edge net energies are ``energies`` [J]."""
+    e = sum(energies)
+    p = dict(p)
+    p["driven"] = {"status": status, "energy": e, "energy_consumed": e + 3.0, "energy_recovered": 3.0,
+                   "per_edge": energies, "goal_miss_m": 0.2, "cross_track_rms_m": 0.02, "cross_track_max_m": 0.05,
+                   "duration_s": 6.875 * len(energies)}
+    return p
+
+
+def _missions():
+    out = []
+    for pid, (c, r) in {"P1": (50.0, 60.0), "P2": (45.0, 40.0), "P3": (70.0, 100.0)}.items():
+        for model, e in (("conv1d", c), ("ramp", r)):
+            p = _chain((3.0, 3.0, 0.0), [4, 4], model)
+            p["problem"] = pid
+            out.append(_driven(p, [0.4 * e, 0.6 * e]))
+    return out
+
+
+def test_mission_summary_compares_the_same_problems():
+    from joulepath.evaluation.report import mission_summary
+
+    plans = _missions()
+    s = mission_summary(plans)
+    assert s["problems"] == ["P1", "P2", "P3"] and s["candidate"] == "conv1d" and s["baseline"] == "ramp"
+    assert s["per_model"]["conv1d"]["driven"] == pytest.approx(165.0)
+    assert s["per_model"]["ramp"]["driven"] == pytest.approx(200.0)
+    assert s["saving_j"] == pytest.approx(35.0) and s["saving_pct"] == pytest.approx(17.5)
+    pct = [100 * 10 / 60, 100 * -5 / 40, 100 * 30 / 100]
+    assert s["saving_pct_spread"]["mean"] == pytest.approx(np.mean(pct))
+    assert s["saving_pct_spread"]["std"] == pytest.approx(np.std(pct, ddof=1))
+    assert s["wins"] == 2
+    # predicted (20 J per plan, E_c 10 + 11, E_r 0 + 1) − driven, on the same problems
+    assert s["per_model"]["conv1d"]["error"] == pytest.approx(60.0 - 165.0)
+    # a faulted drive takes its problem out of the comparison for every model (never totalled)
+    plans[2] = _driven(plans[2], [10.0, 5.0], status="tipped_over")
+    s = mission_summary(plans)
+    assert s["problems"] == ["P1", "P3"] and "conv1d tipped_over" in s["excluded"]["P2"]
+    assert s["saving_j"] == pytest.approx(40.0)
+
+
+def test_battery_summary_and_headline_driven_columns():
+    from joulepath.evaluation.report import battery_summary, headline_lines, mission_summary
+
+    plans = _missions()
+    b = battery_summary(plans, battery_wh=0.025)  # 90 J
+    assert b["budget_j"] == pytest.approx(90.0) and b["confidence"] is None
+    within = {(r["model"], r["problem"]): r["within_budget"] for r in b["per_plan"]}
+    assert within[("conv1d", "P3")] is True and within[("ramp", "P3")] is False
+    assert b["per_model"]["ramp"] == {"within": 2, "of": 3, "max_used_pct": pytest.approx(100 * 100 / 90)}
+    rows = {r["model"]: r for r in headline_table(plans)}
+    assert rows["ramp"]["driven_energy"] == pytest.approx(200.0) and rows["ramp"]["driven_ok"] == 3
+    assert rows["ramp"]["driven_error"] == pytest.approx(60.0 - 200.0)
+    text = " ".join(headline_lines(mission_summary(plans), b))
+    assert "conv1d saves 35.0 J (17.5 %) against ramp" in text and "cheaper on 2 of 3" in text
+    assert "pending" in text
+
+
+def test_report_with_driven_plans(tmp_path):
+    plans = _missions()
+    files = write_report(tmp_path / "rep", _terrain(), plans, title="driven", missions=["P1", "P2", "P3"])
+    assert files["route_png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rep = json.loads(files["json"].read_text())
+    assert [(p["model"], p["problem"]) for p in rep["plans"]] == [(p["model"], p["problem"]) for p in plans]
+    assert all(p["driven"]["energy"] == pytest.approx(sum(p["driven"]["per_edge"])) for p in rep["plans"])
+    page = files["html"].read_text()
+    assert 'id="route-energy"' in page and 'id="missions"' in page
+    md = files["markdown"].read_text()
+    assert "| P3 | 20.0 | 70.0 | 20.0 | 100.0 | +30.0 (+30.0 %) |" in md

@@ -1,4 +1,4 @@
-"""The HTML report in a real browser: headless Chromium draws the 3D view without console errors.
+"""The HTML report in a real browser: headless Chromium draws the 3D view and the energy chart without errors.
 
 A copy of ``report.html`` gets a small probe script at the top of ``<head>`` that records ``console.error`` calls,
 uncaught errors and rejected promises, and, once plotly has drawn (or after a timeout), writes what it found
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from joulepath.evaluation.report import write_report
+from joulepath.evaluation.report import battery_summary, write_report
 from joulepath.lattice import Lattice
 from joulepath.terrain import HeightMap, Terrain, sample_cloud
 
@@ -58,7 +58,9 @@ PROBE = """<script>
       catch (e) { ctx = null; }
       if (ctx) { gl += 1; }
     });
-    var drawn = plot && plot._fullData && plot._fullData.length;
+    var route = document.getElementById("route-energy");
+    var drawn = plot && plot._fullData && plot._fullData.length && route && route._fullData &&
+      route.querySelectorAll("path.js-line").length;
     if (!drawn && Date.now() - t0 < 20000) { setTimeout(report, 200); return; }
     var out = document.createElement("pre");
     out.id = "probe";
@@ -70,7 +72,10 @@ PROBE = """<script>
       canvas_sizes: Array.prototype.map.call(canvases, function (c) { return [c.width, c.height]; }),
       webgl_canvases: gl,
       no_webgl_notice: document.body.innerText.indexOf("WebGL is not supported") >= 0,
-      headline_rows: document.querySelectorAll("#headline tbody tr").length
+      headline_rows: document.querySelectorAll("#headline tbody tr").length,
+      route_traces: route && route._fullData ? route._fullData.map(function (d) { return d.name; }) : [],
+      route_lines: route ? Array.prototype.filter.call(route.querySelectorAll("path.js-line"), function (p) {
+        var d = p.getAttribute("d") || ""; return d.split("L").length > 2; }).length : 0
     });
     document.body.appendChild(out);
   }
@@ -99,10 +104,16 @@ def _report(tmp_path: Path) -> Path:
             poses.append(lat.end_poses(poses[-1][None], np.array([p]))[0])
         edges = [{"energy_consumed": 10.0 + i, "energy_recovered": 0.5 * i, "real_energy_consumed": 11.0 + i,
                   "real_energy_recovered": 0.5 * i} for i in range(len(prims))]
+        per_edge = [12.0 + 0.5 * i for i in range(len(prims))]
+        driven = {"status": "ok", "energy": sum(per_edge), "energy_consumed": sum(per_edge) + 1.0,
+                  "energy_recovered": 1.0, "per_edge": per_edge, "goal_miss_m": 0.1, "cross_track_rms_m": 0.02,
+                  "cross_track_max_m": 0.04, "duration_s": 6.875 * len(prims)}
         plans.append({"model": model, "found": True, "poses": np.array(poses).tolist(), "primitives": prims,
                       "edges": edges, "nodes_expanded": 30, "node_time_s": 0.002, "total_time_s": 0.06,
-                      "start": poses[0].tolist(), "goal": poses[-1][:2].tolist()})
-    return write_report(tmp_path / "report", terrain, plans, title="browser test")["html"]
+                      "start": poses[0].tolist(), "goal": poses[-1][:2].tolist(), "problem": "P1",
+                      "driven": driven, "driven_path": (np.array(poses) + [0.02, -0.02, 0.0]).tolist()})
+    return write_report(tmp_path / "report", terrain, plans, title="browser test", battery=battery_summary(plans, 0.1),
+                        missions=["P1"])["html"]
 
 
 def test_report_draws_in_headless_chromium(tmp_path):
@@ -120,7 +131,12 @@ def test_report_draws_in_headless_chromium(tmp_path):
     uncaught = [ln for ln in proc.stderr.splitlines() if "CONSOLE" in ln and "Uncaught" in ln]
     assert probe["errors"] == [] and uncaught == [], (probe["errors"], uncaught)
     assert probe["plot"], "no .js-plotly-plot element"
-    assert probe["traces"] == ["surface", "scatter3d", "scatter3d", "scatter3d"]
+    # the terrain, three planned paths, three driven paths
+    assert probe["traces"] == ["surface"] + ["scatter3d"] * 6
+    # the energy chart: predicted and driven cumulative energy and the battery state of each model, all drawn
+    models = ("conv1d", "ramp", "sim")
+    assert probe["route_traces"] == [n for m in models for n in (f"{m} predicted", f"{m} driven", f"{m} battery")]
+    assert probe["route_lines"] == 9, probe
     assert probe["canvases"] >= 1 and probe["webgl_canvases"] >= 1, probe
     assert all(w > 100 and h > 100 for w, h in probe["canvas_sizes"][:1]), probe
     assert not probe["no_webgl_notice"]

@@ -16,7 +16,7 @@ SHORT_HEADERS = {"predicted_energy": "pred J", "real_energy": "real J", "error":
                  "edge_mae": "edge MAE J", "planning_time_s": "plan s", "node_time_s": "node s",
                  "driven_ok": "drv ok", "driven_energy": "driven J", "driven_error": "pred−drv J"}
 CONSOLE_COLUMNS = ("model", "found", "predicted_energy", "real_energy", "driven_ok", "driven_energy",
-                   "driven_error", "edge_mae", "planning_time_s", "nodes_expanded")
+                   "driven_error", "planning_time_s")
 """The headline columns the console shows (the report has them all)."""
 
 
@@ -51,6 +51,8 @@ def demo(
     sim_nodes: Annotated[int, typer.Option("--sim-nodes", help="Node budget of the simulator planner.")] = 40,
     sim_problems: Annotated[int, typer.Option(
         "--sim-problems", help="0: no DynSim leg even with sim in --models.")] = 1,
+    distance: Annotated[float | None, typer.Option(
+        "--distance", help="Start–goal distance of every mission [m] (default 30, 26, 34 m, cycled).")] = None,
     battery_wh: Annotated[float, typer.Option(
         "--battery-wh", help="Battery budget per mission [Wh] (default 0.5 Wh = 1800 J).")] = 0.5,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Node budget of the other models.")] = 20_000,
@@ -76,13 +78,14 @@ def demo(
     elif topic is not None:
         raise JoulepathError("--topic needs --terrain (a ROS bag)")
 
+    dist = {} if distance is None else {"distances": (float(distance),)}
     with console.status("[cyan]demo[/] starting…") as status:
 
         def progress(msg: str) -> None:
             console.print(f"[dim]·[/] {msg}", highlight=False)
             status.update(f"[cyan]demo[/] {msg[:70]}")
 
-        res = run_demo(out, terrain=terrain, seed=seed, models=names, n_problems=problems,
+        res = run_demo(out, terrain=terrain, seed=seed, models=names, n_problems=problems, **dist,
                        sim_max_nodes=sim_nodes, sim_problems=sim_problems, battery_wh=battery_wh,
                        max_nodes=max_nodes, progress=progress)
     from joulepath.evaluation.report import headline_lines
