@@ -295,10 +295,12 @@ def leg_problem(planner: Any, mission: DemoProblem, length: float = SIM_LEG) -> 
 
 
 def _drive(res: PlanResult, simulator: Any) -> None:
-    """Drive a found plan closed-loop (`Simulator.drive_path`) and attach its record (`set_driven`): the
-    `PathDriveResult.to_json` keys, plus the pivot's pose at every edge end (for the drawn driven path)."""
-    goal = np.asarray(res.goal, dtype=np.float64)
-    r = simulator.drive_path(res.poses, res.primitives, goal=goal if np.all(np.isfinite(goal)) else None)
+    """Drive a verified, found plan closed-loop (`joulepath.planning.verify.drive_plan`, what ``plan --verify``
+    does) and attach its `PathDriveResult.to_json` record as ``res.verification.driven`` (`set_driven`), with the
+    pivot's pose at every edge end (for the drawn driven path)."""
+    from joulepath.planning.verify import drive_plan
+
+    r = drive_plan(res, simulator)
     set_driven(res, r.to_json(), path=np.vstack([res.poses[:1], r.edge_end_poses]))
 
 
@@ -399,7 +401,7 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
             res.problem = prob.name
             t0 = time.perf_counter()
             if res.found and len(res.primitives):  # each edge from its exact nominal start pose
-                res.verification = verify_plan(res, terr, simulator, continuous=False)
+                res.verification = verify_plan(res, terr, simulator, driven=False)
             t_verify += time.perf_counter() - t0
             t0 = time.perf_counter()
             if drive and res.found and len(res.primitives):
