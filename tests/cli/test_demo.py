@@ -139,8 +139,11 @@ def test_demo_with_simulator_planner_has_zero_error(tmp_path, model_files):
     sim = next(e for e in res.plans if e.model == "sim")
     if sim.found:
         np.testing.assert_allclose(sim.energy_net, sim.verification.energy_net, rtol=1e-12, atol=1e-9)
-        row = next(r for r in res.headline if r["model"] == "sim")
+        from joulepath.evaluation.report import headline_table
+
+        row = next(r for r in headline_table([e for e in res.plans if e.problem == "P1-leg"]) if r["model"] == "sim")
         assert abs(row["error"]) < 1e-9
+    assert 'id="leg"' in res.files["html"].read_text()
 
 
 def test_real_terrain_resampled_window():
