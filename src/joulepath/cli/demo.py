@@ -41,7 +41,7 @@ def headline_rich(headline: list[dict], title: str = "headline") -> Table:
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Report directory.")] = Path("joulepath-demo"),
     terrain: Annotated[Path | None, typer.Option(
-        "--terrain", help="Real terrain file (TIF, LAZ, NPY, …): a 16 m window is resampled to 6.25 cm.")] = None,
+        "--terrain", help="Real terrain file (TIF, LAZ, NPY, …): a 40 m window is resampled to 6.25 cm.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the terrain, problems and roughness.")] = 0,
     models: Annotated[str, typer.Option(
         "--models", help="Comma-separated model names or files; add sim for DynSim on a short leg.")] =
