@@ -97,6 +97,9 @@ RANGES: dict[str, Range] = {
     "max_distance": POSITIVE,  # m
     "min_speed": Range(0.0, 5.0, lo_open=True),  # m/s, ingest: speed a free drive's first segment starts at
     "spacing": Range(0.001, 1.375),  # m, pose spacing of exported paths (at most one arc)
+    "battery_wh": Range(0.0, 1e6, lo_open=True),  # Wh, battery budget of `plan`
+    "confidence": Range(0.0, 1.0, lo_open=True, hi_open=True),  # probability of staying within the budget
+    "hotel_power": Range(0.0, 1e4),  # W, avionics load while driving
     # learning
     "fraction": Range(0.0, 1.0, lo_open=True),
     "learning_rate": Range(0.0, 1.0, lo_open=True),
