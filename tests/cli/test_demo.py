@@ -96,8 +96,10 @@ def test_demo_cli_end_to_end(tmp_path, model_files, capsys):
     assert s["saving_j"] == pytest.approx(drv["ramp"] - drv["conv1d"])
     assert s["saving_pct"] == pytest.approx(100 * (drv["ramp"] - drv["conv1d"]) / drv["ramp"])
     b = rep["battery"]
-    assert b["budget_j"] == pytest.approx(1800.0) and b["confidence"] is None
-    assert [r["within_budget"] for r in b["per_plan"]] == [v <= 1800.0 for v in drv.values()]
+    assert b["budget_j"] == pytest.approx(1800.0) and b["confidence"] == 0.95
+    assert [r["within_budget_driven"] for r in b["per_plan"]] == [v <= 1800.0 for v in drv.values()]
+    # models from files without a fitted spread: no "within budget at P" (never a made-up probability)
+    assert all(r["within_budget"] is None for r in b["per_plan"]) and "not assessed" in " ".join(stdout.split())
     assert (out / "route.png").is_file()
     assert "predicted" in stdout and "P1 conv1d: found" in stdout and "P1 ramp: found" in stdout
     assert "against ramp" in " ".join(stdout.split())
@@ -236,3 +238,7 @@ def test_default_demo_conv1d_drives_cheaper_than_ramp(tmp_path):
         {p["problem"] for p in rep["plans"] if p["model"] == "ramp"})
     assert all(p["driven"]["status"] == "ok" for p in rep["plans"])
     assert rep["summary"]["saving_j"] > 0
+    # the shipped models carry a fitted spread: the battery line is a probability at the stated confidence
+    for p in rep["plans"]:
+        assert 0.0 <= p["p_within_budget"] <= 1.0 and p["within_budget"] == (p["p_within_budget"] >= 0.95)
+        assert p["energy_quantile"] > p["budget"]["energy_mean_j"]  # the 95 % quantile lies above the mean

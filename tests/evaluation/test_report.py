@@ -178,15 +178,24 @@ def test_battery_summary_and_headline_driven_columns():
     plans = _missions()
     b = battery_summary(plans, battery_wh=0.025)  # 90 J
     assert b["budget_j"] == pytest.approx(90.0) and b["confidence"] is None
-    within = {(r["model"], r["problem"]): r["within_budget"] for r in b["per_plan"]}
+    within = {(r["model"], r["problem"]): r["within_budget_driven"] for r in b["per_plan"]}
     assert within[("conv1d", "P3")] is True and within[("ramp", "P3")] is False
-    assert b["per_model"]["ramp"] == {"within": 2, "of": 3, "max_used_pct": pytest.approx(100 * 100 / 90)}
+    r = b["per_model"]["ramp"]
+    assert (r["within"], r["of"], r["of_at_p"]) == (2, 3, 0) and r["max_used_pct"] == pytest.approx(100 * 100 / 90)
     rows = {r["model"]: r for r in headline_table(plans)}
     assert rows["ramp"]["driven_energy"] == pytest.approx(200.0) and rows["ramp"]["driven_ok"] == 3
     assert rows["ramp"]["driven_error"] == pytest.approx(60.0 - 200.0)
     text = " ".join(headline_lines(mission_summary(plans), b))
     assert "conv1d saves 35.0 J (17.5 %) against ramp" in text and "cheaper on 2 of 3" in text
-    assert "pending" in text
+    assert "not assessed" in text  # no plan has a path-energy distribution: no probability is made up
+    # with the budget fields of joulepath.planning.budget on a plan, the line states P(E <= B)
+    from joulepath.planning.result import PlanResult
+
+    e = PlanResult.from_json(plans[0])
+    e.within_budget, e.p_within_budget, e.energy_quantile = True, 0.99, 70.0
+    b = battery_summary([e], battery_wh=0.025, confidence=0.95)
+    assert b["per_model"]["conv1d"]["within_at_p"] == 1 and b["per_model"]["conv1d"]["min_p_within"] == 0.99
+    assert "within budget at P = 0.95: conv1d 1/1" in " ".join(headline_lines(mission_summary([e]), b))
 
 
 def test_report_with_driven_plans(tmp_path):

@@ -55,6 +55,8 @@ def demo(
         "--distance", help="Start–goal distance of every mission [m] (default 30, 26, 34 m, cycled).")] = None,
     battery_wh: Annotated[float, typer.Option(
         "--battery-wh", help="Battery budget per mission [Wh] (default 0.5 Wh = 1800 J).")] = 0.5,
+    confidence: Annotated[float, typer.Option(
+        "--confidence", help="Confidence P of 'within budget at P' (path-energy distribution).")] = 0.95,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Node budget of the other models.")] = 20_000,
     topic: Annotated[str | None, typer.Option(
         "--topic", help="PointCloud2 topic when --terrain is a ROS bag (default: its only one).")] = None,
@@ -86,7 +88,7 @@ def demo(
             status.update(f"[cyan]demo[/] {msg[:70]}")
 
         res = run_demo(out, terrain=terrain, seed=seed, models=names, n_problems=problems, **dist,
-                       sim_max_nodes=sim_nodes, sim_problems=sim_problems, battery_wh=battery_wh,
+                       sim_max_nodes=sim_nodes, sim_problems=sim_problems, battery_wh=battery_wh, confidence=confidence,
                        max_nodes=max_nodes, progress=progress)
     from joulepath.evaluation.report import headline_lines
 

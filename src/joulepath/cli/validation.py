@@ -106,8 +106,7 @@ RANGES: dict[str, Range] = {
 }
 """Option name → allowed range. The per-command table `COMMAND_RANGES` overrides it."""
 
-COMMAND_RANGES: dict[tuple[str, str], Range] = {("demo", "battery_wh"): Range(0.0, 1e6, lo_open=True),
-                                                ("demo", "distance"): Range(1.0, 50.0)}
+COMMAND_RANGES: dict[tuple[str, str], Range] = {("demo", "distance"): Range(1.0, 50.0)}
 """(command path, option name) → range, where one name means something else in one command."""
 
 OUTPUTS: dict[str, dict[str, str]] = {

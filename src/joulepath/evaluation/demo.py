@@ -62,6 +62,8 @@ MAX_NODES = 20_000
 """Default expansion budget of the learned models per problem."""
 BATTERY_WH = 0.5
 """Default battery budget [Wh] of one mission (1800 J): the usable energy allotted to one traverse."""
+CONFIDENCE = 0.95
+"""Default confidence P of "within budget at P" (`plan_budget`)."""
 
 SMOOTH_PARAMS = {"slope_rms": math.radians(4.0), "rock_density": 0.0, "texture": 0.001}
 """`met` parameters of the smooth parts of the mission terrain: gentle ground, no rocks, little texture."""
@@ -304,11 +306,46 @@ def _drive(res: PlanResult, simulator: Any) -> None:
     set_driven(res, r.to_json(), path=np.vstack([res.poses[:1], r.edge_end_poses]))
 
 
+def plan_budget(res: PlanResult, model: Any, source: Any, planner: Any, battery_j: float,
+                confidence: float) -> None:
+    """Set ``res``'s battery fields (``energy_quantile``, ``p_within_budget``, ``within_budget``, ``budget``) from
+    the path-energy distribution of `joulepath.planning.budget` (what ``plan --battery-wh --confidence`` reports):
+    each edge's net energy N(μ_i, σ_i²) from the model's fitted spread (`with_uncertainty`: bias-corrected mean,
+    heteroscedastic σ, the spread's edge correlation), plus the measured closed-loop `DRIVE_OVERHEAD`, no hotel
+    load. Nothing is set for a plan not found or a model without a fitted spread (``budget["message"]`` says so).
+    """
+    from joulepath.errors import ModelFileError
+    from joulepath.features.edges import EdgeBatch
+    from joulepath.models.uncertainty import with_uncertainty
+    from joulepath.planning.budget import DEFAULT_RHO, DRIVE_OVERHEAD, path_energy
+
+    if not res.found or not len(res.primitives):
+        return
+    try:
+        dm = with_uncertainty(model, source)
+    except ModelFileError as exc:
+        res.budget = {"battery_j": battery_j, "confidence": confidence, "message": str(exc)}
+        return
+    batch = EdgeBatch(res.poses[:-1], res.primitives, planner.terrain, planner.lattice, planner.spec,
+                      feature_path=getattr(planner, "feature_path", None) or "exact")
+    pred, std = dm.predict_distribution(batch)
+    rho = float(getattr(dm.spread, "edge_correlation", DEFAULT_RHO))
+    dist = path_energy(np.asarray(pred.net, dtype=float), std, rho=rho,
+                       curvatures=planner.lattice.curvature(res.primitives), overhead=DRIVE_OVERHEAD)
+    res.energy_quantile = dist.quantile(confidence)
+    res.p_within_budget = dist.prob_within(battery_j)
+    res.within_budget = bool(res.p_within_budget >= confidence)
+    res.budget = {"battery_j": battery_j, "confidence": confidence, "hotel_w": 0.0, "edge_correlation": rho,
+                  "energy_mean_j": dist.mean, "energy_std_j": dist.std,
+                  "drive_overhead_j": float(np.sum(DRIVE_OVERHEAD.means(planner.lattice.curvature(res.primitives))))}
+
+
 def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None, seed: int = 0,
              models: Sequence[Any] = DEMO_MODELS, n_problems: int = DEMO_PROBLEMS,
              distances: Sequence[float] = DEMO_DISTANCES, max_nodes: int = MAX_NODES,
              sim_max_nodes: int = SIM_MAX_NODES, sim_problems: int = SIM_PROBLEMS, sim_leg: float = SIM_LEG,
-             battery_wh: float = BATTERY_WH, size: float = DEMO_SIZE, drive: bool = True,
+             battery_wh: float = BATTERY_WH, confidence: float = CONFIDENCE, size: float = DEMO_SIZE,
+             drive: bool = True,
              problems: Sequence[DemoProblem] | None = None, progress: Progress | None = None) -> DemoResult:
     """Make (or load) a terrain, plan ``n_problems`` missions with every model, check them in the simulator
     (per-edge and driven), write the report.
@@ -329,8 +366,9 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
         0 skips the leg even when ``sim`` is among the models; otherwise DynSim plans the one leg.
     sim_leg : float
         Length [m] of the leg (`leg_problem`).
-    battery_wh : float
-        Battery budget [Wh] of one mission (`battery_summary`).
+    battery_wh, confidence : float
+        Battery budget [Wh] of one mission and the confidence P of "within budget at P" (`plan_budget`,
+        `battery_summary`).
     drive : bool
         Drive every found plan closed-loop (the *driven* energy). False only for quick tests.
     problems : optional fixed problems (else `demo_problems`).
@@ -403,6 +441,9 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
             if res.found and len(res.primitives):  # each edge from its exact nominal start pose
                 res.verification = verify_plan(res, terr, simulator, driven=False)
             t_verify += time.perf_counter() - t0
+            if not _is_sim(m):
+                src = models[loaded.index(m)] if isinstance(models[loaded.index(m)], str | Path) else name
+                plan_budget(res, m, src, planners[id(m)], 3600.0 * battery_wh, confidence)
             t0 = time.perf_counter()
             if drive and res.found and len(res.primitives):
                 _drive(res, simulator)
@@ -419,7 +460,7 @@ def run_demo(out_dir: str | Path, *, terrain: Terrain | str | Path | None = None
     missions = [e for e in entries if e.problem in mission_ids]
     head = headline_table(missions)
     summary = mission_summary(missions)
-    battery = battery_summary(missions, battery_wh)
+    battery = battery_summary(missions, battery_wh, confidence)
     names = [str(getattr(m, "name", type(m).__name__)) for m in loaded if not _is_sim(m)]
     notes = [f"Terrain: {origin}.",
              f"{len(probs)} mission(s) ({', '.join(f'{p.name}: {p.distance:.1f} m' for p in probs)}), seed {seed}, "

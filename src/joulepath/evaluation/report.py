@@ -289,19 +289,21 @@ def mission_summary(plans: Iterable[PlanResult | Mapping[str, Any]], candidate: 
     return out
 
 
-def battery_summary(plans: Iterable[PlanResult | Mapping[str, Any]], battery_wh: float) -> dict[str, Any]:
-    """Whether each found plan's driven energy stays within a battery budget of ``battery_wh`` [Wh] per mission.
-
-    A *stand-in* until the path-energy quantile (`joulepath.planning.budget`) is available here: it compares the
-    energy actually driven (a measured fact, not a probability) with the budget; ``confidence`` is None and
-    ``method`` says so.
+def battery_summary(plans: Iterable[PlanResult | Mapping[str, Any]], battery_wh: float,
+                    confidence: float | None = None) -> dict[str, Any]:
+    """Whether each found plan stays within a battery budget of ``battery_wh`` [Wh] per mission: at confidence
+    ``confidence`` from its path-energy distribution (the plan's ``within_budget`` / ``p_within_budget`` /
+    ``energy_quantile``, `joulepath.planning.budget`, set by the demo's `plan_budget`), and as measured (its driven
+    energy against the budget).
 
     Returns
     -------
     dict
-        ``battery_wh``, ``budget_j`` (= 3600·Wh), ``confidence`` (None: pending), ``method``, ``per_plan`` (list of
-        {model, problem, driven_energy [J], within_budget (bool or None when not driven to completion),
-        remaining_j}), ``per_model`` ({model: {"within", "of", "max_used_pct"}}).
+        ``battery_wh``, ``budget_j`` (= 3600·Wh), ``confidence``, ``method``, ``per_plan`` (list of {model, problem,
+        driven_energy [J], within_budget_driven (bool, or None when not driven to completion), remaining_j,
+        within_budget (at P; None when the plan has no budget fields), p_within_budget, energy_quantile [J]}),
+        ``per_model`` ({model: {"within", "of" (driven), "max_used_pct", "within_at_p", "of_at_p",
+        "min_p_within", "max_quantile_j"}}).
     """
     budget = 3600.0 * float(battery_wh)
     rows = []
@@ -311,17 +313,28 @@ def battery_summary(plans: Iterable[PlanResult | Mapping[str, Any]], battery_wh:
             continue
         d = driven_energy(e)
         ok = bool(d <= budget) if math.isfinite(d) else None
-        rows.append({"model": e.model, "problem": e.problem, "driven_energy": d, "within_budget": ok,
-                     "remaining_j": budget - d if math.isfinite(d) else math.nan})
-        pm = per_model.setdefault(e.model, {"within": 0, "of": 0, "max_used_pct": math.nan})
+        rows.append({"model": e.model, "problem": e.problem, "driven_energy": d, "within_budget_driven": ok,
+                     "remaining_j": budget - d if math.isfinite(d) else math.nan,
+                     "within_budget": e.within_budget, "p_within_budget": e.p_within_budget,
+                     "energy_quantile": e.energy_quantile})
+        pm = per_model.setdefault(e.model, {"within": 0, "of": 0, "max_used_pct": math.nan, "within_at_p": 0,
+                                            "of_at_p": 0, "min_p_within": math.nan, "max_quantile_j": math.nan})
         if ok is not None:
             pm["of"] += 1
             pm["within"] += int(ok)
             used = 100.0 * d / budget if budget > 0 else math.nan
             pm["max_used_pct"] = used if not math.isfinite(pm["max_used_pct"]) else max(pm["max_used_pct"], used)
-    return {"battery_wh": float(battery_wh), "budget_j": budget, "confidence": None,
-            "method": "stand-in: the driven (closed-loop simulated) energy of each mission against the budget; "
-                      "the confidence of staying within it (path-energy quantile) is pending",
+        if e.within_budget is not None:
+            pm["of_at_p"] += 1
+            pm["within_at_p"] += int(e.within_budget)
+            pw = float(e.p_within_budget)
+            pm["min_p_within"] = pw if not math.isfinite(pm["min_p_within"]) else min(pm["min_p_within"], pw)
+            q = float(e.energy_quantile)
+            pm["max_quantile_j"] = q if not math.isfinite(pm["max_quantile_j"]) else max(pm["max_quantile_j"], q)
+    return {"battery_wh": float(battery_wh), "budget_j": budget, "confidence": confidence,
+            "method": "within budget at P: the planned path's energy distribution (model spread, edge correlation, "
+                      "measured closed-loop overhead; joulepath.planning.budget) gives P(E <= budget) >= P; "
+                      "driven: the closed-loop simulated energy against the budget",
             "per_plan": rows, "per_model": per_model}
 
 
@@ -359,10 +372,16 @@ def headline_lines(summary: Mapping[str, Any] | None, battery: Mapping[str, Any]
         lines.append(f"{pid} left out of the comparison: {why}.")
     if battery:
         per = battery["per_model"]
-        parts = [f"{m} {r['within']}/{r['of']} (at most {r['max_used_pct']:.0f} % used)" for m, r in per.items()]
-        lines.append(f"Battery {battery['battery_wh']:g} Wh ({battery['budget_j']:.0f} J) per mission: within "
-                     f"budget, driven: {', '.join(parts)}. Confidence level: pending (stand-in compares the "
-                     "driven energy, no probability).")
+        p = battery.get("confidence")
+        at_p = [f"{m} {r['within_at_p']}/{r['of_at_p']} ({100 * p:g} % quantile ≤ {r['max_quantile_j']:.0f} J, "
+                f"P(E ≤ B) ≥ {r['min_p_within']:.3f})" for m, r in per.items() if r.get("of_at_p")] if p else []
+        drv = [f"{m} {r['within']}/{r['of']} (at most {r['max_used_pct']:.0f} % used)" for m, r in per.items()]
+        text = f"Battery {battery['battery_wh']:g} Wh ({battery['budget_j']:.0f} J) per mission: "
+        if p is not None and at_p:
+            text += f"within budget at P = {p:g}: {', '.join(at_p)}; "
+        else:
+            text += "within budget at a stated confidence: not assessed (no model spread); "
+        lines.append(text + f"within budget as driven: {', '.join(drv)}.")
     return lines
 
 
@@ -429,6 +448,9 @@ def _entry_json(e: PlanResult) -> dict[str, Any]:
     if e.verification is not None:
         d["real_energy_consumed"] = e.verification.energy_consumed.tolist()
         d["real_energy_recovered"] = e.verification.energy_recovered.tolist()
+    if e.within_budget is not None:
+        d.update(energy_quantile=_num(e.energy_quantile), p_within_budget=_num(e.p_within_budget),
+                 within_budget=bool(e.within_budget), budget=e.budget)
     rec = driven_record(e)
     if rec is not None:
         d["driven"] = {k: rec.get(k) for k in DRIVEN_KEYS}
