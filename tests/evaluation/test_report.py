@@ -209,3 +209,19 @@ def test_report_with_driven_plans(tmp_path):
     assert 'id="route-energy"' in page and 'id="missions"' in page
     md = files["markdown"].read_text()
     assert "| P3 | 20.0 | 70.0 | 20.0 | 100.0 | +30.0 (+30.0 %) |" in md
+    assert "interval" not in page.split('id="route-energy"')[1].split("</script>")[0]  # none without a spread
+
+
+def test_route_chart_shades_the_predicted_interval():
+    from joulepath.evaluation.figures import plotly_route_figure
+    from joulepath.planning.result import PlanResult
+
+    e = PlanResult.from_json(_missions()[0])
+    e.budget = {"confidence": 0.95, "route_interval_j": [[0.0, 8.0, 17.0], [0.0, 14.0, 27.0]]}
+    fig = plotly_route_figure([e], [np.array([20.0, 30.0])], budget_j=100.0)
+    band = next(t for t in fig.data if t.name == "conv1d predicted 90 % interval")
+    # a closed polygon: the upper bound out, the lower bound back, over the route's 0, 1.375, 2.75 m
+    assert list(band.y) == [0.0, 14.0, 27.0, 17.0, 8.0, 0.0]
+    assert list(band.x) == pytest.approx([0.0, 1.375, 2.75, 2.75, 1.375, 0.0])
+    battery = next(t for t in fig.data if t.name == "conv1d battery")
+    assert list(battery.y) == [100.0, 80.0, 50.0]

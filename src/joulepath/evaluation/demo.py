@@ -335,8 +335,16 @@ def plan_budget(res: PlanResult, model: Any, source: Any, planner: Any, battery_
     res.energy_quantile = dist.quantile(confidence)
     res.p_within_budget = dist.prob_within(battery_j)
     res.within_budget = bool(res.p_within_budget >= confidence)
+    curv = planner.lattice.curvature(res.primitives)
+    lo, hi = [0.0], [0.0]  # central (2P − 1) interval of the energy after each edge, along the route
+    for i in range(1, len(res.primitives) + 1):
+        di = path_energy(np.asarray(pred.net, dtype=float)[:i], std[:i], rho=rho, curvatures=curv[:i],
+                         overhead=DRIVE_OVERHEAD)
+        lo.append(di.quantile(1.0 - confidence))
+        hi.append(di.quantile(confidence))
     res.budget = {"battery_j": battery_j, "confidence": confidence, "hotel_w": 0.0, "edge_correlation": rho,
                   "energy_mean_j": dist.mean, "energy_std_j": dist.std,
+                  "route_interval_j": [[round(v, 3) for v in lo], [round(v, 3) for v in hi]],
                   "drive_overhead_j": float(np.sum(DRIVE_OVERHEAD.means(planner.lattice.curvature(res.primitives))))}
 
 

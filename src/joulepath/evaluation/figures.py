@@ -540,11 +540,21 @@ def plot_problem_energy(plans: Sequence[PlanResult], driven: Sequence[float], pa
     return path
 
 
+def _interval(plan: PlanResult) -> np.ndarray | None:
+    """(2, k+1) lower and upper predicted cumulative energy [J] along the route (``budget["route_interval_j"]``,
+    set with the path-energy distribution of `joulepath.planning.budget`), or None."""
+    iv = plan.budget.get("route_interval_j") if isinstance(plan.budget, Mapping) else None
+    if iv is None:
+        return None
+    a = np.asarray(iv, dtype=float)
+    return a if a.shape == (2, len(plan.primitives) + 1) else None
+
+
 def plot_route_energy(plans: Sequence[PlanResult], driven: Sequence[np.ndarray | None], path: str | Path, *,
                       budget_j: float | None = None, lattice: Lattice | None = None) -> Path:
-    """One column per problem: top, cumulative predicted (dashed) and driven (solid) net energy [J] against the
-    distance along the route [m], per model; bottom (when ``budget_j`` is given), the battery state: budget minus
-    the driven energy so far [J]. Writes a PNG to ``path``."""
+    """One column per problem: top, cumulative predicted (dashed, with its interval shaded where the plan has one)
+    and driven (solid) net energy [J] against the distance along the route [m], per model; bottom (when
+    ``budget_j`` is given), the battery state: budget minus the driven energy so far [J]. Writes a PNG."""
     plt = _pyplot()
     problems = list(dict.fromkeys(e.problem or "–" for e in plans)) or ["–"]
     colours = model_colours([e.model for e in plans])
@@ -558,10 +568,15 @@ def plot_route_energy(plans: Sequence[PlanResult], driven: Sequence[np.ndarray |
                 continue
             r = route_series(e, d, lattice)
             ax.plot(r["s"], r["predicted"], "--", color=colours[e.model], label=f"{e.model} predicted")
+            iv = _interval(e)
+            if iv is not None:
+                p = e.budget.get("confidence", math.nan)
+                ax.fill_between(r["s"], iv[0], iv[1], color=colours[e.model], alpha=0.15, lw=0,
+                                label=f"{e.model} predicted {100 * (2 * p - 1):.0f} % interval")
             ax.plot(r["s"], r["driven"], "-", color=colours[e.model], label=f"{e.model} {r['what']}")
             if rows == 2:
                 axes[1, c].plot(r["s"], budget_j - r["driven"], "-", color=colours[e.model], label=e.model)
-        ax.set_title(f"{pid}: cumulative energy (interval pending)", fontsize=9)
+        ax.set_title(f"{pid}: cumulative energy along the route", fontsize=9)
         ax.set_xlabel("distance along the route [m]")
         ax.set_ylabel("net energy [J]")
         ax.legend(fontsize=7)
@@ -583,14 +598,15 @@ def plot_route_energy(plans: Sequence[PlanResult], driven: Sequence[np.ndarray |
 
 def plotly_route_figure(plans: Sequence[PlanResult], driven: Sequence[np.ndarray | None], *,
                         budget_j: float | None = None, lattice: Lattice | None = None, title: str = "") -> Any:
-    """The report's 2D chart of one route: cumulative predicted (dotted) and driven (solid) energy [J] per model
-    against the distance along the route [m], and below it (when ``budget_j`` is given) the battery state."""
+    """The report's 2D chart of one route: cumulative predicted (dotted; its interval shaded where the plan has one,
+    `_interval`) and driven (solid) energy [J] per model against the distance along the route [m], and below it
+    (when ``budget_j`` is given) the battery state."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
     rows = 2 if budget_j is not None else 1
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.08,
-                        subplot_titles=["cumulative net energy [J] (predicted interval pending)"]
+                        subplot_titles=["cumulative net energy [J]"]
                         + (["battery left [J]"] if rows == 2 else []))
     colours = model_colours([e.model for e in plans])
     for e, d in zip(plans, driven, strict=True):
@@ -599,6 +615,13 @@ def plotly_route_figure(plans: Sequence[PlanResult], driven: Sequence[np.ndarray
         fig.add_trace(go.Scatter(x=s, y=np.round(r["predicted"], 3).tolist(), mode="lines",
                                  line={"color": colours[e.model], "dash": "dot"}, name=f"{e.model} predicted"),
                       row=1, col=1)
+        iv = _interval(e)
+        if iv is not None:
+            p = e.budget.get("confidence", math.nan)
+            fig.add_trace(go.Scatter(x=s + s[::-1], y=np.round(np.concatenate([iv[1], iv[0][::-1]]), 3).tolist(),
+                                     fill="toself", mode="lines", line={"width": 0}, fillcolor=colours[e.model],
+                                     opacity=0.15, name=f"{e.model} predicted {100 * (2 * p - 1):.0f} % interval",
+                                     hoverinfo="name"), row=1, col=1)
         fin = np.isfinite(r["driven"])
         if fin.any():
             fig.add_trace(go.Scatter(x=s, y=np.where(fin, np.round(r["driven"], 3), None).tolist(), mode="lines",

@@ -540,9 +540,9 @@ def write_html(path: Path, hm: HeightMap, entries: Sequence[PlanResult], headlin
         + (f"<h2>Energy along the route and battery state</h2>{route_html}"
            '<p class="note">Predicted: the planning model\'s cumulative edge energies; driven: the closed-loop '
            "drive's "
-           "(per-edge real where the path was not driven). The model's predicted interval is pending (no "
-           "uncertainty model in this build): the chart compares predicted and driven cumulative energy. Battery: "
-           "budget minus the driven energy so far.</p>" if route_html else "")
+           "(per-edge real where the path was not driven). Shaded: the predicted central interval at the report's "
+           "confidence (joulepath.planning.budget: bias-corrected mean, fitted spread, closed-loop overhead), "
+           "for models with a fitted spread. Battery: budget minus the driven energy so far.</p>" if route_html else "")
         + f"<h2>Plans</h2>{_html_plans(entries)}"
         f'<script type="application/json" id="joulepath-data">{data}</script>'
         "</body></html>\n"
