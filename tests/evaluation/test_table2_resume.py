@@ -348,6 +348,6 @@ def test_benchmark_planner_killed_at_random_moments_resumes_to_the_same_table(tm
     before = _snapshot(out)
     other = subprocess.run(_cli(*args, "--out", str(out), "--resume", "--weight", "2"), capture_output=True,
                            text=True, timeout=120, env=_env())
-    assert other.returncode == 2 and "weight: 1.0 there, 2.0 now" in other.stderr
+    assert other.returncode == 2 and "weight: 12.0 there, 2.0 now" in other.stderr
     assert len(other.stderr.strip().splitlines()) <= 2 and "Traceback" not in other.stderr  # one (wrapped) line
     assert _snapshot(out) == before

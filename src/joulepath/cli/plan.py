@@ -227,21 +227,23 @@ def benchmark_planner(
         "--sim-subset", help="Run the sim model only on the K shortest problems (DynSim is slow).")] = None,
     sim_max_nodes: Annotated[int | None, typer.Option(
         "--sim-max-nodes", help="Expansion budget of the sim model (default: --max-nodes).")] = None,
-    heuristic: Annotated[str, typer.Option("--heuristic", help="paper, beta or zero.")] = "paper",
+    heuristic: Annotated[str, typer.Option("--heuristic", help=(
+        "bound (plan's default), costgrid, paper (the paper's Table II: with --mode hybrid --weight 1 --cell 0.5 "
+        "--heading-bins 16), beta or zero."))] = "bound",
     heuristic_constants: Annotated[Path | None, typer.Option(
         "--heuristic-constants", help="RampModel JSON with G_up, G_down, beta (default: the shipped ramp).")] = None,
     max_nodes: Annotated[int, typer.Option("--max-nodes", help="Expansion budget per problem.")] = 20_000,
-    mode: Annotated[str, typer.Option("--mode", help="hybrid or lattice.")] = "hybrid",
-    weight: Annotated[float, typer.Option("--weight", help="Heuristic weight (1 = A*).")] = 1.0,
+    mode: Annotated[str, typer.Option("--mode", help="lattice (snapped states) or hybrid (exact arcs).")] = "lattice",
+    weight: Annotated[float, typer.Option("--weight", help="Heuristic weight ε (weighted A*; 1 = A*).")] = 12.0,
     max_reopen: Annotated[int, typer.Option("--max-reopen", help="Re-openings per state (-1: unlimited).")] = 2,
-    cell: Annotated[float | None, typer.Option(
-        "--cell", help="Closed-set cell [m]; coarser than plan's default so rough-ground queries finish.")] = 0.5,
-    heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = 16,
+    cell: Annotated[float | None, typer.Option("--cell", help="Closed-set cell [m] (default by mode).")] = None,
+    heading_bins: Annotated[int | None, typer.Option("--heading-bins", help="Closed-set yaw bins.")] = None,
     min_distance: Annotated[float, typer.Option("--min-distance", help="Shortest start–goal distance [m].")] = 3.0,
     max_distance: Annotated[float, typer.Option("--max-distance", help="Longest start–goal distance [m].")] = 15.0,
     verify: Annotated[bool, typer.Option("--verify/--no-verify", help="Simulate chosen paths (real energy).")] = True,
 ) -> None:
-    """Reproduce the paper's Table II: the same seeded problems for every model, resumable."""
+    """Table II: the same seeded problems for every model, resumable; plan's default search unless told otherwise
+    (docs/reproduce.md gives the paper's settings)."""
     from joulepath.evaluation.table2 import run_table2, table2_label
 
     _choice(heuristic, HEURISTICS, "--heuristic")
