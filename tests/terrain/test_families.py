@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from joulepath.errors import JoulepathError
+from joulepath.terrain import families
 from joulepath.terrain.families import (
     FAMILIES,
     RANGES,
@@ -115,3 +116,24 @@ def test_parameters_change_what_they_say():
     none = generate("met", size=20.0, seed=0, rock_density=0.0, texture=0.0)
     steep = generate("met", size=20.0, seed=0, rock_density=0.0, texture=0.0, slope_rms=np.radians(20.0))
     np.testing.assert_allclose(steep.z, none.z * np.tan(np.radians(20.0)) / np.tan(np.radians(10.0)), atol=1e-9)
+
+
+@pytest.mark.parametrize("family", sorted(families.PARAMS))
+def test_bad_family_parameters_are_one_line_errors_never_other_exceptions(family):
+    """Every parameter of every family, set to NaN, ±inf, −1, 1e300, 0 or an inverted pair: the map is generated
+    (finite heights) or a JoulepathError names the parameter; never a bare numpy error (issue 15)."""
+    tried = 0
+    for name, default in families.describe(family).items():
+        pair = isinstance(default, tuple | list)
+        for v in (float("nan"), float("inf"), -float("inf"), -1.0, 1e300, 0.0):
+            value = (v, v) if pair else v
+            if pair and v == 0.0:
+                value = (1.0, 0.5)  # inverted
+            tried += 1
+            try:
+                hm = families.generate(family, size=4.0, resolution=0.125, seed=0, **{name: value})
+            except JoulepathError as exc:
+                assert name in str(exc) and "\n" not in str(exc)
+            else:
+                assert np.isfinite(hm.z).all(), (name, value)
+    assert tried >= 30

@@ -24,6 +24,7 @@ tests check them. Slope is arctan |∇z| per cell [rad], roughness the RMS resid
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -248,7 +249,56 @@ def make_params(family: str, **params):
     unknown = sorted(set(params) - names)
     if unknown:
         raise JoulepathError(f"family {family!r} has no parameter {unknown[0]!r} (has: {', '.join(sorted(names))})")
-    return cls(**params)
+    for name, value in params.items():
+        _check_param(family, name, value)
+    p = cls(**params)
+    for name in names:
+        if name.endswith("_min") and name[:-4] + "_max" in names:
+            lo, hi = getattr(p, name), getattr(p, name[:-4] + "_max")
+            if lo > hi:
+                raise JoulepathError(f"family {family!r}: {name} {lo:g} is greater than {name[:-4]}_max {hi:g}")
+    return p
+
+
+SIGNED_PARAMS = frozenset({"pitch", "roll"})
+POSITIVE_PARAMS = frozenset({"bench", "bank_slope"})
+"""Parameters that must be > 0 (besides the power-law exponents ``*alpha``): the quarry's terrace length [m] and
+bank slope [rad]."""
+"""Parameters that may be negative (a plane's pitch and roll [rad]); every other parameter is ≥ 0."""
+MAX_DENSITY = 100.0
+"""Largest accepted ``*_density`` [features per m²] (the defaults are 0.01–10)."""
+MAX_VALUE = 200.0
+"""Largest accepted value of every other parameter (lengths [m], heights [m], exponents; the defaults are ≤ 60):
+a 200 m wavelength already synthesises a 3,200² field at 6.25 cm."""
+
+
+def _check_param(family: str, name: str, value: Any) -> None:
+    """One-line `JoulepathError` unless ``value`` is a finite number (or a (lo, hi) pair with lo ≤ hi) in range:
+    ≥ 0 unless signed, angles (``*slope*``, ``pitch``, ``roll``, ``max_*``) below 90°, densities ≤ `MAX_DENSITY`,
+    everything else ≤ `MAX_VALUE`, power-law exponents > 0."""
+    where = f"family {family!r} parameter {name}"
+    values = value if isinstance(value, tuple | list) else (value,)
+    if value is None and name in SIGNED_PARAMS:
+        return
+    try:
+        nums = [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise JoulepathError(f"{where}: {value!r} is not a number") from None
+    if not all(np.isfinite(nums)):
+        raise JoulepathError(f"{where}: {value!r} is not finite")
+    if name not in SIGNED_PARAMS and min(nums) < 0:
+        raise JoulepathError(f"{where}: {value!r} must be ≥ 0")
+    if len(nums) == 2 and nums[0] > nums[1]:
+        raise JoulepathError(f"{where}: ({nums[0]:g}, {nums[1]:g}) must be (low, high)")
+    angle = "slope" in name or name in SIGNED_PARAMS or name.startswith("max_")
+    if angle and max(abs(v) for v in nums) >= 90.0 * _DEG:
+        raise JoulepathError(f"{where}: {value!r} rad must be below 90° ({np.pi / 2:.4f} rad)")
+    if "density" in name and max(nums) > MAX_DENSITY:
+        raise JoulepathError(f"{where}: {value!r} per m² must be ≤ {MAX_DENSITY:g}")
+    if not angle and "density" not in name and max(nums) > MAX_VALUE:
+        raise JoulepathError(f"{where}: {value!r} must be ≤ {MAX_VALUE:g}")
+    if ("alpha" in name or name in POSITIVE_PARAMS) and min(nums) <= 0:
+        raise JoulepathError(f"{where}: {value!r}  must be > 0")
 
 
 def describe(family: str) -> dict:
