@@ -67,10 +67,6 @@ def demo(
     names = [m.strip() for m in models.split(",") if m.strip()]
     if not names:
         raise JoulepathError("--models is empty")
-    if problems < 1:
-        raise JoulepathError(f"--problems must be ≥ 1, got {problems}")
-    if sim_nodes < 1 or max_nodes < 1:
-        raise JoulepathError("--sim-nodes and --max-nodes must be ≥ 1")
     if terrain is not None and not terrain.exists():
         raise JoulepathError(f"--terrain {terrain}: no such file")
     if terrain is not None:

@@ -138,8 +138,6 @@ def plan(
     goal_xy = _floats(goal, 2, "--goal")
     _choice(heuristic, HEURISTICS, "--heuristic")
     _choice(mode, MODES, "--mode")
-    if max_nodes < 1:
-        raise PlanningError(f"--max-nodes {max_nodes}: must be at least 1")
     grid = _grid(cell, heading_bins, mode)
     _choice(geojson_crs, ("wgs84", "native"), "--geojson-crs")
     if ros_out is not None and ros_out.exists():
@@ -254,8 +252,6 @@ def benchmark_planner(
     names = [table2_label(m) for m in specs]
     if len(set(names)) != len(names):
         raise PlanningError(f"--models {models!r}: two models would share the label of their results")
-    if problems < 1:
-        raise PlanningError(f"--problems {problems}: must be at least 1")
     reopen = _reopen(max_reopen)
     grid = _grid(cell, heading_bins, mode)
     t_start = time.perf_counter()

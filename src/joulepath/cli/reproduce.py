@@ -33,8 +33,6 @@ def reproduce(
         raise JoulepathError(f"--scale must be one of {', '.join(PUBLIC_SCALES)}, got {scale!r}")
     if backend not in ("local", "ray"):
         raise JoulepathError(f"--backend must be local or ray, got {backend!r}")
-    if workers is not None and workers < 1:
-        raise JoulepathError(f"--workers must be ≥ 1, got {workers}")
     if workers is None:
         workers = None if backend == "ray" else 1
     res = run(out, scale, resume=resume, backend=backend, workers=workers, seed=seed,
