@@ -132,16 +132,20 @@ def _finite(v: np.ndarray | None) -> bool:
 
 
 def savefig(fig: Any, path: str | Path, **kwargs: Any) -> Path:
-    """Write the matplotlib figure ``fig`` to ``path`` atomically (`joulepath.fileio.atomic_path`): drawn into a
-    temporary file beside it with an explicit ``format=`` (the file's suffix, default PNG), then renamed, so a failed
-    or killed draw leaves the previous figure untouched. Missing parent directories are created; an unwritable
-    ``path`` is an `OutputError`. ``kwargs`` go to ``Figure.savefig`` (``dpi``…). Returns ``path``."""
+    """Write the matplotlib figure ``fig`` to ``path`` atomically (`joulepath.fileio.atomic_path`) and close it:
+    drawn into a temporary file beside it with an explicit ``format=`` (the file's suffix, default PNG), then
+    renamed, so a failed or killed draw leaves the previous figure untouched. Missing parent directories are
+    created; an unwritable ``path`` is an `OutputError`. ``fig`` is closed whatever happens. ``kwargs`` go to
+    ``Figure.savefig`` (``dpi``…). Returns ``path``."""
     path = Path(path)
-    check_writable_dir(path.parent)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fmt = path.suffix.lower().lstrip(".") or "png"
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=fmt, **kwargs)
+    try:
+        check_writable_dir(path.parent)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fmt = path.suffix.lower().lstrip(".") or "png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=fmt, **kwargs)
+    finally:
+        _pyplot().close(fig)
     return path
 
 
@@ -166,13 +170,8 @@ def plot_paths(hm: HeightMap, plans: Sequence[PlanResult], path: str | Path, *, 
     if layout not in LAYOUTS:
         raise ValueError(f"layout {layout!r}: choose one of {', '.join(LAYOUTS)}")
     plt = _pyplot()
-    path = Path(path)
     fig = _overlay(plt, hm, plans, title, lattice) if layout == "overlay" else _panels(plt, hm, plans, title, lattice)
-    try:
-        savefig(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
+    return savefig(fig, path, dpi=110)
 
 
 def _panels(plt: Any, hm: HeightMap, plans: Sequence[PlanResult], title: str, lattice: Lattice | None) -> Any:
@@ -297,12 +296,7 @@ def plot_terrain(hm: HeightMap, path: str | Path, title: str = "") -> Path:
     ax.set_ylabel("y [m]")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    try:
-        savefig(fig, path)
-    finally:
-        plt.close(fig)
-    return path
+    return savefig(fig, path)
 
 
 # --------------------------------------------------------------------------------------------------- 3D (HTML)
@@ -417,10 +411,7 @@ def plot_mission(hm: HeightMap, mission: Any, path: str | Path, *, title: str = 
     ax_e.set_title("energy along the route", fontsize=10)
     if title:
         fig.suptitle(title, fontsize=11)
-    path = Path(path)
-    fig.savefig(path, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return savefig(fig, path, dpi=110)
 
 
 def _zoom(ax: Any, span: list[np.ndarray], extent: Sequence[float], margin: float = 2.0) -> None:
@@ -507,12 +498,7 @@ def plot_problem_energy(plans: Sequence[PlanResult], driven: Sequence[float], pa
     ax.axhline(0, color="k", lw=0.6)
     ax.legend(fontsize=7, ncol=max(len(models), 1))
     ax.set_title("Energy per problem and model (same problems side by side)")
-    path = Path(path)
-    try:
-        savefig(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
+    return savefig(fig, path, dpi=110)
 
 
 def _interval(plan: PlanResult) -> np.ndarray | None:
@@ -563,12 +549,7 @@ def plot_route_energy(plans: Sequence[PlanResult], driven: Sequence[np.ndarray |
             b.set_xlabel("distance along the route [m]")
             b.set_ylabel("remaining [J]")
             b.legend(fontsize=7)
-    path = Path(path)
-    try:
-        savefig(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
+    return savefig(fig, path, dpi=110)
 
 
 def plotly_route_figure(plans: Sequence[PlanResult], driven: Sequence[np.ndarray | None], *,

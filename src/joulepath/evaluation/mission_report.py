@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 
 from joulepath.evaluation.figures import plot_mission
-from joulepath.fileio import atomic_path, write_text
+from joulepath.fileio import write_text
 from joulepath.planning.mission import Mission
 from joulepath.terrain.heightmap import HeightMap
 
@@ -46,8 +46,7 @@ def write_mission_report(mission: Mission, hm: HeightMap, out: str | Path, *, ti
     out = Path(out)
     png, page = out.with_suffix(".png"), out.with_suffix(".html")
     title = title or f"joulepath mission ({mission.model})"
-    with atomic_path(png) as tmp:
-        plot_mission(hm, mission, tmp, title=title)
+    plot_mission(hm, mission, png, title=title)  # atomic (figures.savefig)
     data = base64.b64encode(png.read_bytes()).decode("ascii")
     esc = html.escape
     summary = "".join(f'<tr><th class="l">{esc(k)}</th><td class="l">{esc(v)}</td></tr>'

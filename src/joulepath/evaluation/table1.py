@@ -136,11 +136,7 @@ class Table1:
             fig.suptitle(f"{d.name} ({d.samples} samples)")
             fig.tight_layout()
             path = directory / f"{_safe(d.name)}.png"
-            try:
-                savefig(fig, path, dpi=110)
-            finally:
-                plt.close(fig)
-            paths.append(path)
+            paths.append(savefig(fig, path, dpi=110))
         return paths
 
 
