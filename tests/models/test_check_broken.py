@@ -14,7 +14,8 @@ from models_synth import plane_terrain
 
 from joulepath.features.edges import EdgeBatch
 from joulepath.models import check_energy_model
-from joulepath.models.base import EnergyPrediction
+from joulepath.models.base import EnergyPrediction, bound_prediction, bounded, net_floor
+from joulepath.rover.bounds import BOUND_RISE_FACTOR, BOUND_SLACK_J
 
 N = 10
 
@@ -125,3 +126,35 @@ def test_each_broken_model_fails_its_check(edges, model, message):
 def test_one_edge_is_too_few_to_check(edges):
     with pytest.raises(AssertionError, match=f"^{re.escape('check_energy_model needs at least 2 edges')}$"):
         check_energy_model(Linear(), edges.subset(slice(0, 1)))
+
+
+class UphillForFree(Linear):
+    """Predicts 1 J for any edge: far below what climbing a 10 % plane must cost."""
+
+    def predict(self, edges):
+        return EnergyPrediction(np.ones(len(edges)), np.zeros(len(edges)))
+
+
+def test_the_bound_check_rejects_a_net_prediction_below_the_physics_floor():
+    """Uphill on a 10 % plane the floor is ≈ (0.85·m·g·Δz + C_rr·m·g·L)/η_motor − slack ≈ 35 J; downhill it is
+    negative, so the same constant model passes there, and an off-map batch is not checked at all."""
+    terrain = plane_terrain(size=8.0, slope=0.1)
+    up = EdgeBatch(np.tile([3.0, 4.0, 0.0], (9, 1)), np.arange(9), terrain)
+    down = EdgeBatch(np.tile([5.0, 4.0, np.pi], (9, 1)), np.arange(9), terrain)
+    floor = net_floor(up)
+    spec, length = up.spec, up.lattice.length
+    weight = spec.mass.total * 9.81
+    rise = 0.1 * up.lattice.end_poses(up.poses, up.primitives)[:, 0] - 0.1 * 3.0
+    dissipation = spec.contact.rolling_friction / spec.geometry.wheel_radius * weight * length
+    expected = (weight * BOUND_RISE_FACTOR * rise + dissipation) / spec.motor.efficiency_forward - BOUND_SLACK_J
+    np.testing.assert_allclose(floor, expected, rtol=1e-6)
+    assert floor.min() > 20.0
+    with pytest.raises(AssertionError, match=r"^net energy below the physics lower bound on 9 of 9 edges"):
+        check_energy_model(UphillForFree(), up)
+    check_energy_model(UphillForFree(), down)
+    # The shared clamp raises E_c by the shortfall and keeps E_r (never bounded by the net drop).
+    p = bound_prediction(EnergyPrediction(np.ones(9), np.full(9, 2.0)), floor)
+    np.testing.assert_allclose(p.net, floor)
+    np.testing.assert_array_equal(p.energy_recovered, 2.0)
+    check_energy_model(type("Clamped", (UphillForFree,), {"predict": lambda s, e: bounded(
+        UphillForFree.predict(s, e), e)})(), up)

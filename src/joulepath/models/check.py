@@ -5,13 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from joulepath.features.edges import EdgeBatch
-from joulepath.models.base import EnergyModel, EnergyPrediction
+from joulepath.models.base import EnergyModel, EnergyPrediction, net_floor
 
 
 def check_energy_model(model: EnergyModel, edges: EdgeBatch, *, rtol: float = 1e-5, atol: float = 1e-4) -> None:
     """Raise AssertionError unless ``model`` predicts well-formed energies for ``edges`` (n ≥ 2).
 
-    Checks: the result is an `EnergyPrediction` of two (n,) float arrays; every value is finite and ≥ 0;
+    Checks: the result is an `EnergyPrediction` of two (n,) float arrays; every value is finite and ≥ 0; the net
+    energy is never below the physics floor `net_floor` (``atol`` [J] of rounding allowed; edges off the height
+    map, or a terrain without one, are not checked); standard deviations, where given, are (n,), finite and ≥ 0;
     predicting the same batch twice gives identical values (determinism); predicting the first half and the
     second half separately gives the whole batch's values within ``rtol``/``atol`` [J] (batch invariance — a
     planner batches 9 successors, an evaluation thousands); an empty batch gives empty arrays.
@@ -27,6 +29,16 @@ def check_energy_model(model: EnergyModel, edges: EdgeBatch, *, rtol: float = 1e
         assert np.issubdtype(a.dtype, np.floating), f"{label} has dtype {a.dtype}, expected float"
         assert np.isfinite(a).all(), f"{label} has {int((~np.isfinite(a)).sum())} non-finite values"
         assert (a >= 0).all(), f"{label} has negative values (min {a.min():.4g} J)"
+    floor = net_floor(edges)
+    below = np.isfinite(floor) & (np.asarray(p.net, dtype=np.float64) < floor - atol)
+    assert not below.any(), (
+        f"net energy below the physics lower bound on {int(below.sum())} of {n} edges (worst "
+        f"{float(np.max((floor - p.net)[below])):.3g} J below)")
+    for label, s in (("std_consumed", p.std_consumed), ("std_recovered", p.std_recovered), ("std_net", p.std_net)):
+        if s is not None:
+            s = np.asarray(s)
+            assert s.shape == (n,), f"{label} has shape {s.shape}, expected ({n},)"
+            assert np.isfinite(s).all() and (s >= 0).all(), f"{label} must be finite and ≥ 0"
     q = model.predict(edges)
     assert np.array_equal(p.energy_consumed, q.energy_consumed) and np.array_equal(
         p.energy_recovered, q.energy_recovered), "predicting the same edges twice gave different energies"

@@ -36,7 +36,7 @@ import numpy as np
 from joulepath.errors import ModelFileError
 from joulepath.features.grid import GRID_COLS, GRID_ROWS
 from joulepath.metrics import energy_metrics
-from joulepath.models.base import EnergyPrediction
+from joulepath.models.base import EnergyPrediction, bounded
 from joulepath.models.checkpoint import check_spec, read_checkpoint, write_checkpoint
 from joulepath.models.nets import build_net
 
@@ -368,12 +368,16 @@ class Conv1DEnergyModel:
         self._ort_session: Any = None
 
     def predict(self, edges: EdgeBatch) -> EnergyPrediction:
-        """(E_c, E_r) [J] of the edges, from their wheel-trace grids (and curvatures for ``conv1d+``)."""
+        """(E_c, E_r) [J] of the edges, from their wheel-trace grids (and curvatures for ``conv1d+``).
+
+        The net energy is never below the physics floor (`joulepath.models.base.bounded`: the shortfall is added
+        to E_c); `predict_grids` gives the network's own output.
+        """
         if len(edges) == 0:
             return EnergyPrediction(np.zeros(0), np.zeros(0))
         curv = edges.curvatures if self.n_extra else None
         speed = edges.spec.control.speed if self.n_extra else None
-        return self.predict_grids(edges.features.grids, curvature=curv, speed=speed)
+        return bounded(self.predict_grids(edges.features.grids, curvature=curv, speed=speed), edges)
 
     def predict_grids(self, grids: np.ndarray, *, curvature: np.ndarray | None = None,
                       speed: np.ndarray | float | None = None, runtime: str | None = None) -> EnergyPrediction:

@@ -40,7 +40,7 @@ import numpy as np
 
 from joulepath.errors import ModelFileError
 from joulepath.lattice import Lattice
-from joulepath.models.base import EnergyPrediction
+from joulepath.models.base import EnergyPrediction, bounded
 from joulepath.rover import RoverSpec, default_spec
 
 if TYPE_CHECKING:
@@ -226,7 +226,7 @@ class RampModel:
         if len(edges) == 0:
             return EnergyPrediction(np.zeros(0), np.zeros(0))
         f = edges.features
-        return self.predict_arrays(f.pitch, f.roll, edges.curvatures, edges.spec.control.speed)
+        return bounded(self.predict_arrays(f.pitch, f.roll, edges.curvatures, edges.spec.control.speed), edges)
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
