@@ -117,7 +117,9 @@ def test_fit_ramp_train_evaluate_export(dataset, tmp_path):
     assert entry["samples"] == len(data) and set(entry["models"]) == {"ramp", "m"}
     for model in entry["models"].values():
         assert set(model) == {"consumption", "recovery", "total"}
-        assert all(set(v) == {"mae", "mse", "r2"} for v in model.values())
+        assert set(model["consumption"]) == set(model["recovery"]) == {"mae", "mse", "r2"}
+        assert set(model["total"]) == {"mae", "mse", "r2", "interval_90", "nll"}
+        assert model["total"]["nll"] is None  # no spread file beside these models: no uncertainty to score
     assert entry["models"]["ramp"]["total"]["r2"] > 0.999  # the data came from this physics
     assert "| plane |" in out_md.read_text()
     assert (plots / "plane.png").stat().st_size > 1000

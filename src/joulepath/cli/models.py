@@ -122,12 +122,13 @@ def evaluate(
     val_split_of: Annotated[
         Path | None, typer.Option("--val-split-of", help="Use only this checkpoint's validation rows.")] = None,
 ) -> None:
-    """Print the paper's Table I (MAE, MSE, R² of consumption, recovery, total) for models on datasets."""
-    from joulepath.evaluation.table1 import evaluate_table1
+    """Print the paper's Table I (MAE, MSE, R² of consumption, recovery, total) for models on datasets, and the
+    90 % interval coverage and NLL of the net energy for models with an uncertainty (a fitted spread file)."""
+    from joulepath.evaluation.table1 import evaluate_table1, with_spreads
     from joulepath.models import load_models
     from joulepath.models.training import validation_rows
 
-    models = load_models(model)
+    models = with_spreads(load_models(model), model)
     sets = _load(data)
     if val_split_of is not None:
         sets = validation_rows(sets, val_split_of)

@@ -590,3 +590,34 @@ def plotly_route_figure(plans: Sequence[PlanResult], driven: Sequence[np.ndarray
     fig.update_xaxes(title_text="distance along the route [m]", row=rows, col=1)
     fig.update_layout(height=300 * rows + 80, margin={"l": 60, "r": 10, "t": 50, "b": 40}, title=title)
     return fig
+
+
+def plot_reliability(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: str | Path, *, title: str = "",
+                     extra: Mapping[str, str] | None = None) -> Path:
+    """A reliability diagram: observed against nominal coverage of central intervals, one line per model.
+
+    Parameters
+    ----------
+    curves : mapping of label → (nominal (k,), observed (k,)) float in [0, 1]
+        From `joulepath.evaluation.metrics.reliability`; the diagonal is perfect calibration (above it: too wide
+        intervals, below: overconfident).
+    path : path
+        PNG to write (atomically, `savefig`).
+    extra : mapping of label → str, optional
+        Text appended to each model's legend entry (its 90 % coverage and NLL, say).
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.6, 4.4))
+    ax.plot([0, 1], [0, 1], color="k", lw=0.8, ls="--", label="calibrated")
+    colours = model_colours(list(curves))
+    for label, (nominal, observed) in curves.items():
+        note = f" ({extra[label]})" if extra and label in extra else ""
+        ax.plot(nominal, observed, marker="o", ms=3, lw=1.2, color=colours[label], label=f"{label}{note}")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("nominal coverage of the central interval")
+    ax.set_ylabel("observed coverage (net energy)")
+    ax.set_title(title or "reliability", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return savefig(fig, path, dpi=110)
