@@ -44,8 +44,13 @@ def train(
     threads: Annotated[int, typer.Option("--threads", help="Torch threads while training.")] = 1,
     resume: Annotated[bool, typer.Option(
         "--resume", help="Continue an interrupted run from OUT.resume (same options; bit-identical result).")] = False,
+    family_weight: Annotated[list[float] | None, typer.Option(
+        "--family-weight", help="Loss share of each --data's family (repeat, in --data order).")] = None,
 ) -> None:
     """Train a Conv1D energy model on collected datasets (MSE, RMSprop, random 80/20 split).
+
+    --family-weight W (once per --data) gives each dataset's family that share of the loss whatever its size
+    (a training mixture); without it every row weighs the same, as in the paper.
 
     Every finished epoch is saved to OUT.resume (removed once OUT is written), so a killed or interrupted run
     continues with the same options plus --resume. Two runs into one --out at once are refused.
@@ -72,7 +77,7 @@ def train(
 
             try:
                 model = train_conv1d(joined, out, variant=variant, fraction=fraction, resume=resume, callback=cb,
-                                     **options)
+                                     family_weights=family_weight or None, **options)
             except KeyboardInterrupt:
                 prog.stop()
                 saved = (f"the finished epochs are saved in {rpath}; continue with the same options and --resume"

@@ -103,6 +103,7 @@ RANGES: dict[str, Range] = {
     # learning
     "fraction": Range(0.0, 1.0, lo_open=True),
     "learning_rate": Range(0.0, 1.0, lo_open=True),
+    "family_weight": Range(0.0, 1e6),  # train: loss share of a dataset's family in a mixture
 }
 """Option name → allowed range. The per-command table `COMMAND_RANGES` overrides it."""
 

@@ -16,8 +16,10 @@ from joulepath.models.sim import SimulatorModel
 if TYPE_CHECKING:
     from joulepath.rover import RoverSpec
 
-SHIPPED = {"conv1d": "conv1d.ckpt", "conv1d+": "conv1d-plus.ckpt", "ramp": "ramp.json"}
-"""Shipped model names → files in ``joulepath/models/shipped/``."""
+SHIPPED = {"conv1d": "conv1d.ckpt", "conv1d+": "conv1d-plus.ckpt", "ramp": "ramp.json", "conv1d-paper": "conv1d.ckpt"}
+"""Shipped model names → files in ``joulepath/models/shipped/``. ``conv1d-paper`` is the paper's MET-only Conv1D
+(the Table I reproduction's model); today ``conv1d`` is the same file, until a generalist trained on the broad
+mixture takes the ``conv1d`` name (issue 12), when ``conv1d-paper`` keeps the MET-only file."""
 MODEL_NAMES = (*SHIPPED, "sim")
 
 __all__ = ["MODEL_NAMES", "SHIPPED", "Conv1DEnergyModel", "EnergyModel", "EnergyPrediction", "InclinationHeuristic",
@@ -30,7 +32,8 @@ def shipped_path(name: str) -> Path:
 
 
 def load_model(name_or_path: str | Path, spec: RoverSpec | None = None) -> EnergyModel:
-    """A ready model from a shipped name (``conv1d``, ``conv1d+``, ``ramp``, ``sim``) or a ``.ckpt``/``.json`` path.
+    """A ready model from a shipped name (``conv1d``, ``conv1d+``, ``conv1d-paper``, ``ramp``, ``sim``) or a
+    ``.ckpt``/``.json`` path.
 
     Raises
     ------
@@ -52,7 +55,9 @@ def load_model(name_or_path: str | Path, spec: RoverSpec | None = None) -> Energ
     if path.suffix == ".json":
         return RampModel.load(path, spec=spec)
     if path.suffix in (".ckpt", ".pt", ".pth"):
-        return Conv1DEnergyModel.load(path, spec=spec)
+        from joulepath.models.ensemble import load_checkpoint_model
+
+        return load_checkpoint_model(path, spec=spec)  # Conv1D, or a Conv1D ensemble / heteroscedastic head
     if not path.exists():
         raise ModelFileError(f"{key}: no such model file, and not one of the model names {', '.join(MODEL_NAMES)}")
     raise ModelFileError(f"{path}: unknown model file type {path.suffix!r} (expected .ckpt or .json)")

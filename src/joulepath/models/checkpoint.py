@@ -64,8 +64,9 @@ def write_checkpoint(path: str | Path, *, hyperparameters: dict[str, Any], state
     return path
 
 
-def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    """The raw checkpoint dict; ModelFileError if the file is missing, unreadable or not a joulepath checkpoint."""
+def read_checkpoint(path: str | Path, formats: tuple[str, ...] = (CHECKPOINT_FORMAT,)) -> dict[str, Any]:
+    """The raw checkpoint dict; ModelFileError if the file is missing, unreadable or not a joulepath checkpoint of
+    one of ``formats`` (the single Conv1D by default; `joulepath.models.ensemble` adds its own)."""
     import torch
 
     path = Path(path)
@@ -75,7 +76,7 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
         raise ModelFileError(f"{path}: not a readable checkpoint ({type(exc).__name__})") from None
-    if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(blob, dict) or blob.get("format") not in formats:
         fmt = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise ModelFileError(f"{path}: not a joulepath Conv1D checkpoint (format {fmt!r})")
     if int(blob.get("version", -1)) > CHECKPOINT_VERSION:

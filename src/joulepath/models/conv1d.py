@@ -137,6 +137,9 @@ class Conv1DEnergyModel:
         depends only on ``seed`` and n, so models of different fractions with one seed share the validation set.
     seed : int
         Seeds the split, the initial weights and the batch order: same seed, same data, same threads → same weights.
+    split_seed : int or None
+        Seeds the train/validation split instead of ``seed`` (the members of a `Conv1DEnsemble` share one split
+        and differ in their initial weights and batch order); None: ``seed``.
     patience : int or None
         Early stopping: stop when the validation loss has not improved for this many epochs and keep the best
         epoch's weights. None (the paper's setting) trains all epochs and keeps the last.
@@ -150,7 +153,7 @@ class Conv1DEnergyModel:
     def __init__(self, variant: str = "conv1d", widths: tuple[int, int, int] = (32, 64, 128), fc_units: int = 128,
                  epochs: int = 100, batch_size: int = 64, learning_rate: float = 1e-4, val_fraction: float = 0.2,
                  train_fraction: float = 1.0, seed: int = 0, patience: int | None = None, num_threads: int | None = 1,
-                 runtime: str = "auto") -> None:
+                 runtime: str = "auto", split_seed: int | None = None) -> None:
         self.variant = variant
         self.widths = widths
         self.fc_units = fc_units
@@ -163,6 +166,7 @@ class Conv1DEnergyModel:
         self.patience = patience
         self.num_threads = num_threads
         self.runtime = runtime
+        self.split_seed = split_seed
 
     # ------------------------------------------------------------------ properties
     @property
@@ -180,7 +184,8 @@ class Conv1DEnergyModel:
                 "learning_rate": float(self.learning_rate), "val_fraction": float(self.val_fraction),
                 "train_fraction": float(self.train_fraction),
                 "seed": int(self.seed), "patience": None if self.patience is None else int(self.patience),
-                "num_threads": self.num_threads, "runtime": self.runtime}
+                "num_threads": self.num_threads, "runtime": self.runtime,
+                "split_seed": None if self.split_seed is None else int(self.split_seed)}
 
     def _validate(self) -> None:
         if self.variant not in VARIANTS:
@@ -207,7 +212,8 @@ class Conv1DEnergyModel:
     def fit(self, grids: np.ndarray, energy_consumed: np.ndarray, energy_recovered: np.ndarray, *,
             curvature: np.ndarray | None = None, speed: np.ndarray | None = None,
             callback: ProgressCallback | None = None, state: TrainingState | None = None,
-            on_epoch: Callable[[TrainingState], None] | None = None) -> Conv1DEnergyModel:
+            on_epoch: Callable[[TrainingState], None] | None = None,
+            sample_weight: np.ndarray | None = None) -> Conv1DEnergyModel:
         """Train on n edges (MSE on standardised targets, RMSprop, random train/validation split).
 
         Parameters
@@ -227,6 +233,9 @@ class Conv1DEnergyModel:
         on_epoch : callable, optional
             ``on_epoch(state)`` after each epoch (after ``callback``), with a copy of everything needed to resume
             (`joulepath.models.resume.TrainingState`), e.g. to write it to a resume file.
+        sample_weight : (n,) float ≥ 0, optional
+            Weight of each sample in the training loss (per-family weights of a training mixture): the loss of a
+            mini-batch is Σ wᵢ·MSEᵢ / Σ wᵢ. The validation loss and metrics stay unweighted. None: plain MSE.
         """
         import torch
 
@@ -239,7 +248,12 @@ class Conv1DEnergyModel:
         if y.shape != (n, 2) or not np.isfinite(y).all():
             raise ValueError(f"need {n} finite energy_consumed and energy_recovered values")
         e = self._extra(n, curvature, speed)
-        rng = np.random.default_rng(self.seed)
+        w_all = None
+        if sample_weight is not None:
+            w_all = np.asarray(sample_weight, dtype=np.float64).reshape(-1)
+            if w_all.shape != (n,) or not np.isfinite(w_all).all() or (w_all < 0).any() or w_all.sum() <= 0:
+                raise ValueError(f"sample_weight must be {n} finite values ≥ 0, not all 0")
+        rng = np.random.default_rng(self.seed if self.split_seed is None else self.split_seed)
         perm = rng.permutation(n)
         n_val = int(round(self.val_fraction * n))
         if n_val < 1 or n - n_val < 1:
@@ -262,6 +276,7 @@ class Conv1DEnergyModel:
         )
         xn, en, yn = self._standardise(x, norm), self._standardise_extra(e, norm), self._standardise_y(y, norm)
         X, E, Y = torch.from_numpy(xn), torch.from_numpy(en), torch.from_numpy(yn)
+        W = None if w_all is None else torch.from_numpy((w_all / w_all[train_idx].mean()).astype(np.float32))
         tr, va = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
 
         history: list[dict[str, float]] = []
@@ -300,7 +315,11 @@ class Conv1DEnergyModel:
                 for i in range(0, order.numel(), int(self.batch_size)):
                     b = order[i:i + int(self.batch_size)]
                     opt.zero_grad(set_to_none=True)
-                    loss = loss_fn(net(X[b], E[b]), Y[b])
+                    if W is None:
+                        loss = loss_fn(net(X[b], E[b]), Y[b])
+                    else:
+                        wb = W[b]
+                        loss = (wb * ((net(X[b], E[b]) - Y[b]) ** 2).mean(dim=1)).sum() / wb.sum().clamp_min(1e-12)
                     loss.backward()
                     opt.step()
                     total += float(loss.detach()) * b.numel()

@@ -5,7 +5,7 @@ Layer for layer (see `joulepath.models.conv1d` for the inputs and the normalisat
     (n, c, 32) ─ Conv1d k2 'same' ─ ReLU ─ Conv1d k2 'same' ─ ReLU ─ MaxPool 2 ─►  (n, w1, 16)
                ─ Conv1d k3 valid  ─ ReLU ─ Conv1d k3 valid  ─ ReLU ─ MaxPool 2 ─►  (n, w2,  6)
                ─ Conv1d k3 valid  ─ ReLU ─ Conv1d k3 valid  ─ ReLU ─ MaxPool 2 ─►  (n, w3,  1)
-               ─ flatten (n, w3) [─ concat extra (n, k)] ─ FC ``fc_units`` ReLU ─ FC 2 ─► (n, 2)
+               ─ flatten (n, w3) [─ concat extra (n, k)] ─ FC ``fc_units`` ReLU ─ FC n_out ─► (n, n_out)
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ if TYPE_CHECKING:
 warnings.filterwarnings("ignore", message="Using padding='same' with even kernel", category=UserWarning)
 
 
-def build_net(widths: tuple[int, int, int], fc_units: int, n_extra: int, in_channels: int) -> torch.nn.Module:
+def build_net(widths: tuple[int, int, int], fc_units: int, n_extra: int, in_channels: int,
+              n_out: int = 2) -> torch.nn.Module:
     """A freshly initialised Conv1D network (weights drawn from torch's current RNG state).
 
     Parameters
@@ -33,11 +34,14 @@ def build_net(widths: tuple[int, int, int], fc_units: int, n_extra: int, in_chan
         Extra inputs concatenated to the flattened convolution output (2 for ``conv1d+``, else 0).
     in_channels : int
         Input channels: the wheel-trace grid's columns (8).
+    n_out : int
+        Outputs: 2 (E_c, E_r); 5 for a heteroscedastic head (the means of E_c, E_r and the log-variances of
+        E_c, E_r and the net energy, `joulepath.models.ensemble.HeteroscedasticConv1D`).
 
     Returns
     -------
     torch.nn.Module
-        ``forward(x (n, in_channels, 32) float32, extra (n, n_extra) float32 or None) -> (n, 2)``, on
+        ``forward(x (n, in_channels, 32) float32, extra (n, n_extra) float32 or None) -> (n, n_out)``, on
         standardised inputs and targets.
     """
     import torch
@@ -62,7 +66,7 @@ def build_net(widths: tuple[int, int, int], fc_units: int, n_extra: int, in_chan
             self.flatten = nn.Flatten()
             self.fc1 = nn.Linear(w3 + n_extra, fc_units)
             self.relu = nn.ReLU()
-            self.fc2 = nn.Linear(fc_units, 2)
+            self.fc2 = nn.Linear(fc_units, n_out)
             self.n_extra = n_extra
 
         def forward(self, x: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:

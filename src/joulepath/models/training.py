@@ -9,7 +9,7 @@ callbacks, and the returned models carry what a caller shows (``val_metrics_``, 
 from __future__ import annotations
 
 import datetime as _dt
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -96,6 +96,35 @@ def join_datasets(sets: Sequence[DatasetArrays]) -> TrainingSet:
     )
 
 
+def family_sample_weight(data: TrainingSet, weights: Mapping[str, float] | Sequence[float] | None) -> np.ndarray | None:
+    """(n,) float64 per-row training weights of a mixture from per-dataset weights, or None (unweighted).
+
+    ``weights`` maps dataset labels (``data.names``) to a weight ≥ 0, or lists one weight per dataset in order; a
+    dataset a mapping leaves out weighs 1. Each row gets its dataset's weight divided by the dataset's row count
+    times the mean row count, so a weight is the share of the loss a *family* gets whatever its size: weights
+    (1, 1) give two datasets of 20,000 and 500 rows equal say. JoulepathError for an unknown label, a negative or
+    non-finite weight, or a list of the wrong length.
+    """
+    if weights is None:
+        return None
+    k = len(data.names)
+    if isinstance(weights, Mapping):
+        unknown = sorted(set(weights) - set(data.names))
+        if unknown:
+            raise JoulepathError(f"family weight for {', '.join(unknown)}: no such dataset "
+                                 f"(datasets: {', '.join(data.names)})")
+        w = np.array([float(weights.get(name, 1.0)) for name in data.names])
+    else:
+        w = np.asarray([float(v) for v in weights])
+        if w.size != k:
+            raise JoulepathError(f"{w.size} family weights for {k} datasets; give one per --data")
+    if not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise JoulepathError("family weights must be finite, ≥ 0 and not all 0")
+    counts = np.bincount(data.owner, minlength=k).astype(np.float64)
+    per_row = np.where(counts > 0, w / np.maximum(counts, 1.0), 0.0) * counts.mean()
+    return per_row[data.owner]
+
+
 def check_train_options(*, variant: str, fraction: float, out: str | Path, resume: bool | str = False,
                         **settings: Any) -> None:
     """Refuse bad `train_conv1d` options before any data is read (JoulepathError / ModelFileError / ResumeError).
@@ -153,7 +182,8 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
                  variant: str = "conv1d", fraction: float = 1.0, epochs: int = 100, seed: int = 0,
                  patience: int | None = None, batch_size: int = 64, learning_rate: float = 1e-4,
                  threads: int | None = 1, spec: RoverSpec | None = None, resume: bool | str = False,
-                 callback: ProgressCallback | None = None) -> Conv1DEnergyModel:
+                 callback: ProgressCallback | None = None,
+                 family_weights: Mapping[str, float] | Sequence[float] | None = None) -> Conv1DEnergyModel:
     """Train a Conv1D model on datasets and write its checkpoint to ``out`` (``.ckpt``).
 
     Parameters
@@ -175,6 +205,9 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         True, one of other settings is refused; with "matching", one of other settings is replaced.
     callback : callable, optional
         ``callback(epoch, train_loss, val_loss)`` after each epoch.
+    family_weights : mapping of dataset label → float, or one float per dataset, optional
+        Per-family weights of a training mixture (`family_sample_weight`: a family's share of the loss whatever
+        its row count); recorded in the checkpoint's settings. None: every row weighs the same (the paper).
 
     Every finished epoch is saved to ``OUT.resume`` (atomically); the file is removed once the checkpoint is
     written. The checkpoint itself is written atomically. A lock beside ``out`` (`output_lock`) refuses a second
@@ -197,6 +230,11 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         settings = training_settings(data, variant=variant, fraction=fraction, epochs=epochs, seed=seed,
                                      patience=patience, batch_size=batch_size, learning_rate=learning_rate,
                                      threads=threads, spec_hash=spec.hash)
+        row_weight = family_sample_weight(data, family_weights)
+        if row_weight is not None:
+            given = (family_weights if isinstance(family_weights, Mapping)
+                     else dict(zip(data.names, family_weights, strict=True)))  # type: ignore[arg-type]
+            settings["family_weights"] = {name: float(given.get(name, 1.0)) for name in data.names}
         state = check_resume(out, resume=resume, settings=settings)
         if resume and state is None:
             done = _finished(out, settings)
@@ -210,7 +248,7 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         try:
             model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature,
                       speed=data.speed, callback=callback, state=state,
-                      on_epoch=lambda s: write_resume(rpath, settings, s))
+                      on_epoch=lambda s: write_resume(rpath, settings, s), sample_weight=row_weight)
         except ResumeError as exc:
             raise ResumeError(f"{rpath}: {exc}; remove it to start over") from None
         meta: dict[str, Any] = {
