@@ -190,3 +190,21 @@ def test_training_library_is_quiet_and_records_its_validation_rows(dataset, tmp_
         join_datasets([data.take(np.arange(3))])
     with pytest.raises(DatasetError, match="none of the datasets was used to train it"):
         validation_rows([dataclasses.replace(data, name="other")], ckpt)
+
+
+def test_train_members_writes_a_calibrated_ensemble_that_evaluate_scores(dataset, tmp_path):
+    runner = CliRunner()
+    _register()
+    ens = tmp_path / "ens.ckpt"
+    r = runner.invoke(app, ["train", "--data", str(dataset), "--out", str(ens), "--epochs", "2", "--lr", "1e-3",
+                            "--members", "2"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "ens.member0.ckpt").is_file() and (tmp_path / "ens.member1.ckpt").is_file()
+    m = load_model(ens)
+    assert m.name == "conv1d-ens2" and [mm.seed for mm in m.members_] == [0, 1]
+    out_json = tmp_path / "t.json"
+    r = runner.invoke(app, ["evaluate", "--model", str(ens), "--data", str(dataset), "--json", str(out_json)])
+    assert r.exit_code == 0, r.output
+    total = json.loads(out_json.read_text())["datasets"]["plane"]["models"]["ens"]["total"]
+    assert 0.0 <= total["interval_90"]["coverage"] <= 1.0 and total["interval_90"]["mean_width"] > 0
+    assert np.isfinite(total["nll"])

@@ -46,11 +46,14 @@ def train(
         "--resume", help="Continue an interrupted run from OUT.resume (same options; bit-identical result).")] = False,
     family_weight: Annotated[list[float] | None, typer.Option(
         "--family-weight", help="Loss share of each --data's family (repeat, in --data order).")] = None,
+    members: Annotated[int, typer.Option(
+        "--members", help="Train a deep ensemble of this many members (1: one model).")] = 1,
 ) -> None:
     """Train a Conv1D energy model on collected datasets (MSE, RMSprop, random 80/20 split).
 
-    --family-weight W (once per --data) gives each dataset's family that share of the loss whatever its size
-    (a training mixture); without it every row weighs the same, as in the paper.
+    --members K (≥ 2) trains a deep ensemble (OUT.member<k>.ckpt each, resumable, then OUT with the calibrated
+    per-edge standard deviations). --family-weight W (once per --data) gives each dataset's family that share of
+    the loss whatever its size (a training mixture); without it every row weighs the same, as in the paper.
 
     Every finished epoch is saved to OUT.resume (removed once OUT is written), so a killed or interrupted run
     continues with the same options plus --resume. Two runs into one --out at once are refused.
@@ -76,14 +79,33 @@ def train(
                 prog.update(task, completed=epoch, train=f"{tl:.4f}", val=f"{vl:.4f}")
 
             try:
-                model = train_conv1d(joined, out, variant=variant, fraction=fraction, resume=resume, callback=cb,
-                                     family_weights=family_weight or None, **options)
+                if members > 1:
+                    from joulepath.models.training import train_ensemble
+
+                    prog.update(task, total=epochs * members)
+                    done = [0]
+
+                    def cb_all(epoch: int, tl: float, vl: float) -> None:
+                        done[0] += 1
+                        prog.update(task, completed=done[0], train=f"{tl:.4f}", val=f"{vl:.4f}")
+
+                    ens = train_ensemble(joined, out, members=members, variant=variant, fraction=fraction,
+                                         resume=resume, callback=cb_all, family_weights=family_weight or None,
+                                         **options)
+                else:
+                    model = train_conv1d(joined, out, variant=variant, fraction=fraction, resume=resume,
+                                         callback=cb, family_weights=family_weight or None, **options)
             except KeyboardInterrupt:
                 prog.stop()
                 saved = (f"the finished epochs are saved in {rpath}; continue with the same options and --resume"
                          if rpath.exists() else "no epoch had finished, nothing to resume")
                 err_console.print(f"interrupted: {saved}")
                 raise typer.Exit(130) from None
+    if members > 1:
+        cal = ens.calibration_["net"]
+        console.print(f"wrote {out}: ensemble of {members} (members {', '.join(ens.metadata_['members'])}); "
+                      f"net σ = sqrt(({cal.a:.2f}·spread)² + ({cal.b:.2f} J)²) on the validation split")
+        return
     if model.resumed_ == "finished":
         console.print(f"{out} is already trained with these settings; nothing to do")
         return

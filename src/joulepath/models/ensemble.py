@@ -180,7 +180,29 @@ class Conv1DEnsemble:
                 sample_weight=sample_weight)
             for k in range(int(self.n_members))]
         self.train_seconds_ = time.perf_counter() - t0
-        self.val_index_ = self.members_[0].val_index_
+        return self.calibrate(grids, energy_consumed, energy_recovered, self.members_[0].val_index_,
+                              curvature=curvature, speed=speed)
+
+    @classmethod
+    def from_members(cls, members: list[Conv1DEnergyModel], grids: np.ndarray, energy_consumed: np.ndarray,
+                     energy_recovered: np.ndarray, rows: np.ndarray, *, curvature: np.ndarray | None = None,
+                     speed: np.ndarray | None = None, seed: int = 0) -> Conv1DEnsemble:
+        """An ensemble of already trained ``members`` (one split), calibrated on their validation ``rows``."""
+        if len(members) < 2:
+            raise ValueError(f"an ensemble needs at least 2 members, got {len(members)}")
+        params = members[0].get_params()
+        for key in ("seed", "split_seed", "num_threads", "runtime"):
+            params.pop(key, None)
+        params["widths"] = tuple(params["widths"])
+        model = cls(n_members=len(members), seed=seed, **params)
+        model.members_ = list(members)
+        return model.calibrate(grids, energy_consumed, energy_recovered, rows, curvature=curvature, speed=speed)
+
+    def calibrate(self, grids: np.ndarray, energy_consumed: np.ndarray, energy_recovered: np.ndarray,
+                  rows: np.ndarray, *, curvature: np.ndarray | None = None,
+                  speed: np.ndarray | None = None) -> Conv1DEnsemble:
+        """Fit `calibration_` (σ² = a²·s² + b² per target, ML) on ``rows`` (the members' validation rows); self."""
+        self.val_index_ = np.asarray(rows)
         self._stacked: StackedConv1D | None = None
         v = self.val_index_
         self.calibration_ = {key: AffineVariance() for key in ("consumed", "recovered", "net")}

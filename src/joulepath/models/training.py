@@ -183,7 +183,8 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
                  patience: int | None = None, batch_size: int = 64, learning_rate: float = 1e-4,
                  threads: int | None = 1, spec: RoverSpec | None = None, resume: bool | str = False,
                  callback: ProgressCallback | None = None,
-                 family_weights: Mapping[str, float] | Sequence[float] | None = None) -> Conv1DEnergyModel:
+                 family_weights: Mapping[str, float] | Sequence[float] | None = None,
+                 split_seed: int | None = None) -> Conv1DEnergyModel:
     """Train a Conv1D model on datasets and write its checkpoint to ``out`` (``.ckpt``).
 
     Parameters
@@ -208,6 +209,8 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
     family_weights : mapping of dataset label → float, or one float per dataset, optional
         Per-family weights of a training mixture (`family_sample_weight`: a family's share of the loss whatever
         its row count); recorded in the checkpoint's settings. None: every row weighs the same (the paper).
+    split_seed : int, optional
+        Seed of the train/validation split instead of ``seed`` (`train_ensemble`'s members share one split).
 
     Every finished epoch is saved to ``OUT.resume`` (atomically); the file is removed once the checkpoint is
     written. The checkpoint itself is written atomically. A lock beside ``out`` (`output_lock`) refuses a second
@@ -235,6 +238,8 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
             given = (family_weights if isinstance(family_weights, Mapping)
                      else dict(zip(data.names, family_weights, strict=True)))  # type: ignore[arg-type]
             settings["family_weights"] = {name: float(given.get(name, 1.0)) for name in data.names}
+        if split_seed is not None:
+            settings["split_seed"] = int(split_seed)
         state = check_resume(out, resume=resume, settings=settings)
         if resume and state is None:
             done = _finished(out, settings)
@@ -244,7 +249,7 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
         rpath = resume_path(out)
         model = Conv1DEnergyModel(variant=variant, epochs=epochs, batch_size=batch_size,
                                   learning_rate=learning_rate, train_fraction=fraction, seed=seed, patience=patience,
-                                  num_threads=threads)
+                                  num_threads=threads, split_seed=split_seed)
         try:
             model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature,
                       speed=data.speed, callback=callback, state=state,
@@ -267,6 +272,46 @@ def train_conv1d(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: 
     model.spec_hash_ = spec.hash
     model.resumed_ = None if state is None else state.epoch
     return model
+
+
+def member_path(out: str | Path, k: int) -> Path:
+    """Checkpoint of member ``k`` of the ensemble written to ``out``: ``OUT.member<k>.ckpt`` beside it."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.member{k}.ckpt")
+
+
+def train_ensemble(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: str | Path, *, members: int = 5,
+                   seed: int = 0, resume: bool | str = False, spec: RoverSpec | None = None,
+                   callback: ProgressCallback | None = None, **options: Any) -> Any:
+    """Train a `Conv1DEnsemble` of ``members`` Conv1D models and write it to ``out`` (``.ckpt``).
+
+    Member k is an ordinary `train_conv1d` run into `member_path` (``seed + k``, the split of ``seed``), so each one
+    is resumable on its own, and a finished member is reused by a run with ``resume``; the variance calibration is
+    then fitted on their shared validation split and the ensemble written atomically (`save_uncertain`).
+    ``options`` are `train_conv1d`'s (variant, fraction, epochs, learning_rate, family_weights, …).
+    ``callback(epoch, train_loss, val_loss)`` sees every member's epochs in turn.
+    """
+    from joulepath.models.ensemble import Conv1DEnsemble, save_uncertain
+
+    check_model_out(out, ".ckpt")
+    if int(members) < 2:
+        raise JoulepathError(f"--members must be at least 2 for an ensemble, got {members}")
+    spec = spec or default_spec()
+    if not isinstance(data, TrainingSet):
+        data = join_datasets([d if isinstance(d, DatasetArrays) else load_datasets([d], spec=spec)[0] for d in data])
+    fitted = [train_conv1d(data, member_path(out, k), seed=int(seed) + k, split_seed=int(seed), resume=resume,
+                           spec=spec, callback=callback, **options) for k in range(int(members))]
+    split = fitted[0].val_split_
+    rows = np.flatnonzero(np.concatenate([np.isin(data.sample_id[data.owner == i], split.get(name, []))
+                                          for i, name in enumerate(data.names)]))
+    ens = Conv1DEnsemble.from_members(fitted, data.grids, data.energy_consumed, data.energy_recovered, rows,
+                                      curvature=data.curvature, speed=data.speed, seed=int(seed))
+    meta = {**{k: v for k, v in fitted[0].metadata_.items() if k not in ("metrics", "settings")},
+            "members": [str(member_path(out, k)) for k in range(int(members))],
+            "calibration": {k: [c.a, c.b] for k, c in ens.calibration_.items()}}
+    save_uncertain(ens, out, metadata=meta, spec_hash=spec.hash)
+    ens.metadata_ = meta
+    return ens
 
 
 def fit_ramp(data: DatasetArrays | str | Path, out: str | Path) -> RampModel:
