@@ -17,12 +17,17 @@ ms per 1000 edges and per 9-edge planner node, against the single model in the s
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
-from pathlib import Path
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: one BLAS thread, like the planner's node loop
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 from joulepath.evaluation.metrics import calibration_metrics
 from joulepath.metrics import energy_metrics

@@ -11,7 +11,7 @@ from joulepath.rover import default_spec
 from joulepath.sim.analytic import plane_heightmap, ramp_energy
 from joulepath.terrain import Terrain
 
-SHIPPED = ["conv1d", "conv1d+", "ramp"]
+SHIPPED = ["conv1d", "conv1d+", "conv1d-paper", "ramp"]
 
 
 def straight_edge(pitch: float) -> EdgeBatch:

@@ -69,11 +69,25 @@ class AffineVariance:
         return cls(a, b)
 
 
+def _bmm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, m, c) @ (K, c, o) → (K, m, o): one 2-D BLAS product per member, written into one output array.
+
+    The stacked products are K times one model's, so on a loaded machine they cross OpenBLAS's threading threshold
+    sooner: with BLAS threads on these 2 busy cores a 9-edge ensemble pass took 35 ms instead of 1.5 ms. Run the
+    planner with ``OPENBLAS_NUM_THREADS=1`` (as `benchmarks/calibration.py` does) for the figures in docs/models.md.
+    """
+    out = np.empty((a.shape[0], a.shape[1], b.shape[2]), dtype=np.result_type(a, b))
+    for i in range(a.shape[0]):
+        np.matmul(a[i], b[i], out=out[i])
+    return out
+
+
 class StackedConv1D:
     """K Conv1D networks of one architecture in one batched numpy forward (float32).
 
     Every weight carries a leading member axis; a kernel-k convolution concatenates the k shifted windows of
-    ``(K, n, L, C)`` and multiplies by ``(K, 1, k·C, C_out)`` in one broadcast matmul (the single-model
+    ``(K, n, L, C)`` into ``(K, n·L_out, k·C)`` and multiplies by ``(K, k·C, C_out)``: one batched product per
+    layer (`_bmm`, K BLAS calls), so the planner's 9 edges go through all K members in one pass (the single-model
     `joulepath.models.conv1d.NumpyConv1D` with K stacked).
     """
 
@@ -87,8 +101,8 @@ class StackedConv1D:
             for layer in (0, 2):
                 w = stack(f"{name}.{layer}.weight")  # (K, C_out, C_in, k)
                 _, c_out, c_in, k = w.shape
-                wm = np.ascontiguousarray(w.transpose(0, 3, 2, 1).reshape(self.k, 1, k * c_in, c_out))
-                self.convs.append((wm, stack(f"{name}.{layer}.bias")[:, None, None, :], k, pad))
+                wm = np.ascontiguousarray(w.transpose(0, 3, 2, 1).reshape(self.k, k * c_in, c_out))
+                self.convs.append((wm, stack(f"{name}.{layer}.bias")[:, None, :], k, pad))
         self.fc1_w = np.ascontiguousarray(stack("fc1.weight").transpose(0, 2, 1))  # (K, in, units)
         self.fc1_b = stack("fc1.bias")[:, None, :]
         self.fc2_w = np.ascontiguousarray(stack("fc2.weight").transpose(0, 2, 1))
@@ -109,8 +123,8 @@ class StackedConv1D:
                 hp[:, :, left:left + length] = h
                 h = hp
             l_out = h.shape[2] - k + 1
-            cols = np.concatenate([h[:, :, j:j + l_out] for j in range(k)], axis=3)
-            h = np.maximum(cols @ w + b, 0.0)
+            cols = np.concatenate([h[:, :, j:j + l_out] for j in range(k)], axis=3).reshape(kk, n * l_out, k * c)
+            h = np.maximum(_bmm(cols, w) + b, 0.0).reshape(kk, n, l_out, -1)
             if i % 2 == 1:  # MaxPool1d(2)
                 kk, n, length, c = h.shape
                 h = h[:, :, : length // 2 * 2].reshape(kk, n, length // 2, 2, c).max(axis=3)
@@ -118,8 +132,8 @@ class StackedConv1D:
         if self.e_mean.shape[2]:
             e = (np.asarray(extra, dtype=np.float32)[None] - self.e_mean) / self.e_std
             h = np.concatenate([h, e], axis=2)
-        h = np.maximum(h @ self.fc1_w + self.fc1_b, 0.0)
-        return h @ self.fc2_w + self.fc2_b
+        h = np.maximum(_bmm(np.ascontiguousarray(h), self.fc1_w) + self.fc1_b, 0.0)
+        return _bmm(h, self.fc2_w) + self.fc2_b
 
 
 def _edge_inputs(model: Any, edges: EdgeBatch) -> tuple[np.ndarray, np.ndarray | None, float | None]:
