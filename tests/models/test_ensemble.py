@@ -102,3 +102,12 @@ def test_ensemble_and_head_round_trip_through_one_checkpoint(ensemble, data, tmp
     bad.write_bytes(b"nonsense")
     with pytest.raises(ModelFileError, match="not a readable checkpoint"):
         load_model(bad)
+
+
+def test_model_card_states_the_ensemble_and_its_calibration(ensemble):
+    from joulepath.models.card import model_card
+
+    card = model_card(ensemble)
+    c = ensemble.calibration_["net"]
+    assert "deep ensemble of 3 paper Conv1D members" in card and "member seeds 5, 6, 7" in card
+    assert f"net σ = sqrt(({c.a:.3f}·s)² + ({c.b:.3f} J)²)" in card

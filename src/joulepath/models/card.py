@@ -19,9 +19,47 @@ def _metrics_lines(metrics: dict[str, Any] | None) -> list[str]:
     return out
 
 
-def model_card(model: Conv1DEnergyModel | RampModel, title: str | None = None) -> str:
-    """Markdown card of a fitted or loaded model: what it is, what it was trained on, how well it did."""
+def _calibration_lines(model: Any) -> list[str]:
+    """How the per-edge standard deviations of an ensemble or heteroscedastic head are recalibrated."""
+    cal = getattr(model, "calibration_", {}) or {}
+    parts = [f"{k} σ = sqrt(({c.a:.3f}·s)² + ({c.b:.3f} J)²)" for k, c in cal.items()]
+    source = "the members' spread" if hasattr(model, "members_") else "the Gaussian head's σ"
+    return [f"- uncertainty: per-edge std from {source} s, recalibrated on the validation split by maximum "
+            "likelihood: " + "; ".join(parts)]
+
+
+def model_card(model: Conv1DEnergyModel | RampModel | Any, title: str | None = None) -> str:
+    """Markdown card of a fitted or loaded model (Conv1D, Conv1D ensemble or heteroscedastic head, RampModel):
+    what it is, what it was trained on, how well it did, and how its uncertainty is calibrated."""
+    from joulepath.models.ensemble import Conv1DEnsemble, HeteroscedasticConv1D
+
     lines = [f"## {title or model.name}", ""]
+    if isinstance(model, Conv1DEnsemble):
+        meta = dict(getattr(model, "metadata_", {}) or {})
+        m0 = model.members_[0]
+        n_params = sum(int(v.size) for v in m0.state().values())
+        hp = m0.get_params()
+        lines += [
+            f"- architecture: deep ensemble of {len(model.members_)} paper Conv1D members (widths "
+            f"{'-'.join(map(str, hp['widths']))}, FC {hp['fc_units']}; {n_params:,} parameters each), one batched "
+            "forward; prediction = members' mean",
+            f"- training: {meta.get('n_samples', '?')} samples from {', '.join(meta.get('datasets', [])) or '?'}, "
+            f"member seeds {', '.join(str(m.seed) for m in model.members_)}, one split (seed {model.seed}), "
+            f"{hp['epochs']} epochs, lr {hp['learning_rate']}",
+            f"- rover spec: {getattr(model, 'spec_hash_', '?')}",
+        ] + _calibration_lines(model)
+        return "\n".join(lines) + "\n"
+    if isinstance(model, HeteroscedasticConv1D):
+        meta = dict(getattr(model, "metadata_", {}) or {})
+        lines += [
+            f"- architecture: paper Conv1D (widths {'-'.join(map(str, model.widths))}, FC {model.fc_units}) with a "
+            "Gaussian head: means of E_c, E_r and log-variances of E_c, E_r, net (NLL after "
+            f"{model.warmup} MSE epochs)",
+            f"- training: {meta.get('n_samples', '?')} samples, {model.epochs} epochs, lr {model.learning_rate}, "
+            f"seed {model.seed}",
+            f"- rover spec: {getattr(model, 'spec_hash_', '?')}",
+        ] + _calibration_lines(model)
+        return "\n".join(lines) + "\n"
     if isinstance(model, Conv1DEnergyModel):
         model._check_fitted()
         meta = dict(getattr(model, "metadata_", {}) or {})
