@@ -10,6 +10,22 @@ Compares, trained on the same small flat + MET mixture and scored on held-out se
 Per method and held-out set: 90 % interval coverage and mean width, NLL, total MAE and R²; and the forward cost,
 ms per 1000 edges and per 9-edge planner node, against the single model in the same run.
 
+Data (not committed; regenerate, 20 m maps at 6.25 cm; ``J="joulepath"``)::
+
+    $J terrain generate -f ramps -p pitch=0 -p roll=0 --size 20 --seed 0 -o flat.npz
+    $J terrain generate -f met --size 20 --seed 700 -o met-tr.npz
+    $J terrain generate -f met --size 20 --seed 701 -p rock_density=0.9 -o met-ho.npz
+    $J terrain generate -f utias --size 20 --seed 702 -o utias.npz
+    $J terrain generate -f gravelpit --size 20 --seed 703 -o gravelpit.npz
+    $J collect -t flat.npz -n 400 -s 1 -o flat-tr            # training, 1 ms step
+    $J collect -t met-tr.npz -n 512 -s 2 -o met-tr512         # (the first 2 shards of an -n 1600 run)
+    $J collect -t utias.npz -n 320 -s 4 --timestep 0.002 -o utias-ho      # held out, 2 ms step
+    $J collect -t flat.npz -n 320 -s 6 --timestep 0.002 -o flat-ho
+    $J collect -t gravelpit.npz -n 320 -s 5 --timestep 0.002 -o gravelpit-ho
+    $J collect -t met-ho.npz -n 320 -s 3 --timestep 0.002 -o met-ho
+
+Then::
+
     nice -n 19 env PYTHONPATH=src python benchmarks/calibration.py train --train DIR [DIR …] --models M_DIR
     nice -n 19 env PYTHONPATH=src python benchmarks/calibration.py eval --models M_DIR --test DIR [DIR …] \
         --out benchmarks/results/calibration.json
