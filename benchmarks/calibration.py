@@ -18,7 +18,8 @@ Data (not committed; regenerate, 20 m maps at 6.25 cm; ``J="joulepath"``)::
     $J terrain generate -f utias --size 20 --seed 702 -o utias.npz
     $J terrain generate -f gravelpit --size 20 --seed 703 -o gravelpit.npz
     $J collect -t flat.npz -n 400 -s 1 -o flat-tr            # training, 1 ms step
-    $J collect -t met-tr.npz -n 512 -s 2 -o met-tr512         # (the first 2 shards of an -n 1600 run)
+    $J collect -t met-tr.npz -n 1600 -s 2 -o met-tr   # interrupted after 2 shards; copied to met-tr512 with
+    #   the manifest cut to n_trajectories 512 (complete): the first 512 samples of that run
     $J collect -t utias.npz -n 320 -s 4 --timestep 0.002 -o utias-ho      # held out, 2 ms step
     $J collect -t flat.npz -n 320 -s 6 --timestep 0.002 -o flat-ho
     $J collect -t gravelpit.npz -n 320 -s 5 --timestep 0.002 -o gravelpit-ho
