@@ -199,3 +199,49 @@ def test_goal_region_of_varying_height_ends_on_the_cheapest_goal_state():
     first_in_disc = next(i for i, p in enumerate(res.poses) if np.hypot(*(p[:2] - goal)) <= 1.0)
     assert first_in_disc < len(res.poses) - 1  # it drove on inside the goal disc, downhill
     assert res.energy_net[-1] < 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 3), st.floats(1.5, 8.5), st.floats(1.5, 8.5), st.floats(0.2, 1.0))
+def test_bound_heuristic_is_non_positive_on_every_lattice_goal_state(seed, gx, gy, tol):
+    # With the lattice's grid, z_goal is the least z̄ over exactly the goal states the search can pop
+    # (cell centres in the disc × every heading-bin centre): h ≤ 0 on each of them.
+    hm = MAPS[seed]
+    planner = Planner(ConstantModel(), make_terrain(hm), safety=NoSafetyCheck(), tolerance=tol)
+    goal = np.array([gx, gy])
+    h = planner.lower_bound.prepare(goal, tol)
+    c = planner.grid.cell
+    ix = np.arange(np.floor((gx - tol) / c), np.ceil((gx + tol) / c) + 1)
+    iy = np.arange(np.floor((gy - tol) / c), np.ceil((gy + tol) / c) + 1)
+    keys = np.array([(i, j, b) for i in ix for j in iy for b in range(planner.grid.heading_bins)], dtype=np.int64)
+    poses = planner.grid.center(keys)
+    poses = poses[np.hypot(poses[:, 0] - gx, poses[:, 1] - gy) <= tol]
+    assert len(poses) > 0 and np.all(h(poses) <= 1e-9)
+
+
+def test_bound_heuristic_on_a_descent_counts_regeneration_not_the_full_potential():
+    # A planar 10 % slope falling towards the goal: descending 0.95 m, a path can recover at most η_regen of the
+    # drop (less the rolling floor), not a = r/η_motor of it as the potential alone would say. The heuristic is
+    # ≥ 100 J above the potential bound a·m·g·Δz + b·d, and still ≤ the bounded cost of a real chain of
+    # straight lattice edges down the slope (admissible).
+    grade = 0.10
+    hm = grid_map(14.0, fn=lambda x, y: -grade * x)
+    planner = Planner(ConstantModel(), make_terrain(hm), safety=NoSafetyCheck(), weight=1.0)
+    lb = planner.lower_bound
+    start, goal = np.array([2.0, 7.0, 0.0]), np.array([12.0, 7.0])
+    h = lb.prepare(goal, planner.tolerance)
+    aw = lb.potential_factor * lb.bound.weight
+    z_goal = lb.goal_height(goal, planner.tolerance)
+    from joulepath.rover.bounds import wheel_height
+
+    z0 = float(wheel_height(hm, start.reshape(1, 3), SPEC)[0])
+    old = aw * (z_goal - z0) + lb.per_metre * (10.0 - planner.tolerance)
+    assert h(start.reshape(1, 3))[0] > old + 100.0
+    chain, pose = 0.0, start
+    while np.hypot(pose[0] - goal[0], pose[1] - goal[1]) > planner.tolerance:
+        succ = planner.expand(pose, tuple(planner.grid.key(pose.reshape(1, 3))[0]))
+        j = int(np.flatnonzero(succ.primitives == LAT.n // 2)[0])
+        chain += float(planner.energy_bound.net(
+            np.diff(wheel_height(hm, np.vstack([pose, succ.poses[j]]), SPEC))[0], LAT.length))
+        pose = succ.poses[j]
+    assert h(start.reshape(1, 3))[0] <= chain + 1e-9

@@ -133,14 +133,15 @@ def test_costgrid_search_keeps_a_valid_certificate(seed):
 
 def test_golden_raster_search_lattice_mode():
     # Golden values of the default search on the raster path (recorded 2026-12-15, lattice mode, default bound
-    # heuristic, ε = 12, FeatureSafetyCheck): smooth_random_map(seed=7) sampled at 256 pts/m² (seed 0),
+    # heuristic — re-recorded for its descent-aware form: 146 expansions instead of 244, search cost 125.2 J
+    # instead of 132.0 J — ε = 12, FeatureSafetyCheck): smooth_random_map(seed=7) sampled at 256 pts/m² (seed 0),
     # RoughnessModel. Pinned exactly (the lattice graph is fixed); they change only when the raster features, the
     # search order or the discretisation change on purpose. The exact path finds the same path here.
     hm = smooth_random_map(seed=7)
     terrain = Terrain.from_heightmap(hm, density=256.0, seed=0)
     res = Planner(RoughnessModel(), terrain).plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
     assert res.found and res.stats["feature_path"] == "raster"
-    assert res.nodes_expanded == 244
-    assert res.primitives.tolist() == [4, 4, 4, 3, 4, 6, 4, 1, 6]
-    assert res.search_cost == pytest.approx(132.0134117424887, abs=1e-6)  # raster costs, clamped to the bound
-    assert res.predicted_energy == pytest.approx(90.37236297168167, abs=1e-6)  # the model's, exact features
+    assert res.nodes_expanded == 146
+    assert res.primitives.tolist() == [4, 1, 6, 6, 6, 2, 3, 4, 3, 4]
+    assert res.search_cost == pytest.approx(125.19689952479894, abs=1e-6)  # raster costs, clamped to the bound
+    assert res.predicted_energy == pytest.approx(97.5610484926068, abs=1e-6)  # the model's, exact features

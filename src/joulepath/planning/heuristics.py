@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from joulepath.errors import ModelFileError
-from joulepath.lattice import ARC_LENGTH
+from joulepath.lattice import ARC_LENGTH, StateGrid
 from joulepath.planning.terrain_query import height_at
 from joulepath.rover import RoverSpec, default_spec
 from joulepath.rover.bounds import EnergyBound, wheel_height
@@ -108,16 +108,32 @@ class PaperHeuristic:
 
 @dataclass(frozen=True)
 class BoundHeuristic:
-    """Physics lower bound with Johnson's potential: H(u) = ε·b·d(u) + a·m·g·(z_goal − z̄(u)).
+    """Physics lower bound on the net energy to the goal, with Johnson's potential for the ε-weighting.
 
-    z̄ is `joulepath.rover.bounds.wheel_height` (mean ground height under the four wheels), a = r/η_motor the
-    largest admissible potential factor of the `EnergyBound`, z_goal the least z̄ any goal state can have (the
-    least map height within tolerance + the wheels' reach of the goal), d the horizontal distance to the goal
-    disc and b = (a·D − slack) / ``step`` [J/m] the least *reduced* cost per metre (an edge moves the pivot at most
-    ``step`` [m]). For every edge u → v whose cost c is ≥ the bound (costs clamped to it), the reduced cost
-    c + φ(u) − φ(v) (φ = a·m·g·z̄) is ≥ a·D − slack ≥ b·(d(u) − d(v)), so the ε = 1 heuristic is consistent
-    (hence admissible) and ≤ 0 on every goal state. ``weight`` (ε) multiplies only the non-negative part b·d:
-    weighted A* on the reduced, non-negative costs, whose reduced path cost is ≤ ε × the optimum's.
+    Every edge u → v whose cost c is ≥ the bound (costs clamped to it) has c ≥ G(m·g·Δz) with Δz = z̄(v) − z̄(u)
+    (z̄ = `joulepath.rover.bounds.wheel_height`) and G(w) = max(η_regen·(w + D), a·(w + D)) − s, the convex
+    minorant of `EnergyBound.net` (a = r/η_motor, D the dissipation floor of one arc, s the slack). G + s is
+    sublinear, so n edges that end ≥ z_goal (the least z̄ of any goal state) cost at least
+
+        h_n(u) = max(η_regen·(X + n·D), a·(X + n·D)) − n·s,   X = m·g·(z_goal − z̄(u)),
+
+    and an edge moves the pivot at most ``step`` towards the goal disc, so a path from u has n ≥ d(u)/step edges
+    (d the horizontal distance to the disc; n relaxed to a real number, so that h is continuous in d) and one from
+    a state in the disc either stops there (cost 0) or has n ≥ 1. The heuristic is the least of these,
+    h(u) = min over admissible n of h_n(u) (convex and piecewise linear in n: the least sits at the bound on n or
+    at the kink n = −X/D): the optimum of a relaxation in which every edge is replaced by its bound, so
+    h(u) ≤ c(u, v) + h(v) for every bounded edge (consistent, hence admissible) and h ≤ 0 on goal states.
+
+    Uphill and on the level it is the potential bound a·X + b·d (b = (a·D − s)/step); on a descent it knows that
+    a drop is recovered at η_regen, not at a: descending 2 m over 11 m, h is ≈ 300 J above a·X + b·d.
+
+    ``weight`` ε multiplies only the reduced part h_red(u) = h(u) + φ(u) − φ_goal ≥ 0 (φ = a·m·g·z̄): the
+    priority is g + ε·h_red − (φ(u) − φ_goal), weighted A* on the reduced, non-negative costs, whose reduced path
+    cost is ≤ ε × the optimum's (for ε = 0 it is the potential part alone).
+
+    ``grid`` (lattice mode: every goal state is a cell centre × heading-bin centre inside the disc) makes z_goal
+    the least z̄ over exactly those states; without it z_goal is the least map height within tolerance + the
+    wheels' reach of the goal (any continuous pose).
     """
 
     heightmap: HeightMap
@@ -127,6 +143,7 @@ class BoundHeuristic:
     length: float = ARC_LENGTH
     weight: float = 1.0
     name: str = "bound"
+    grid: StateGrid | None = None
 
     def __post_init__(self) -> None:
         if self.bound.reduced_floor(self.length) < 0:
@@ -134,10 +151,11 @@ class BoundHeuristic:
 
     @classmethod
     def for_rover(cls, heightmap: HeightMap, spec: RoverSpec | None = None, *, step: float = ARC_LENGTH,
-                  length: float = ARC_LENGTH, weight: float = 1.0) -> BoundHeuristic:
+                  length: float = ARC_LENGTH, weight: float = 1.0, grid: StateGrid | None = None) -> BoundHeuristic:
         """The heuristic for ``spec``'s validated bound; ``length`` [m] is the primitives' arc length."""
         spec = spec or default_spec()
-        return cls(heightmap, EnergyBound.from_spec(spec), spec, float(step), float(length), float(weight))
+        return cls(heightmap, EnergyBound.from_spec(spec), spec, float(step), float(length), float(weight),
+                   grid=grid)
 
     @property
     def per_metre(self) -> float:
@@ -154,8 +172,26 @@ class BoundHeuristic:
         return self.potential_factor * self.bound.weight * wheel_height(self.heightmap, poses, self.spec)
 
     def goal_height(self, goal: np.ndarray, tolerance: float) -> float:
-        """Least z̄ [m] of any pose whose pivot is within ``tolerance`` of ``goal`` (2,)."""
+        """Least z̄ [m] of any goal state: a pose whose pivot is within ``tolerance`` of ``goal`` (2,).
+
+        With ``grid``: exactly over the lattice's goal states (cell centres inside the disc × every heading-bin
+        centre; NaN heights count as the map's lowest). Otherwise, or when no cell centre lies in the disc: the
+        least map height within tolerance + the wheels' reach.
+        """
         hm = self.heightmap
+        if self.grid is not None:
+            c, tol = self.grid.cell, float(tolerance)
+            ix = np.arange(np.floor((goal[0] - tol) / c) - 1, np.ceil((goal[0] + tol) / c) + 2, dtype=np.int64)
+            iy = np.arange(np.floor((goal[1] - tol) / c) - 1, np.ceil((goal[1] + tol) / c) + 2, dtype=np.int64)
+            xx, yy = np.meshgrid(ix, iy, indexing="ij")
+            cells = np.stack([xx.reshape(-1), yy.reshape(-1)], axis=1)
+            inside = np.hypot(cells[:, 0] * c - goal[0], cells[:, 1] * c - goal[1]) ** 2 <= tol**2
+            cells = cells[inside]
+            if cells.size:
+                bins = np.arange(self.grid.heading_bins, dtype=np.int64)
+                keys = np.column_stack([np.repeat(cells, bins.size, axis=0), np.tile(bins, len(cells))])
+                z = wheel_height(hm, self.grid.center(keys), self.spec)
+                return float(np.min(np.where(np.isfinite(z), z, np.nanmin(hm.z))))
         g = self.spec.geometry
         reach = float(tolerance) + float(np.hypot(0.5 * g.wheelbase, 0.5 * g.track)) + hm.resolution * np.sqrt(2)
         x, y = hm.x, hm.y
@@ -172,23 +208,36 @@ class BoundHeuristic:
     def prepare(self, goal: np.ndarray, tolerance: float):  # noqa: ANN201 - returns a closure
         """``h(poses (n, 3)) -> (n,)`` [J] for this goal (ε = ``weight``); NaN heights count as the map's lowest."""
         gx, gy, tol = float(goal[0]), float(goal[1]), float(tolerance)
-        aw = self.potential_factor * self.bound.weight
-        phi_goal = aw * self.goal_height(goal, tolerance)
+        bnd = self.bound
+        aw = self.potential_factor * bnd.weight
+        z_goal = self.goal_height(goal, tolerance)
         z_low = float(np.nanmin(self.heightmap.z))
-        wb = self.weight * self.per_metre
+        a, rho, s = self.potential_factor, bnd.eta_regen, bnd.slack_j
+        diss = float(bnd.dissipation(self.length))
+        step, eps = self.step, self.weight
         hm, spec = self.heightmap, self.spec
+
+        def h_n(x: np.ndarray, n: np.ndarray) -> np.ndarray:
+            w = x + n * diss
+            return np.maximum(rho * w, a * w) - n * s
 
         def h(poses: np.ndarray) -> np.ndarray:
             poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
             d = np.maximum(np.hypot(poses[:, 0] - gx, poses[:, 1] - gy) - tol, 0.0)
             z = wheel_height(hm, poses, spec)
             z = np.where(np.isfinite(z), z, z_low)
-            return wb * d + (phi_goal - aw * z)
+            x = bnd.weight * (z_goal - z)
+            n0 = np.where(d > 0, d / step, 1.0)  # edges left: ≥ d/step (relaxed to a real number), ≥ 1 to move on
+            kink = np.maximum(-x / diss, n0)  # h_n is convex, piecewise linear in n: least at n0 or at the kink
+            best = np.minimum(h_n(x, n0), h_n(x, kink))
+            best = np.where(d > 0, best, np.minimum(best, 0.0))  # in the disc the path may stop here (cost 0)
+            reduced = best + aw * (z - z_goal)  # ≥ 0: Σ reduced edge costs, each ≥ a·D − s
+            return best + (eps - 1.0) * reduced
 
         return h
 
     def with_weight(self, weight: float) -> BoundHeuristic:
-        """The same heuristic with ε = ``weight`` on its non-negative part."""
+        """The same heuristic with ε = ``weight`` on its reduced part."""
         return replace(self, weight=float(weight))
 
 
@@ -237,16 +286,17 @@ def _constants_from(value: Any, where: str) -> dict[str, float]:
 
 def make_heuristic(
     name: str, heightmap: HeightMap, constants: Any = None, *, spec: RoverSpec | None = None,
-    step: float = ARC_LENGTH,
+    step: float = ARC_LENGTH, grid: StateGrid | None = None,
 ) -> tuple[ZeroHeuristic | BetaHeuristic | PaperHeuristic | BoundHeuristic, str]:
     """Heuristic ``name`` ("bound", "zero", "beta" or "paper") on ``heightmap`` and where its constants came from.
 
-    ``spec`` and ``step`` (the most an edge moves the pivot [m]) only matter for "bound".
+    ``spec``, ``step`` (the most an edge moves the pivot [m]) and ``grid`` (lattice mode's goal states) only
+    matter for "bound".
     """
     if name == "zero":
         return ZeroHeuristic(), "none"
     if name == "bound":
-        return BoundHeuristic.for_rover(heightmap, spec, step=step), "physics bound (rover spec)"
+        return BoundHeuristic.for_rover(heightmap, spec, step=step, grid=grid), "physics bound (rover spec)"
     c, origin = heuristic_constants(constants)
     if name == "beta":
         return BetaHeuristic(beta=c["beta"]), origin

@@ -165,17 +165,18 @@ class Planner:
         self.batched = batched
         # the most an edge moves the pivot towards the goal: the arc (chord ≤ arc) plus the snapping offset
         step = self.lattice.length + (self.grid.cell / np.sqrt(2.0) if mode == "lattice" else 0.0)
+        goal_grid = self.grid if mode == "lattice" else None  # lattice goal states: cell × bin centres in the disc
         if heuristic == "costgrid":
             self.heuristic, self.heuristic_origin = _ModelCostGrid(), "model costs per metre on a coarse grid"
         elif isinstance(heuristic, str):
             self.heuristic, self.heuristic_origin = make_heuristic(
-                heuristic, terrain.heightmap, heuristic_constants, spec=self.spec, step=step
+                heuristic, terrain.heightmap, heuristic_constants, spec=self.spec, step=step, grid=goal_grid
             )
         else:
             self.heuristic, self.heuristic_origin = heuristic, "given"
         self.energy_bound = EnergyBound.from_spec(self.spec)
         self.lower_bound = BoundHeuristic(
-            terrain.heightmap, self.energy_bound, self.spec, step=step, length=self.lattice.length
+            terrain.heightmap, self.energy_bound, self.spec, step=step, length=self.lattice.length, grid=goal_grid
         )
         """The certificate: admissible for costs ≥ the bound, whatever heuristic orders the search."""
         if clamp is None:
