@@ -245,3 +245,36 @@ def test_bound_heuristic_on_a_descent_counts_regeneration_not_the_full_potential
             np.diff(wheel_height(hm, np.vstack([pose, succ.poses[j]]), SPEC))[0], LAT.length))
         pose = succ.poses[j]
     assert h(start.reshape(1, 3))[0] <= chain + 1e-9
+
+
+class _RoughSlopeModel:
+    """The analytic slope energy (`SlopeModel`) + 30 J per edge: costs well above the bound, as on rough ground."""
+
+    name = "rough-slope"
+
+    def __init__(self, hm):
+        self.inner = SlopeModel(hm, crr=0.02)
+
+    def predict(self, edges):
+        base = self.inner.predict(edges)
+        net = base.energy_consumed - base.energy_recovered + 30.0
+        return EnergyPrediction(np.maximum(net, 0.0), np.maximum(-net, 0.0))
+
+
+def test_weighted_search_does_not_dive_into_a_basin_below_the_goal():
+    # A 5 % descent towards the goal with a 2.5 m deep basin beside the route. ε inflates only the distance part of
+    # the heuristic: inflating its descent term too (ε × "a drop still to be paid for") makes the search dive into
+    # the basin first (measured: 218 expansions, a path 19 % dearer than the optimum; Table II's p037 flooded
+    # 20,000). The default finds a path within 6 % of exact A* (ε = 1, gap 0) in few expansions.
+    def fn(x, y):
+        return -0.05 * y - 2.5 * np.exp(-((x - 5.5) ** 2 + (y - 5.0) ** 2) / (2 * 1.5**2))
+
+    hm = grid_map(14.0, fn=fn)
+    terrain = make_terrain(hm)
+    start, goal = [3.0, 3.0, 1.57], [3.0, 11.0]
+    res = Planner(_RoughSlopeModel(hm), terrain, safety=NoSafetyCheck(), max_nodes=20_000).plan(start, goal)
+    exact = Planner(_RoughSlopeModel(hm), terrain, safety=NoSafetyCheck(), weight=1.0,
+                    max_nodes=200_000).plan(start, goal)
+    assert res.found and exact.found and exact.gap_j == pytest.approx(0.0, abs=1e-6)
+    assert res.nodes_expanded <= 100 < exact.nodes_expanded
+    assert exact.search_cost <= res.search_cost <= 1.06 * exact.search_cost

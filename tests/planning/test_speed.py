@@ -133,7 +133,7 @@ def test_costgrid_search_keeps_a_valid_certificate(seed):
 
 def test_golden_raster_search_lattice_mode():
     # Golden values of the default search on the raster path (recorded 2026-12-15, lattice mode, default bound
-    # heuristic — re-recorded for its descent-aware form: 146 expansions instead of 244, search cost 125.2 J
+    # heuristic — re-recorded for its descent-aware form: 24 expansions instead of 244, search cost 126.2 J
     # instead of 132.0 J — ε = 12, FeatureSafetyCheck): smooth_random_map(seed=7) sampled at 256 pts/m² (seed 0),
     # RoughnessModel. Pinned exactly (the lattice graph is fixed); they change only when the raster features, the
     # search order or the discretisation change on purpose. The exact path finds the same path here.
@@ -141,7 +141,7 @@ def test_golden_raster_search_lattice_mode():
     terrain = Terrain.from_heightmap(hm, density=256.0, seed=0)
     res = Planner(RoughnessModel(), terrain).plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
     assert res.found and res.stats["feature_path"] == "raster"
-    assert res.nodes_expanded == 146
-    assert res.primitives.tolist() == [4, 1, 6, 6, 6, 2, 3, 4, 3, 4]
-    assert res.search_cost == pytest.approx(125.19689952479894, abs=1e-6)  # raster costs, clamped to the bound
-    assert res.predicted_energy == pytest.approx(97.5610484926068, abs=1e-6)  # the model's, exact features
+    assert res.nodes_expanded == 24
+    assert res.primitives.tolist() == [4, 4, 4, 4, 3, 6, 1, 7, 1]
+    assert res.search_cost == pytest.approx(126.15934574871156, abs=1e-6)  # raster costs, clamped to the bound
+    assert res.predicted_energy == pytest.approx(90.25511906825062, abs=1e-6)  # the model's, exact features

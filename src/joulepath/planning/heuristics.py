@@ -127,9 +127,12 @@ class BoundHeuristic:
     Uphill and on the level it is the potential bound a·X + b·d (b = (a·D − s)/step); on a descent it knows that
     a drop is recovered at η_regen, not at a: descending 2 m over 11 m, h is ≈ 300 J above a·X + b·d.
 
-    ``weight`` ε multiplies only the reduced part h_red(u) = h(u) + φ(u) − φ_goal ≥ 0 (φ = a·m·g·z̄): the
-    priority is g + ε·h_red − (φ(u) − φ_goal), weighted A* on the reduced, non-negative costs, whose reduced path
-    cost is ≤ ε × the optimum's (for ε = 0 it is the potential part alone).
+    ``weight`` ε inflates only the distance part: H = h + (ε − 1)·b·d. Under Johnson's reweighting (φ = a·m·g·z̄,
+    reduced cost c + φ(u) − φ(v) ≥ 0) both h_red = h + φ(u) − φ_goal and b·d ≤ h_red are consistent, so
+    H_red = h_red + (ε − 1)·b·d ≤ ε·h*_red and H_red(u) ≤ ε·c_red(u, v) + H_red(v): weighted A* on the reduced,
+    non-negative costs, whose reduced path cost is ≤ ε × the optimum's, with or without re-opening. The descent
+    term of h is deliberately not inflated: ε × "a drop still to be paid for" made the search dive into any
+    basin below the goal first (a flood of 20,000 expansions on Table II's p037).
 
     ``grid`` (lattice mode: every goal state is a cell centre × heading-bin centre inside the disc) makes z_goal
     the least z̄ over exactly those states; without it z_goal is the least map height within tolerance + the
@@ -209,12 +212,11 @@ class BoundHeuristic:
         """``h(poses (n, 3)) -> (n,)`` [J] for this goal (ε = ``weight``); NaN heights count as the map's lowest."""
         gx, gy, tol = float(goal[0]), float(goal[1]), float(tolerance)
         bnd = self.bound
-        aw = self.potential_factor * bnd.weight
         z_goal = self.goal_height(goal, tolerance)
         z_low = float(np.nanmin(self.heightmap.z))
         a, rho, s = self.potential_factor, bnd.eta_regen, bnd.slack_j
         diss = float(bnd.dissipation(self.length))
-        step, eps = self.step, self.weight
+        step, eps, b = self.step, self.weight, self.per_metre
         hm, spec = self.heightmap, self.spec
 
         def h_n(x: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -231,10 +233,22 @@ class BoundHeuristic:
             kink = np.maximum(-x / diss, n0)  # h_n is convex, piecewise linear in n: least at n0 or at the kink
             best = np.minimum(h_n(x, n0), h_n(x, kink))
             best = np.where(d > 0, best, np.minimum(best, 0.0))  # in the disc the path may stop here (cost 0)
-            reduced = best + aw * (z - z_goal)  # ≥ 0: Σ reduced edge costs, each ≥ a·D − s
-            return best + (eps - 1.0) * reduced
+            return best + (eps - 1.0) * b * d
 
         return h
+
+    def prepare_potential(self, goal: np.ndarray, tolerance: float):  # noqa: ANN201 - returns a closure
+        """``p(poses (n, 3)) -> (n,)`` [J]: the potential part φ_goal − φ(u) alone (NaN heights: the map's lowest)."""
+        aw = self.potential_factor * self.bound.weight
+        phi_goal = aw * self.goal_height(goal, tolerance)
+        z_low = float(np.nanmin(self.heightmap.z))
+        hm, spec = self.heightmap, self.spec
+
+        def p(poses: np.ndarray) -> np.ndarray:
+            z = wheel_height(hm, np.asarray(poses, dtype=np.float64).reshape(-1, 3), spec)
+            return phi_goal - aw * np.where(np.isfinite(z), z, z_low)
+
+        return p
 
     def with_weight(self, weight: float) -> BoundHeuristic:
         """The same heuristic with ε = ``weight`` on its reduced part."""
@@ -379,7 +393,7 @@ class CostGridHeuristic:
         finite = np.isfinite(dist)
         dist = np.where(finite, dist, np.max(dist[finite]) if finite.any() else 0.0)
         ny, nx = dist.shape
-        pot = self.potential.with_weight(0.0).prepare(goal, tolerance)
+        pot = self.potential.prepare_potential(goal, tolerance)
         b, eps, cell, (x0, y0) = self.potential.per_metre, self.weight, self.cell, self.origin
         gx, gy, tol = float(goal[0]), float(goal[1]), float(tolerance)
 
