@@ -39,7 +39,8 @@ def _root(
 
 def _register() -> None:
     # Each module adds its commands to `app`; imported here so `joulepath --help` lists them all.
-    from joulepath.cli import collect  # noqa: F401, I001 (one line per stage, so parallel edits never collide)
+    from joulepath.cli import cache  # noqa: F401, I001 (one line per stage, so parallel edits never collide)
+    from joulepath.cli import collect  # noqa: F401
     from joulepath.cli import demo  # noqa: F401
     from joulepath.cli import drive  # noqa: F401
     from joulepath.cli import ingest  # noqa: F401

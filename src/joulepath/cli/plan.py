@@ -66,11 +66,12 @@ def _reopen(max_reopen: int) -> int | None:
 
 
 def _planner(model: Any, terrain: Any, heuristic: str, constants: Path | None, max_nodes: int, mode: str,
-             tolerance: float, weight: float, max_reopen: int, grid: Any = None) -> Any:
+             tolerance: float, weight: float, max_reopen: int, grid: Any = None, edge_cache: bool = False) -> Any:
     from joulepath.planning import Planner
 
     return Planner(model, terrain, heuristic=heuristic, heuristic_constants=constants, max_nodes=max_nodes,
-                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=_reopen(max_reopen), grid=grid)
+                   mode=mode, tolerance=tolerance, weight=weight, max_reopen=_reopen(max_reopen), grid=grid,
+                   edge_cache=edge_cache)
 
 
 def _summary_table(results: list[Any], title: str) -> Table:
@@ -128,6 +129,9 @@ def plan(
     confidence: Annotated[float, typer.Option("--confidence", help="P of staying within --battery-wh.")] = 0.95,
     hotel_power: Annotated[float, typer.Option(
         "--hotel-power", help="Avionics load [W] over the driving time (with --battery-wh).")] = 0.0,
+    no_cache: Annotated[bool, typer.Option(
+        "--no-cache", help="Do not read or write the on-disk edge-cost cache ($JOULEPATH_CACHE_DIR, else the "
+        "user's cache directory; `joulepath cache clear` empties it).")] = False,
 ) -> None:
     """Plan an energy-optimal path with one or more energy models (A* over the 9-arc lattice)."""
     from joulepath.planning.verify import make_simulator, verify_plan
@@ -149,7 +153,7 @@ def plan(
     results = []
     for m in models:
         planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen,
-                           grid)
+                           grid, edge_cache=not no_cache)
         res = planner.plan(start_pose, goal_xy) if battery_wh is None else _budget_plan(
             m, model[len(results)], terr, battery_wh, confidence, hotel_power, planner, start_pose, goal_xy)
         if verify and res.found:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Hashable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,7 +19,9 @@ from joulepath.errors import PlanningError
 from joulepath.features.edges import EdgeBatch
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyModel
+from joulepath.planning import edge_cache
 from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds
+from joulepath.planning.edge_cache import EdgeCostCache
 from joulepath.planning.heuristics import BoundHeuristic, CostGridHeuristic, Heuristic, make_heuristic
 from joulepath.planning.result import PlanResult
 from joulepath.planning.search import Successors, astar
@@ -126,6 +129,9 @@ class Planner:
         Raise every edge cost to the physics lower bound (`joulepath.rover.bounds`), which makes the "bound"
         heuristic consistent and the certified gap valid. None (default): clamp every model except the simulator
         (`SimulatorModel`, the ground truth the bound was validated on).
+    edge_cache : bool, path or None
+        The on-disk, cross-process edge-cost cache (`joulepath.planning.edge_cache`; lattice mode only): True for
+        the user's cache directory (`edge_cache.cache_dir`), a path for that directory, None/False (default) off.
     """
 
     def __init__(
@@ -148,6 +154,7 @@ class Planner:
         clamp: bool | None = None,
         anytime_s: float | None = None,
         feature_path: str | None = None,
+        edge_cache: bool | str | Path | None = None,
     ) -> None:
         if mode not in ("lattice", "hybrid"):
             raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
@@ -192,6 +199,8 @@ class Planner:
         if feature_path not in ("exact", "raster"):
             raise ValueError(f"feature_path must be 'exact' or 'raster', got {feature_path!r}")
         self.feature_path = feature_path
+        self.edge_cache = edge_cache
+        self._disk: EdgeCostCache | None = None
         self._cache: dict[Hashable, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._cell_cost: np.ndarray | None = None
         self._fingerprint: tuple | None = None
@@ -206,7 +215,7 @@ class Planner:
     def _reset_counters(self) -> None:
         self.counters = dict.fromkeys(
             ("edges_evaluated", "pruned_off_map", "pruned_unsafe", "pruned_nonfinite", "model_calls", "cache_hits",
-             "edges_clamped", "edges_below_bound"),
+             "edges_clamped", "edges_below_bound", "disk_hits"),
             0,
         )
         self.counters.update(model_time_s=0.0, safety_time_s=0.0, heuristic_time_s=0.0, heuristic_edges=0)
@@ -235,6 +244,10 @@ class Planner:
         if hit is not None:
             self.counters["cache_hits"] += 1
             return hit
+        if self._disk is not None and (hit := self._disk.get(key, pose)) is not None:
+            self._cache[key] = hit  # served only for the pose it was computed for
+            self.counters["disk_hits"] += 1
+            return hit
         n = self.lattice.n
         ec, er = np.zeros(n), np.zeros(n)
         valid = np.zeros(n, dtype=bool)
@@ -250,6 +263,8 @@ class Planner:
             ec[idx], er[idx], valid[idx] = c, r, ok
         out = (ec, er, valid)
         self._cache[key] = out
+        if self._disk is not None:
+            self._disk.put(key, pose, out)
         return out
 
     def _evaluate(self, poses: np.ndarray, prims: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -339,6 +354,8 @@ class Planner:
             self._succ_cache.clear()
             self._cell_cost = None
             self._fingerprint = fingerprint
+            self._disk = None if self.edge_cache in (None, False) else edge_cache.open_for(
+                self, None if self.edge_cache is True else self.edge_cache)
         self._cache.pop(START_KEY, None)
         self._succ_cache.pop(START_KEY, None)
         self._reset_counters()
@@ -462,6 +479,8 @@ class Planner:
         )
         if self.anytime_s is not None:
             stats["anytime_passes"] = passes
+        if self._disk is not None:
+            self._disk.flush()
         return PlanResult(
             model=self.model_name,
             found=found,
