@@ -26,6 +26,16 @@ mode, paper heuristic, plain A*; ``--baseline-nodes 0`` skips it), and, on the s
 against the exact optimum of the same lattice graph (A* with ε = 1 and unlimited re-opening, whose certified gap is
 0) with its empirical ε on the reduced cost. Writes benchmarks/results/planner_range.json.
 
+``--cache`` measures the on-disk edge-cost cache (`joulepath.planning.edge_cache`), Table II style: one 40 m map
+(``--family``, default quarry, seed ``--seed``), ``--problems`` seeded 3–12 m queries split in two halves. Per
+model, in one run and a fresh temporary cache directory: (1) the first half without any cache, (2) the first half
+with the cache, cold (pays hashing and writing), (3) the same queries by a *new* planner on the warm cache (what a
+second process sees), (4) the second half — other queries on the same map — by a new planner on the cache the
+first half left, against (5) the second half without a cache, and (6) re-plans from the second pose of each
+first-half path (what a mission does after driving an edge or two) on the warm cache, against (7) without one.
+Every cached run must give the uncached run's
+paths and costs exactly (checked). Writes benchmarks/results/planner_cache.json.
+
 ``--density`` compares the raster and exact features paths against cloud density (the planner's
 `RASTER_MIN_DENSITY` rule); writes benchmarks/results/planner_density.json.
 """
@@ -39,6 +49,7 @@ import platform
 import time
 import tracemalloc
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -53,6 +64,7 @@ from joulepath.terrain.families import generate
 
 OUT = Path(__file__).parent / "results" / "planner.json"
 OUT_RANGE = Path(__file__).parent / "results" / "planner_range.json"
+OUT_CACHE = Path(__file__).parent / "results" / "planner_cache.json"
 BASELINE = {"heuristic": "paper", "mode": "hybrid", "weight": 1.0}
 """The planner's defaults before issue 9 (hybrid mode, paper heuristic, plain A*)."""
 
@@ -110,6 +122,78 @@ def run_queries(planner: Planner, problems: list) -> dict[str, float]:
         "problems_per_s": len(problems) / wall,
         "wall_s": wall,
     }
+
+
+def _cached_runs(model: object, terrain: Terrain, problems: list, cache: str | None, max_nodes: int) -> dict:
+    """One new planner (``edge_cache=cache``) over ``problems`` (objects with ``start``, ``goal``): wall time,
+    expansions, edges, disk hits, plans."""
+    planner = Planner(model, terrain, max_nodes=max_nodes, edge_cache=cache)
+    t0 = time.perf_counter()
+    rs = [planner.plan(np.array(p.start), np.array(p.goal)) for p in problems]
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "nodes_expanded": sum(r.nodes_expanded for r in rs),
+            "found": sum(r.found for r in rs), "edges_evaluated": sum(r.stats["edges_evaluated"] for r in rs),
+            "disk_hits": sum(r.stats["disk_hits"] for r in rs),
+            "plans": [(r.primitives.tolist(), float(r.search_cost) if r.found else None) for r in rs],
+            "replans": [SimpleNamespace(start=r.poses[2], goal=r.goal) for r in rs if r.found and len(r.poses) > 4]}
+
+
+def cache_benchmark(args: argparse.Namespace) -> None:
+    import tempfile
+
+    family = args.family if args.family != "met" else "quarry"
+    hm = generate(family, size=40.0, resolution=0.0625, seed=args.seed)
+    terrain = Terrain(sample_cloud(hm, density=256.0, seed=0), hm, family)
+    problems = sample_problems([terrain], args.problems, seed=0, min_distance=3.0, max_distance=12.0)
+    half = len(problems) // 2
+    first, second = problems[:half], problems[half:]
+    print(f"terrain {family} 40 m seed {args.seed}; {len(first)} + {len(second)} problems 3–12 m; "
+          f"load {os.getloadavg()[0]:.1f}")
+    out: dict[str, dict] = {}
+    ms = models()
+    for name in [m for m in args.models.split(",") if m in ms and m != "sim"]:
+        model = ms[name][0]
+        _cached_runs(model, terrain, first[:1], None, args.max_nodes)  # warm-up: imports, sessions, raster
+        with tempfile.TemporaryDirectory() as d:
+            runs = {
+                "first_no_cache": _cached_runs(model, terrain, first, None, args.max_nodes),
+                "first_cold_cache": _cached_runs(model, terrain, first, d, args.max_nodes),
+                "first_warm_cache": _cached_runs(model, terrain, first, d, args.max_nodes),
+                "second_no_cache": _cached_runs(model, terrain, second, None, args.max_nodes),
+                "second_warm_map": _cached_runs(model, terrain, second, d, args.max_nodes),
+            }
+            replans = runs["first_no_cache"]["replans"]  # re-plan from the 2nd pose of each path, as a mission does
+            runs["replan_no_cache"] = _cached_runs(model, terrain, replans, None, args.max_nodes)
+            runs["replan_warm_cache"] = _cached_runs(model, terrain, replans, d, args.max_nodes)
+        same = (runs["first_no_cache"]["plans"] == runs["first_cold_cache"]["plans"]
+                == runs["first_warm_cache"]["plans"]) and runs["second_no_cache"]["plans"] == runs[
+            "second_warm_map"]["plans"] and runs["replan_no_cache"]["plans"] == runs["replan_warm_cache"]["plans"]
+        if not same:
+            raise SystemExit(f"{name}: a cached run planned differently from the uncached one")
+        for r in runs.values():
+            r.pop("plans")
+            r.pop("replans")
+        ratio = {"repeat_speedup": runs["first_no_cache"]["wall_s"] / runs["first_warm_cache"]["wall_s"],
+                 "cold_overhead": runs["first_cold_cache"]["wall_s"] / runs["first_no_cache"]["wall_s"],
+                 "other_queries_speedup": runs["second_no_cache"]["wall_s"] / runs["second_warm_map"]["wall_s"],
+                 "replan_speedup": runs["replan_no_cache"]["wall_s"] / runs["replan_warm_cache"]["wall_s"]}
+        out[name] = {"runs": runs, **ratio, "identical_plans": same}
+        print(f"{name:7s} first half: no cache {runs['first_no_cache']['wall_s']:.2f} s, cold cache "
+              f"{runs['first_cold_cache']['wall_s']:.2f} s (×{ratio['cold_overhead']:.2f}), warm (new planner) "
+              f"{runs['first_warm_cache']['wall_s']:.2f} s → ×{ratio['repeat_speedup']:.1f}; second half (other "
+              f"queries): {runs['second_no_cache']['wall_s']:.2f} → {runs['second_warm_map']['wall_s']:.2f} s "
+              f"(×{ratio['other_queries_speedup']:.2f}, {runs['second_warm_map']['disk_hits']} of "
+              f"{runs['second_warm_map']['disk_hits'] + runs['second_warm_map']['edges_evaluated'] // 9} states "
+              f"from disk); {runs['replan_warm_cache']['found']} re-plans from each path's 2nd pose: "
+              f"{runs['replan_no_cache']['wall_s']:.2f} → {runs['replan_warm_cache']['wall_s']:.2f} s "
+              f"(×{ratio['replan_speedup']:.1f}); identical plans")
+    doc = {"benchmark": "planner --cache", "family": family, "seed": args.seed, "problems": len(problems),
+           "max_nodes": args.max_nodes,
+           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},
+           "results": out}
+    OUT_CACHE.parent.mkdir(parents=True, exist_ok=True)
+    OUT_CACHE.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {OUT_CACHE}")
 
 
 def peak_memory(planner: Planner, problem) -> float:
@@ -272,6 +356,7 @@ def main() -> None:
     ap.add_argument("--exact-nodes", type=int, default=20000, help="--range: the exact search's budget")
     ap.add_argument("--models", default="conv1d,ramp", help="--range: models, comma-separated")
     ap.add_argument("--density", action="store_true", help="raster vs exact features against cloud density")
+    ap.add_argument("--cache", action="store_true", help="the on-disk edge-cost cache: cold vs warm, Table II style")
     ap.add_argument("--feature-path", default=None, help="node-time run: exact or raster (default: the planner's)")
     ap.add_argument("--problems", type=int, default=6)
     ap.add_argument("--max-nodes", type=int, default=1500)
@@ -284,6 +369,9 @@ def main() -> None:
         return
     if args.density:
         density_sweep(args)
+        return
+    if args.cache:
+        cache_benchmark(args)
         return
     n_problems = 2 if args.quick else args.problems
     max_nodes = 300 if args.quick else args.max_nodes
