@@ -133,17 +133,19 @@ def test_two_writers_merge_and_a_held_lock_only_defers_the_write(tmp_path, monke
     ns = {"test": 1}
     a, b = EdgeCostCache(ns, tmp_path), EdgeCostCache(ns, tmp_path)  # both opened on an empty directory
     entry = (np.ones(9), np.zeros(9), np.ones(9, dtype=bool))
-    a.put((1, 2, 3), np.array([0.125, 0.25, 0.0]), entry)
+    for i in range(20):
+        a.put((1, 2, i), np.array([0.125, 0.25, 0.0]), entry)
     b.put((4, 5, 6), np.array([0.5, 0.625, 0.1963]), entry)
     assert a.flush() and b.flush()  # b merges what a wrote meanwhile
     both = EdgeCostCache(ns, tmp_path)
-    assert len(both) == 2 and both.get((1, 2, 3), np.array([0.125, 0.25, 0.0])) is not None
+    assert len(both) == 21 and both.get((1, 2, 3), np.array([0.125, 0.25, 0.0])) is not None
     monkeypatch.setattr(ec_mod, "LOCK_WAIT_S", 0.1)
     c = EdgeCostCache(ns, tmp_path)
     c.put((7, 8, 9), np.array([1.0, 1.0, 0.0]), entry)
+    assert not c.flush()  # 1 new state in a file of 21: deferred (written at exit, or with the next batch)
     with DirectoryLock(c.directory):  # another process is writing
-        assert not c.flush()
-    assert c.flush() and len(EdgeCostCache(ns, tmp_path)) == 3
+        assert not c.flush(force=True)
+    assert c.flush(force=True) and len(EdgeCostCache(ns, tmp_path)) == 22
 
 
 def test_the_cache_is_bounded(tmp_path, monkeypatch):
@@ -186,3 +188,15 @@ def test_cache_dir_honours_the_environment(tmp_path, monkeypatch):
         import platformdirs  # noqa: F401
     except ImportError:
         assert ec_mod.cache_dir() == tmp_path / "xdg" / "joulepath"
+
+
+def test_deferred_entries_are_written_at_exit(tmp_path):
+    entry = (np.ones(9), np.zeros(9), np.ones(9, dtype=bool))
+    a = EdgeCostCache({"x": 1}, tmp_path)
+    for i in range(40):
+        a.put((i, 0, 0), np.array([0.125 * i, 0.0, 0.0]), entry)
+    assert a.flush()  # the first write of a file happens at once
+    a.put((99, 0, 0), np.array([12.375, 0.0, 0.0]), entry)
+    assert not a.flush() and len(EdgeCostCache({"x": 1}, tmp_path)) == 40  # deferred
+    ec_mod._flush_all()  # what the interpreter runs at exit
+    assert len(EdgeCostCache({"x": 1}, tmp_path)) == 41

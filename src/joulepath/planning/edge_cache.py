@@ -28,6 +28,7 @@ installed, else ``$XDG_CACHE_HOME/joulepath`` or ``~/.cache/joulepath`` — neve
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import hashlib
 import io
@@ -35,6 +36,7 @@ import json
 import os
 import time
 import warnings
+import weakref
 from collections.abc import Hashable
 from pathlib import Path
 from typing import Any
@@ -54,6 +56,12 @@ MAX_STATES = 150_000
 
 MAX_BYTES = 256 * 1024 * 1024
 """Most bytes of cache files in the whole directory; beyond it the least recently written files are removed."""
+
+FLUSH_MIN_STATES = 2_000
+"""A `flush` writes at once when this many states (or a quarter of the file) are new; else it defers them."""
+
+FLUSH_INTERVAL_S = 10.0
+"""…or when this many seconds passed since this process last wrote the file (and always at interpreter exit)."""
 
 LOCK_WAIT_S = 2.0
 """How long a write waits for another process's lock before it gives up (the cache is an optimisation)."""
@@ -210,7 +218,10 @@ class EdgeCostCache:
         self.hits = 0
         self._entries: dict[Hashable, tuple[np.ndarray, Entry]] = {}
         self._new: dict[Hashable, tuple[np.ndarray, Entry]] = {}
+        self._seen: tuple[int, int, int] | None = None
+        self._last_write = time.monotonic()
         self._entries.update(self._read())
+        _LIVE.add(self)
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -258,11 +269,29 @@ class EdgeCostCache:
         if not ok:
             self._warn("arrays of inconsistent shapes; ignored")
             return {}
-        return {tuple(int(v) for v in k): (poses[i], (ec[i], er[i], valid[i])) for i, k in enumerate(keys.tolist())}
+        self._seen = self._stat()
+        return {tuple(k): (poses[i], (ec[i], er[i], valid[i])) for i, k in enumerate(keys.tolist())}
 
-    def flush(self) -> bool:
-        """Merge the new entries into the file (under the directory lock, atomically); False when not written."""
+    def _stat(self) -> tuple[int, int, int] | None:
+        """(inode, size, mtime_ns) of the file, to tell whether another process replaced it since we read it."""
+        try:
+            st = self.path.stat()
+        except OSError:
+            return None
+        return (st.st_ino, st.st_size, st.st_mtime_ns)
+
+    def flush(self, force: bool = False) -> bool:
+        """Merge the new entries into the file (under the directory lock, atomically); False when not written.
+
+        Rewriting the whole file after every short query would cost more than it saves, so unless ``force`` it
+        writes only when the file is missing or unreadable, `FLUSH_MIN_STATES` (or a quarter of the entries) are
+        new, or `FLUSH_INTERVAL_S` passed since the last write; what is left is written at interpreter exit.
+        """
         if not self._new or not self.writable:
+            return False
+        due = (self._seen is None or len(self._new) >= min(FLUSH_MIN_STATES, max(1, len(self._entries) // 4))
+               or time.monotonic() - self._last_write >= FLUSH_INTERVAL_S)
+        if not (force or due):
             return False
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
@@ -270,11 +299,16 @@ class EdgeCostCache:
             if lock is None:
                 return False  # another process is writing: keep the entries for the next flush
             try:
-                merged = self._read_quiet()  # what other processes wrote meanwhile stays
-                merged.update(self._new)
+                if self._seen is not None and self._stat() == self._seen:
+                    merged = dict(self._entries)  # the file is still the one we read or wrote: nothing to merge
+                else:
+                    merged = self._read_quiet()  # what other processes wrote meanwhile stays
+                    merged.update(self._new)
                 if len(merged) > MAX_STATES:
                     merged = dict(list(merged.items())[-MAX_STATES:])
                 self._write(merged)
+                self._seen = self._stat()
+                self._last_write = time.monotonic()
                 self._trim()
             finally:
                 lock.__exit__()
@@ -314,10 +348,10 @@ class EdgeCostCache:
             buf,
             header=np.frombuffer(header, dtype=np.uint8),
             keys=np.array([k for k, _ in items], dtype=np.int64).reshape(len(items), -1),
-            poses=np.array([p for _, (p, _) in items], dtype=np.float64).reshape(-1, 3),
-            ec=np.array([e[0] for _, (_, e) in items], dtype=np.float64),
-            er=np.array([e[1] for _, (_, e) in items], dtype=np.float64),
-            valid=np.array([e[2] for _, (_, e) in items], dtype=bool),
+            poses=np.stack([p for _, (p, _) in items]).astype(np.float64).reshape(-1, 3),
+            ec=np.stack([e[0] for _, (_, e) in items]).astype(np.float64),
+            er=np.stack([e[1] for _, (_, e) in items]).astype(np.float64),
+            valid=np.stack([e[2] for _, (_, e) in items]).astype(bool),
         )
         with atomic_path(self.path) as tmp:
             tmp.write_bytes(buf.getvalue())
@@ -345,3 +379,15 @@ def open_for(planner: Any, directory: str | Path | None = None) -> EdgeCostCache
                       stacklevel=2)
         return None
     return EdgeCostCache(ns, directory)
+
+
+_LIVE: weakref.WeakSet[EdgeCostCache] = weakref.WeakSet()
+
+
+@atexit.register
+def _flush_all() -> None:
+    """Write every live cache's deferred entries when the interpreter exits (a failure only warns)."""
+    for cache in list(_LIVE):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", EdgeCacheWarning)
+            cache.flush(force=True)
