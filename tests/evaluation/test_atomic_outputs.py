@@ -171,7 +171,7 @@ def test_plan_out_and_plot_are_replaced_atomically(tmp_path, monkeypatch, capsys
     terrain = io.write(_map(), tmp_path / "t.npz")
     out, png = tmp_path / "plan.json", tmp_path / "plan.png"
     args = ["plan", "--terrain", str(terrain), "--start", "2,2,0", "--goal", "4,2.5", "--model", "ramp", "--out",
-            str(out), "--plot", str(png)]
+            str(out), "--plot", str(png), "--no-cache"]  # the edge-cost cache would take an fsync
     assert run(args) == 0
     old = _files(tmp_path)
     plan = json.loads(out.read_text())["plans"][0]

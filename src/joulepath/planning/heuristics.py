@@ -125,7 +125,8 @@ class BoundHeuristic:
     h(u) ≤ c(u, v) + h(v) for every bounded edge (consistent, hence admissible) and h ≤ 0 on goal states.
 
     Uphill and on the level it is the potential bound a·X + b·d (b = (a·D − s)/step); on a descent it knows that
-    a drop is recovered at η_regen, not at a: descending 2 m over 11 m, h is ≈ 300 J above a·X + b·d.
+    a drop is recovered at η_regen, not at a: descending 2 m over 11 m (Table II's p029), h is 266 J above
+    a·X + b·d.
 
     ``weight`` ε inflates only the distance part: H = h + (ε − 1)·b·d. Under Johnson's reweighting (φ = a·m·g·z̄,
     reduced cost c + φ(u) − φ(v) ≥ 0) both h_red = h + φ(u) − φ_goal and b·d ≤ h_red are consistent, so

@@ -10,9 +10,10 @@ popped). If the state had already been expanded this is a *re-opening*; each sta
 ``max_reopen`` times (``None``: unlimited), so every state is expanded at most ``1 + max_reopen`` times and the
 search terminates on a finite state space even when a learned model predicts negative cycles.
 
-Goal states may have a *negative* heuristic (the potential part of `BoundHeuristic` on a goal region of varying
-height): popping such a goal state v then pushes a terminal entry of priority g(v) (a virtual edge v → T of cost
-0), and the search ends when a terminal entry is popped, on the goal's g. With an optional admissible
+Goal states may have a *negative* heuristic (`BoundHeuristic` where the goal region's height varies: a goal state
+above its lowest may still descend and recover energy): popping such a goal state v then pushes a terminal entry
+of priority g(v) (a virtual edge v → T of cost 0), and the search ends when a terminal entry is popped, on the
+goal's g. With an optional admissible
 ``lower_bound`` heuristic the search also certifies a lower bound on the optimum (`SearchOutcome.lower_bound`).
 """
 
