@@ -131,7 +131,8 @@ def test_report_of_a_faulted_mission(flat, tmp_path):
     m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], DriftingSimulator(fault_at=3),
                     replan_every=2, planner_options=OPTS)
     files = write_mission_report(m, flat.heightmap, tmp_path / "mission.json")
-    assert files == {"png": tmp_path / "mission.png", "html": tmp_path / "mission.html"}
+    assert files == {"png": tmp_path / "mission.png", "energy_png": tmp_path / "mission.energy.png",
+                     "html": tmp_path / "mission.html"}
     assert files["png"].stat().st_size > 20_000
     page = files["html"].read_text()
     assert page.count("<tr><td>") == 4 and "stall" in page and "data:image/png;base64," in page
@@ -157,3 +158,85 @@ def test_adapt_learns_the_measured_energy_and_records_predictions_before_driving
     assert later and all(p > 9.0 for p in later)  # the posterior moved towards the measured 15 J
     err = lambda m: np.mean([abs(e.measured_energy - e.predicted_energy) for e in m.edges[2:]])  # noqa: E731
     assert err(adapted) < 0.5 * err(plain)
+
+
+def _constant_spread(sigma: float, rho: float):
+    from joulepath.models.uncertainty import FEATURE_NAMES, ResidualSpread
+
+    coef = np.zeros(len(FEATURE_NAMES))
+    coef[0] = math.log(sigma)
+    return ResidualSpread(coef_=coef, mean_coef_=np.zeros(len(FEATURE_NAMES)), edge_correlation=rho)
+
+
+def test_predicted_band_and_battery_state_are_the_stated_sums(flat):
+    """Each edge records its predictive σ (the spread's: 2 J) before it is driven; the band after k edges is
+    Σ(mean + overhead mean + hotel) with variance s·R·s + k·τ² (AR(1) ρ^|i−j|), the overhead's turning term
+    restarting at every plan's first edge; the battery is the start charge less the measured energy and hotel load."""
+    from joulepath.planning.budget import DRIVE_OVERHEAD, WH
+
+    spread = _constant_spread(2.0, 0.5)
+    m = run_mission(ConstantModel(6.0), flat, (2.0, 7.0, 0.0), (12.0, 7.0), DriftingSimulator(15.0),
+                    replan_every=2, planner_options=OPTS, spread=spread, battery_j=0.5 * WH, hotel_w=3.0)
+    assert m.reached and m.edge_correlation == 0.5 and m.edge_time_s == pytest.approx(LAT.length / 0.2)
+    k = len(m.edges)
+    assert [e.predicted_std for e in m.edges] == pytest.approx([2.0] * k)
+    assert [e.predicted_mean for e in m.edges] == pytest.approx([6.0 * LAT.length] * k)
+    mean, std = m.energy_band()
+    o = []
+    for i, e in enumerate(m.edges):
+        prev = m.edges[i - 1].curvature if i and m.edges[i - 1].plan == e.plan else 0.0
+        o.append(DRIVE_OVERHEAD.offset_j + DRIVE_OVERHEAD.per_turn_j * abs(e.curvature - prev))
+    hotel = 3.0 * m.edge_time_s
+    assert mean == pytest.approx(np.cumsum(6.0 * LAT.length + np.array(o) + hotel))
+    lag = np.abs(np.subtract.outer(np.arange(k), np.arange(k)))
+    assert std[-1] ** 2 == pytest.approx(4.0 * np.sum(0.5**lag) + k * DRIVE_OVERHEAD.std_j**2)
+    left = m.battery_wh()
+    assert left[0] == pytest.approx(0.5) and left[-1] == pytest.approx(0.5 - k * (15.0 + hotel) / WH)
+    doc = json.loads(json.dumps(m.to_json(), allow_nan=False))
+    assert doc["battery"]["end_wh"] == pytest.approx(left[-1]) and len(doc["battery"]["remaining_wh"]) == k + 1
+    assert doc["predicted_band"]["std_j"][-1] == pytest.approx(std[-1])
+    assert doc["edges"][0]["predicted_std"] == pytest.approx(2.0)
+
+
+def test_no_spread_records_no_distribution_and_json_stays_strict(flat):
+    m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], DriftingSimulator(), replan_every=2,
+                    planner_options=OPTS)
+    assert not m.has_distribution and all(math.isnan(e.predicted_std) for e in m.edges)
+    doc = json.loads(json.dumps(m.to_json(), allow_nan=False))
+    assert doc["edges"][0]["predicted_std"] is None and "battery" not in doc and "predicted_band" not in doc
+
+
+def test_adapted_edges_carry_the_posterior_spread_and_a_campaign_continues(flat):
+    """With --adapt the predictive σ of the edges shrinks as measurements come in; an `AdaptiveEnergyModel` passed
+    as ``adapt`` continues from its posterior (a second mission starts where the first left off)."""
+    from joulepath.models.adaptive import AdaptiveEnergyModel
+    from joulepath.planning.budget import DRIVE_OVERHEAD
+
+    spread = _constant_spread(2.0, 0.0)
+    m = run_mission(ConstantModel(6.0), flat, (2.0, 7.0, 0.0), (12.0, 7.0), DriftingSimulator(15.0),
+                    replan_every=2, planner_options=OPTS, adapt=True, spread=spread)
+    sd = [e.predicted_std for e in m.edges]
+    floor = math.hypot(2.0, DRIVE_OVERHEAD.std_j)  # the measurement noise: spread σ and drive overhead τ
+    assert sd[0] == pytest.approx(sd[1]) and floor < sd[-1] < 0.6 * sd[0]
+    assert m.adaptation["posterior"]["n_updates"] == len(m.edges)
+    ad = AdaptiveEnergyModel(ConstantModel(6.0), spread=spread).load_state(m.adaptation["posterior"])
+    second = run_mission(ConstantModel(6.0), flat, (2.0, 7.0, 0.0), (12.0, 7.0), DriftingSimulator(15.0),
+                         replan_every=2, planner_options=OPTS, adapt=ad)
+    assert second.edges[0].predicted_energy > 14.0  # already learned 15 J per edge
+    assert ad.n_updates_ == len(m.edges) + len(second.edges)
+
+
+def test_report_shows_intervals_and_battery(flat, tmp_path):
+    from joulepath.evaluation.mission_report import edge_intervals, mission_summary, write_mission_report
+    from joulepath.planning.budget import WH
+
+    m = run_mission(ConstantModel(6.0), flat, (2.0, 7.0, 0.0), (12.0, 7.0), DriftingSimulator(15.0),
+                    replan_every=2, planner_options=OPTS, spread=_constant_spread(2.0, 0.3), battery_j=0.1 * WH)
+    mid, lo, hi = edge_intervals(m)
+    assert np.all(lo < mid) and np.all(mid < hi)
+    files = write_mission_report(m, flat.heightmap, tmp_path / "m.json")
+    assert files["energy_png"].stat().st_size > 20_000
+    page = files["html"].read_text()
+    assert page.count("data:image/png;base64,") == 2 and "battery left [Wh]" in page
+    rows = dict(mission_summary(m))
+    assert rows["battery [Wh]"].startswith("0.1 → ")

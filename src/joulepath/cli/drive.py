@@ -41,7 +41,8 @@ def _show(event: str, mission: Any, max_edges: int) -> None:
     e = mission.edges[-1]
     i = len(mission.edges)
     colour = "green" if e.status == "ok" else "red"
-    console.print(f"  edge {i}/{max_edges} prim {e.primitive}: predicted {e.predicted_energy:.2f} J, measured "
+    sd = f" (σ {e.predicted_std:.1f} J)" if e.predicted_std == e.predicted_std else ""
+    console.print(f"  edge {i}/{max_edges} prim {e.primitive}: predicted {e.predicted_energy:.2f} J{sd}, measured "
                   f"{e.measured_energy:.2f} J [{colour}]{e.status}[/] → ({e.end_pose[0]:.2f}, {e.end_pose[1]:.2f})",
                   highlight=False)
 
@@ -63,11 +64,17 @@ def drive(
     adapt: Annotated[bool, typer.Option(
         "--adapt", help="Update the model from each driven edge's measured energy (closed-form Bayesian "
         "correction) and re-plan with it (docs/battery.md).")] = False,
+    battery_wh: Annotated[float | None, typer.Option(
+        "--battery-wh", help="Starting charge [Wh]: the report shows the charge left along the route.")] = None,
+    hotel_power: Annotated[float, typer.Option(
+        "--hotel-power", help="Avionics load [W] paid over the driving time (battery state, predicted band).")] = 0.0,
 ) -> None:
     """Drive to a goal in the simulator: plan, drive N edges closed-loop, re-plan from the pose reached."""
     from joulepath.evaluation.mission_report import mission_summary, write_mission_report
     from joulepath.fileio import write_json
     from joulepath.models import load_model
+    from joulepath.models.uncertainty import find_spread
+    from joulepath.planning.budget import WH
     from joulepath.planning.mission import run_mission
     from joulepath.rover import default_spec
     from joulepath.terrain import load_terrain
@@ -87,7 +94,8 @@ def drive(
                       soft_wrap=True)
     mission = run_mission(energy_model, terr, start_pose, goal_xy, rover=truth, replan_every=replan_every,
                           max_edges=max_edges, tolerance=tolerance, planner_options={"max_nodes": max_nodes},
-                          progress=lambda ev, m: _show(ev, m, max_edges), adapt=adapt)
+                          progress=lambda ev, m: _show(ev, m, max_edges), adapt=adapt, spread=find_spread(model),
+                          battery_j=None if battery_wh is None else battery_wh * WH, hotel_w=hotel_power)
     write_json(out, mission.to_json())
     files = write_mission_report(mission, terr.heightmap, out,
                                  title=f"{terrain.name}: {start} → {goal} ({model}, {truth.name})")

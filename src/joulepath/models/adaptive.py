@@ -31,8 +31,10 @@ from joulepath.models.uncertainty import ResidualSpread, shift_net, spread_featu
 
 Basis = Callable[[EdgeBatch, EnergyPrediction], np.ndarray]
 
-DEFAULT_PRIOR_STD = np.array([10.0, 1.0, 1.0])
-"""Prior σ of the default basis's weights: offset [J per edge], scale on E_c / 10 J, scale on E_r / 10 J."""
+DEFAULT_PRIOR_STD = np.array([10.0, 5.0, 5.0])
+"""Prior σ of the default basis's weights: offset [J per edge], and the weights of E_c / 10 J and E_r / 10 J — a
+weight w scales E_c by 1 + w/10, so 5 is ±50 % at one σ (a payload of half the rover's mass, ground twice as soft).
+It was 1.0 (±10 %) until the mission benchmark showed a 12 kg payload (×1.4 on E_c) being learned as an offset."""
 
 
 def default_basis(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarray:
@@ -53,10 +55,13 @@ class AdaptiveEnergyModel:
         Per-edge noise σ of a measurement about the corrected prediction; None: ``noise_std`` for every edge.
     noise_std : float
         Constant σ [J] when ``spread`` is None.
+    extra_std : float
+        σ [J] added in quadrature to every measurement's noise: what a measurement holds beyond what the spread
+        describes (the `DriveOverhead` spread τ when the measurements come from closed-loop drives, not edges
+        driven alone). Also part of the predictive variance.
     prior_std : float or (k,) float or None
         Prior standard deviation of each weight (S₀ = diag(prior_std²)); None: `DEFAULT_PRIOR_STD` for the
-        default basis (±10 J of offset per edge and a factor 2 either way on E_c and E_r at one σ), 1.0 for any
-        other.
+        default basis (±10 J of offset per edge and ±50 % on E_c and E_r at one σ), 1.0 for any other.
     basis : callable or None
         ``basis(edges, prediction) -> (n, k)``; None: `default_basis` (k = 3).
     prior_mean : (k,) float or None
@@ -74,10 +79,11 @@ class AdaptiveEnergyModel:
 
     def __init__(self, model: EnergyModel, *, spread: ResidualSpread | None = None, noise_std: float = 5.0,
                  prior_std: float | np.ndarray | None = None, basis: Basis | None = None,
-                 prior_mean: np.ndarray | None = None, k: int = 3) -> None:
+                 prior_mean: np.ndarray | None = None, k: int = 3, extra_std: float = 0.0) -> None:
         self.model = model
         self.spread = spread
         self.noise_std = float(noise_std)
+        self.extra_std = float(extra_std)
         self.basis: Basis = basis or default_basis
         if prior_std is None:
             prior_std = DEFAULT_PRIOR_STD if basis is None else 1.0
@@ -97,9 +103,10 @@ class AdaptiveEnergyModel:
         return self
 
     def _noise(self, edges: EdgeBatch, pred: EnergyPrediction) -> np.ndarray:
-        if self.spread is None:
-            return np.full(len(edges), self.noise_std)
-        return self.spread.std(spread_features(edges, pred))
+        """(n,) measurement σ [J]: the spread's (or ``noise_std``), with ``extra_std`` in quadrature."""
+        base = (np.full(len(edges), self.noise_std) if self.spread is None
+                else self.spread.std(spread_features(edges, pred)))
+        return np.sqrt(base**2 + self.extra_std**2)
 
     def update(self, edges: EdgeBatch, measured_net: np.ndarray) -> AdaptiveEnergyModel:
         """Absorb measured net energies [J] of driven edges ((n,), the same order as ``edges``); returns self.
@@ -146,3 +153,15 @@ class AdaptiveEnergyModel:
     def state(self) -> dict[str, Any]:
         """JSON-ready posterior (for a mission log)."""
         return {"mean": self.mean_.tolist(), "cov": self.cov_.tolist(), "n_updates": self.n_updates_}
+
+    def load_state(self, state: dict[str, Any]) -> AdaptiveEnergyModel:
+        """Continue from a posterior written by `state` (a resumed campaign); returns self."""
+        k = self.prior_mean.size
+        mean = np.asarray(state["mean"], dtype=np.float64).reshape(k)
+        cov = np.asarray(state["cov"], dtype=np.float64).reshape(k, k)
+        self.mean_, self.cov_ = mean, cov
+        self._precision = np.linalg.inv(cov)
+        self._shift = self._precision @ mean
+        self.n_updates_ = int(state.get("n_updates", 0))
+        return self
+

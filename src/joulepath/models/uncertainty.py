@@ -250,6 +250,16 @@ def spread_path(model_name: str) -> Path:
     return Path(str(resources.files("joulepath.models").joinpath("shipped", f"{stem}.spread.json")))
 
 
+def find_spread(source: str | Path) -> ResidualSpread | None:
+    """The fitted spread of a model by its ``--model`` value: the shipped one for a shipped name, else
+    ``<file>.spread.json`` beside a model file; None when there is none (the simulator, an unfitted file)."""
+    from joulepath.models import SHIPPED
+
+    key = str(source)
+    path = spread_path(key) if key in SHIPPED else Path(key).with_suffix(".spread.json")
+    return ResidualSpread.load(path) if path.is_file() else None
+
+
 def with_uncertainty(model: EnergyModel, source: str | Path) -> UncertainEnergyModel:
     """``model`` with its spread: the shipped one for a shipped name, ``<file>.spread.json`` beside a model file,
     σ = 0 for the simulator (it *is* the per-edge ground truth); raises `ModelFileError` when none exists."""

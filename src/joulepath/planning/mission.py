@@ -16,7 +16,11 @@ the model and the planner keep theirs. Each drive starts the way `Simulator.driv
 placed at rest on the first arc extended backwards, run in to speed and metered from the pose reached; so at a
 re-plan the position and heading carry over exactly, the speed and the steering state do not, and the run-in is
 not metered (docs/planning.md). ``predicted_energy`` of an edge is the model's net energy for it, recorded when
-the edge was planned, before it is driven; ``measured_energy`` is what the drive metered for it.
+the edge was planned, before it is driven; ``measured_energy`` is what the drive metered for it. With a
+`ResidualSpread` (or an adaptive model) each edge also records, at the same moment, its predictive distribution
+(``predicted_mean``, ``predicted_std``), from which `Mission.energy_band` gives the predicted mission energy with
+its interval along the route (the edges' AR(1)-correlated errors plus the `DriveOverhead` of driving them in one
+drive) and `Mission.battery_wh` the battery state for a starting charge (docs/battery.md).
 """
 
 from __future__ import annotations
@@ -29,7 +33,10 @@ from typing import Any
 import numpy as np
 
 from joulepath.errors import PlanningError
+from joulepath.models.adaptive import AdaptiveEnergyModel
 from joulepath.models.base import EnergyModel
+from joulepath.models.uncertainty import ResidualSpread, UncertainEnergyModel
+from joulepath.planning.budget import DRIVE_OVERHEAD, WH, DriveOverhead
 from joulepath.planning.planner import DEFAULT_TOLERANCE, Planner
 from joulepath.planning.result import PlanResult
 from joulepath.rover import RoverSpec
@@ -75,6 +82,12 @@ class MissionEdge:
         Pivot pose where the edge ended (its end-line crossing, or where the drive stopped at a fault).
     plan : int
         Index of the plan (`Mission.plans`) the edge came from.
+    predicted_mean, predicted_std : float
+        The model's predictive distribution of the edge's net energy driven alone [J] (the spread's bias included;
+        an adaptive model's posterior predictive), recorded with ``predicted_energy`` before the edge was driven;
+        NaN when the model gives no distribution.
+    curvature : float
+        The primitive's curvature [1/m] (the drive overhead's turning term).
     """
 
     pose: np.ndarray
@@ -84,11 +97,15 @@ class MissionEdge:
     status: str
     end_pose: np.ndarray
     plan: int
+    predicted_mean: float = math.nan
+    predicted_std: float = math.nan
+    curvature: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         return {"pose": _list(self.pose), "primitive": int(self.primitive),
                 "predicted_energy": float(self.predicted_energy), "measured_energy": float(self.measured_energy),
-                "status": self.status, "end_pose": _list(self.end_pose), "plan": int(self.plan)}
+                "status": self.status, "end_pose": _list(self.end_pose), "plan": int(self.plan),
+                "predicted_mean": _num(self.predicted_mean), "predicted_std": _num(self.predicted_std)}
 
 
 @dataclass
@@ -113,6 +130,16 @@ class Mission:
         The fault of the drive that ended the mission (reason ``"fault"``).
     message : str
         Why the planner refused a pose (reason ``"refused"``), else "".
+    edge_correlation : float
+        AR(1) correlation ρ of consecutive edges' errors used by `energy_band` (the spread's).
+    edge_time_s : float
+        Driving time of one edge [s] (arc length / speed), for the hotel load.
+    hotel_w : float
+        Avionics load [W] paid over the driving time (in `energy_band` and `battery_wh`).
+    battery_j : float or None
+        Starting charge [J] of `battery_wh` (None: no battery state).
+    adaptation : dict or None
+        The adaptive model's posterior at the end (`AdaptiveEnergyModel.state`) and the rovers, with ``adapt``.
     """
 
     start: np.ndarray
@@ -125,6 +152,11 @@ class Mission:
     plans: list[PlanResult] = field(default_factory=list)
     fault: str | None = None
     message: str = ""
+    edge_correlation: float = 0.0
+    edge_time_s: float = 6.875
+    hotel_w: float = 0.0
+    battery_j: float | None = None
+    adaptation: dict[str, Any] | None = None
 
     @property
     def replans(self) -> int:
@@ -157,6 +189,44 @@ class Mission:
         """Horizontal distance [m] from the last pose reached to the goal."""
         return float(np.hypot(*(self.driven_path[-1, :2] - self.goal)))
 
+    @property
+    def has_distribution(self) -> bool:
+        """Whether every edge recorded a predictive distribution (finite ``predicted_std``)."""
+        return bool(self.edges) and all(math.isfinite(e.predicted_std) for e in self.edges)
+
+    def energy_band(self, overhead: DriveOverhead = DRIVE_OVERHEAD) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted cumulative energy [J] after each edge, mean (m,) and std (m,), hotel load included.
+
+        Edge i costs N(predicted_mean_i, predicted_std_i²) (``predicted_energy`` and σ = 0 where no distribution
+        was recorded) plus its drive overhead o_i ~ N(a + c·|κ_i − κ_{i−1}|, τ²) (κ_{−1} = 0 at the first edge of
+        each plan: every drive restarts from rest) plus ``hotel_w · edge_time_s``; the edges' errors are AR(1)-
+        correlated with ``edge_correlation`` *within* a mission, the overheads independent
+        (`joulepath.planning.budget.path_energy`, cumulatively).
+        """
+        m = len(self.edges)
+        if m == 0:
+            return np.zeros(0), np.zeros(0)
+        mu = np.array([e.predicted_mean if math.isfinite(e.predicted_mean) else e.predicted_energy
+                       for e in self.edges])
+        sd = np.array([e.predicted_std if math.isfinite(e.predicted_std) else 0.0 for e in self.edges])
+        prev = np.array([0.0] + [e.curvature for e in self.edges[:-1]])
+        first = np.array([i == 0 or self.edges[i].plan != self.edges[i - 1].plan for i in range(m)])
+        prev[first] = 0.0
+        o = overhead.offset_j + overhead.per_turn_j * np.abs(np.array([e.curvature for e in self.edges]) - prev)
+        mean = np.cumsum(mu + o + self.hotel_w * self.edge_time_s)
+        lag = np.abs(np.subtract.outer(np.arange(m), np.arange(m)))
+        cov = np.outer(sd, sd) * float(self.edge_correlation) ** lag
+        var = np.array([cov[: k + 1, : k + 1].sum() for k in range(m)]) + overhead.std_j**2 * np.arange(1, m + 1)
+        return mean, np.sqrt(np.maximum(var, 0.0))
+
+    def battery_wh(self) -> np.ndarray:
+        """(m+1,) charge [Wh] left at the start and after each edge: ``battery_j`` less the measured energy and the
+        hotel load (a recovered edge charges it back); empty without ``battery_j``."""
+        if self.battery_j is None:
+            return np.zeros(0)
+        used = np.cumsum([e.measured_energy + self.hotel_w * self.edge_time_s for e in self.edges])
+        return (self.battery_j - np.concatenate([[0.0], used])) / WH
+
     def to_json(self) -> dict[str, Any]:
         """mission.json: ``{"reached", "reason", "edges", "total_predicted_energy", "total_measured_energy",
         "replans", "driven_path"}`` then ``fault``, ``message``, ``start``, ``goal``, ``tolerance``, ``model``,
@@ -185,7 +255,25 @@ class Mission:
             "model": self.model,
             "goal_miss_m": self.goal_miss_m,
             "plans": plans,
+            **self._battery_json(),
         }
+
+    def _battery_json(self) -> dict[str, Any]:
+        """mission.json's ``predicted_band`` (cumulative mean and std [J] after each edge, with the ρ, hotel load and
+        edge time used), ``battery`` (start Wh, Wh left after each edge, end Wh) and ``adaptation``."""
+        out: dict[str, Any] = {}
+        if self.has_distribution:
+            mean, std = self.energy_band()
+            out["predicted_band"] = {"mean_j": _list(mean), "std_j": _list(std),
+                                     "edge_correlation": float(self.edge_correlation), "hotel_w": self.hotel_w,
+                                     "edge_time_s": self.edge_time_s}
+        if self.battery_j is not None:
+            left = self.battery_wh()
+            out["battery"] = {"start_wh": self.battery_j / WH, "hotel_w": self.hotel_w,
+                              "remaining_wh": _list(left), "end_wh": float(left[-1])}
+        if self.adaptation is not None:
+            out["adaptation"] = self.adaptation
+        return out
 
 
 def run_mission(
@@ -201,7 +289,10 @@ def run_mission(
     tolerance: float = DEFAULT_TOLERANCE,
     planner_options: Mapping[str, Any] | None = None,
     progress: MissionProgress | None = None,
-    adapt: bool = False,
+    adapt: bool | AdaptiveEnergyModel = False,
+    spread: ResidualSpread | None = None,
+    battery_j: float | None = None,
+    hotel_w: float = 0.0,
 ) -> Mission:
     """Drive from ``start`` to ``goal`` in the simulator, re-planning every ``replan_every`` edges.
 
@@ -230,11 +321,21 @@ def run_mission(
         Keyword arguments of `Planner` (its defaults otherwise; ``tolerance`` is this function's).
     progress : callable(event, mission), optional
         See `MissionProgress`.
-    adapt : bool
+    adapt : bool or AdaptiveEnergyModel
         Online adaptation: the model is wrapped in an `AdaptiveEnergyModel` (a closed-form Bayesian correction of
-        its net energy, `joulepath.models.adaptive`), every completed edge's measured energy updates it, and the
-        next plan is made with the updated model (the planner's edge-cost cache is cleared after each update).
-        Each edge's ``predicted_energy`` is still the one its plan recorded before the edge was driven.
+        its net energy, `joulepath.models.adaptive`; its measurement noise is the spread's σ, or 5 J without one,
+        with the drive overhead's τ in quadrature, since what it learns from are closed-loop drives), every
+        completed edge's measured energy updates it, and the next plan is made with the updated model (the
+        planner's edge-cost cache is cleared after each update). Each edge's ``predicted_energy`` is still the one
+        its plan recorded before the edge was driven. An `AdaptiveEnergyModel` itself (``model`` is then ignored)
+        continues from its posterior: a campaign of missions with one rover.
+    spread : ResidualSpread, optional
+        The model's residual spread: each edge's predictive σ (``predicted_std``), ``edge_correlation``, and the
+        adaptive model's noise.
+    battery_j : float, optional
+        Starting charge [J] for `Mission.battery_wh`.
+    hotel_w : float
+        Avionics load [W] (≥ 0) paid over the driving time, in the battery state and the predicted band.
 
     Raises
     ------
@@ -247,28 +348,46 @@ def run_mission(
     goal = np.asarray(goal, dtype=np.float64).reshape(-1)[:2]
     opts = dict(planner_options or {})
     opts["tolerance"] = max(float(tolerance) - GOAL_MARGIN, 0.5 * float(tolerance))
-    if adapt:
-        from joulepath.models.adaptive import AdaptiveEnergyModel
-
-        model = AdaptiveEnergyModel(model)
+    if not (hotel_w >= 0 and math.isfinite(hotel_w)):
+        raise PlanningError(f"hotel_w must be ≥ 0, got {hotel_w}")
+    if isinstance(adapt, AdaptiveEnergyModel):
+        model = adapt
+    elif adapt:
+        model = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j)
     planner = Planner(model, terrain, **opts)
     say = progress or (lambda _e, _m: None)
-    mission = Mission(start=start, goal=goal, tolerance=float(tolerance), model=planner.model_name)
+    sp = spread if spread is not None else getattr(model, "spread", None)
+    mission = Mission(start=start, goal=goal, tolerance=float(tolerance), model=planner.model_name,
+                      edge_correlation=float(getattr(sp, "edge_correlation", 0.0) or 0.0),
+                      edge_time_s=float(planner.lattice.length) / float(planner.spec.control.speed),
+                      hotel_w=float(hotel_w), battery_j=None if battery_j is None else float(battery_j))
+    dist = _distribution_model(planner.model, spread)
     own = simulator is None
     if own:
         from joulepath.sim import Simulator
 
         simulator = Simulator(terrain.heightmap, spec=rover)
     try:
-        _drive(mission, planner, simulator, replan_every, max_edges, say)
+        _drive(mission, planner, simulator, replan_every, max_edges, say, dist)
     finally:
         if own:
             simulator.close()
+    if isinstance(planner.model, AdaptiveEnergyModel):
+        mission.adaptation = {"posterior": planner.model.state(), "model_rover": planner.spec.name,
+                              "model_rover_hash": planner.spec.hash}
     return mission
 
 
+def _distribution_model(model: Any, spread: ResidualSpread | None) -> Any:
+    """What gives each planned edge its predictive distribution: the model itself when it has one (an adaptive
+    model), else the model with ``spread``; None without either."""
+    if hasattr(model, "predict_distribution"):
+        return model
+    return None if spread is None else UncertainEnergyModel(model, spread)
+
+
 def _drive(mission: Mission, planner: Planner, simulator: Any, replan_every: int, max_edges: int,
-           say: MissionProgress) -> None:
+           say: MissionProgress, dist: Any = None) -> None:
     """The mission loop of `run_mission`: fills ``mission`` in place."""
     goal, tolerance = mission.goal, mission.tolerance
     pose = mission.start
@@ -292,6 +411,8 @@ def _drive(mission: Mission, planner: Planner, simulator: Any, replan_every: int
             mission.reason = plan.reason if plan.reason in REASONS else "no_path"
             break
         n = min(replan_every, len(plan.primitives), max_edges - len(mission.edges))
+        mean, std = _predictive(dist, planner, plan, n)  # before the drive (and before any update from it)
+        curv = planner.lattice.curvature(plan.primitives[:n])
         drive = simulator.drive_path(plan.poses[: n + 1], plan.primitives[:n], goal=goal)
         index = len(mission.plans) - 1
         for j in range(n):
@@ -303,13 +424,24 @@ def _drive(mission: Mission, planner: Planner, simulator: Any, replan_every: int
                 pose=plan.poses[j].copy(), primitive=int(plan.primitives[j]),
                 predicted_energy=float(plan.energy_net[j]), measured_energy=float(drive.per_edge[j]),
                 status="ok" if done else str(drive.status), end_pose=np.asarray(end, dtype=np.float64).copy(),
-                plan=index))
+                plan=index, predicted_mean=float(mean[j]), predicted_std=float(std[j]), curvature=float(curv[j])))
             say("edge", mission)
         if not drive.complete:
             mission.reason, mission.fault = "fault", str(drive.status)
             break
         _adapt(planner, plan, drive, n)
         pose = np.asarray(drive.end_pose, dtype=np.float64).reshape(3)
+
+
+def _predictive(dist: Any, planner: Planner, plan: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Predictive mean and std (n,) [J] of the plan's first ``n`` edges (NaN without a distribution model)."""
+    if dist is None:
+        return np.full(n, math.nan), np.full(n, math.nan)
+    from joulepath.features.edges import EdgeBatch
+
+    edges = EdgeBatch(plan.poses[:n], plan.primitives[:n], planner.terrain, planner.lattice, planner.spec)
+    pred, std = dist.predict_distribution(edges)
+    return (np.asarray(pred.net, dtype=np.float64).reshape(n), np.asarray(std, dtype=np.float64).reshape(n))
 
 
 def _adapt(planner: Planner, plan: Any, drive: Any, n: int) -> None:
