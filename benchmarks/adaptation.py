@@ -90,7 +90,8 @@ def _terrain(family: str, seed: int, size: float) -> Terrain:
 
 def _edges_json(m: Mission) -> list[dict[str, Any]]:
     return [{"predicted": e.predicted_energy, "mean": e.predicted_mean, "std": e.predicted_std,
-             "measured": e.measured_energy, "curvature": e.curvature, "plan": e.plan, "status": e.status}
+             "measured": e.measured_energy, "curvature": e.curvature, "plan": e.plan, "status": e.status,
+             "pose": [float(v) for v in e.pose], "primitive": int(e.primitive)}
             for e in m.edges]
 
 

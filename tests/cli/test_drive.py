@@ -107,7 +107,8 @@ def test_adapt_to_a_heavier_rover_says_so_and_learns_from_the_first_edges(files,
     measured (the update is monotone in the residual: every residual so far was positive)."""
     terrain, heavy, d = files
     out = d / "adapt" / "mission.json"
-    assert run(["drive", "--terrain", str(terrain), *ARGS, "--rover", str(heavy), "--adapt", "--out", str(out)]) == 0
+    assert run(["drive", "--terrain", str(terrain), *ARGS, "--rover", str(heavy), "--adapt", "--battery-wh", "0.2",
+                "--hotel-power", "2", "--out", str(out)]) == 0
     said = " ".join(capsys.readouterr().out.split())
     assert "adapting ramp (made for marcel" in said and "to the simulated rover heavy" in said
     doc = json.loads(out.read_text())
@@ -118,3 +119,10 @@ def test_adapt_to_a_heavier_rover_says_so_and_learns_from_the_first_edges(files,
     later = edges[2]
     plain_ratio = np.mean([e["predicted_energy"] / e["measured_energy"] for e in first])
     assert later["predicted_energy"] / later["measured_energy"] > plain_ratio
+    # the battery state: 0.2 Wh less what was measured and 2 W of hotel load over 6.875 s per edge
+    bat = doc["battery"]
+    used = sum(e["measured_energy"] + 2.0 * 6.875 for e in edges)
+    assert bat["start_wh"] == pytest.approx(0.2) and bat["end_wh"] == pytest.approx(0.2 - used / 3600.0)
+    # every edge's σ was recorded before driving (ramp's shipped spread, then the posterior), and it shrinks
+    assert all(e["predicted_std"] > 0 for e in edges) and edges[-1]["predicted_std"] < edges[0]["predicted_std"]
+    assert len(doc["predicted_band"]["mean_j"]) == len(edges) and out.with_suffix(".energy.png").stat().st_size > 20_000

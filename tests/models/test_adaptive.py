@@ -114,3 +114,25 @@ def test_faulted_measurements_are_skipped_and_shapes_checked():
     assert ad.n_updates_ == 4
     with pytest.raises(ValueError, match="measurements"):
         ad.update(edges, np.ones(3))
+
+
+def test_default_prior_with_extra_noise_and_a_stored_posterior_round_trips():
+    """With no data the default model is the wrapped one with variance σ² + τ² + φ S₀ φᵀ (S₀ = diag(10², 5², 5²));
+    `load_state` of `state` continues from the same posterior."""
+    from joulepath.models.adaptive import DEFAULT_PRIOR_STD
+
+    rng = np.random.default_rng(4)
+    base = PoseModel()
+    edges = _edges(rng, 9)
+    ad = AdaptiveEnergyModel(base, noise_std=3.0, extra_std=4.0)
+    p = base.predict(edges)
+    np.testing.assert_array_equal(ad.predict(edges).net, p.net)
+    _, var, _ = ad.predict_net(edges)
+    phi = default_basis(edges, p)
+    np.testing.assert_allclose(var, 25.0 + phi**2 @ DEFAULT_PRIOR_STD**2, rtol=1e-12)
+    ad.update(edges, 1.4 * p.energy_consumed - p.energy_recovered)
+    again = AdaptiveEnergyModel(base, noise_std=3.0, extra_std=4.0).load_state(ad.state())
+    new = _edges(rng, 4)
+    np.testing.assert_allclose(again.predict_net(new)[0], ad.predict_net(new)[0], rtol=1e-10)
+    np.testing.assert_allclose(again.predict_net(new)[1], ad.predict_net(new)[1], rtol=1e-10)
+    assert again.n_updates_ == 9
