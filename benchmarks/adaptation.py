@@ -109,8 +109,11 @@ def _windows(rows: list[dict[str, Any]], offset: int = 0) -> dict[str, float | N
     return out
 
 
-def _in_drive(rows: list[dict[str, Any]]) -> list[float]:
-    """Each edge's predictive mean plus its drive-overhead mean [J] (what it should cost inside one drive)."""
+def _in_drive(rows: list[dict[str, Any]], overhead: bool = True) -> list[float]:
+    """Each edge's predictive mean plus its drive-overhead mean [J] (what it should cost inside one drive); without
+    ``overhead`` (an adapted mission, whose posterior learned it) the predictive mean alone."""
+    if not overhead:
+        return [r["mean"] for r in rows]
     out, prev_plan, prev_k = [], None, 0.0
     for r in rows:
         k0 = prev_k if r["plan"] == prev_plan else 0.0
@@ -123,7 +126,7 @@ def _record(m: Mission, situation: str, seed: int, variant: str, offset: int, wa
     rows = _edges_json(m)
     half = len(rows) // 2
     band_mean, band_std = m.energy_band()
-    drive_pred = _in_drive(rows)
+    drive_pred = _in_drive(rows, overhead=variant == "plain")
     rec = {
         "situation": situation, "seed": seed, "variant": variant, "reached": m.reached, "reason": m.reason,
         "fault": m.fault, "edges": len(rows), "campaign_offset": offset,
@@ -194,10 +197,109 @@ def run_missions(args: argparse.Namespace, doc: dict[str, Any]) -> None:
                 if variant == "campaign":
                     offset += len(m.edges)
                 missions[key] = _clean(rec)
-                write_json(args.out, doc)
+                write_json(args.out, _clean({k: v for k, v in doc.items() if k != "_out"}))
                 print(f"{key}: {m.reason}, {len(m.edges)} edges, predicted {m.total_predicted_energy:.1f} J, "
                       f"measured {m.total_measured_energy:.1f} J, 2nd-half MAE {rec['mae_second_half_j']} J "
                       f"({rec['wall_s']:.1f} s)", flush=True)
+
+
+def per_edge_truth(doc: dict[str, Any], situations: list[str]) -> None:
+    """Drive every edge of the default rover's ``plain`` missions alone from its nominal pose (the per-edge truth the
+    models and the spread describe), into each edge row's ``alone``; resumable per mission."""
+    spec = default_spec()
+    for key, r in doc["missions"].items():
+        if r["situation"] not in situations or r["variant"] != "plain" or not r["edge_rows"]:
+            continue
+        rows = r["edge_rows"]
+        if "pose" not in rows[0] or "alone" in rows[0]:
+            continue
+        terrain = _terrain(SITUATIONS[r["situation"]]["family"], r["seed"], doc["setup"]["terrain_size_m"])
+        sim = Simulator(terrain.heightmap, spec)
+        try:
+            res = sim.drive(np.array([x["pose"] for x in rows]), np.array([x["primitive"] for x in rows]))
+        finally:
+            sim.close()
+        net = np.asarray(res.energy_consumed - res.energy_recovered, dtype=float)
+        for x, v, st in zip(rows, net, res.status, strict=True):
+            x["alone"] = float(v) if st == "ok" else None
+        write_json(doc["_out"], _clean({k: v for k, v in doc.items() if k != "_out"}))
+        print(f"{key}: per-edge truth of {len(rows)} edges", flush=True)
+
+
+def _restd(doc: dict[str, Any], spread: ResidualSpread, keys: list[str]) -> dict[str, Any]:
+    """A copy of the missions ``keys`` with each edge's predictive mean and σ recomputed with ``spread`` (the
+    ``plain`` missions' plans do not depend on the spread, so this is what they would have recorded)."""
+    from joulepath.features.edges import EdgeBatch
+    from joulepath.models.uncertainty import UncertainEnergyModel
+
+    model = UncertainEnergyModel(load_model(MODEL, spec=default_spec()), spread)
+    out = {}
+    for key in keys:
+        r = json.loads(json.dumps(doc["missions"][key]))
+        rows = r["edge_rows"]
+        terrain = _terrain(SITUATIONS[r["situation"]]["family"], r["seed"], doc["setup"]["terrain_size_m"])
+        edges = EdgeBatch(np.array([x["pose"] for x in rows]), np.array([x["primitive"] for x in rows]), terrain)
+        pred, std = model.predict_distribution(edges)
+        for x, mu, sd in zip(rows, np.asarray(pred.net), np.asarray(std), strict=True):
+            x["mean"], x["std"] = float(mu), float(sd)
+        r["edge_correlation"] = spread.edge_correlation
+        out[key] = r
+    return out
+
+
+def refit(doc: dict[str, Any]) -> dict[str, Any]:
+    """Refit conv1d's spread on the per-edge truth of MET + Gravelpit + UTIAS ``plain`` missions with even seeds,
+    check per-edge and path-level calibration of the shipped (MET-only) and the refitted spread on the odd seeds."""
+    from joulepath.features.edges import EdgeBatch
+    from joulepath.models.uncertainty import interval_coverage, spread_features
+
+    model = load_model(MODEL, spec=default_spec())
+    shipped = ResidualSpread.load(spread_path(MODEL))
+    keys = [k for k, r in doc["missions"].items() if r["variant"] == "plain" and r["fault"] is None
+            and r["situation"] in ("nominal", "gravelpit", "utias") and r["edge_rows"]
+            and "alone" in r["edge_rows"][0]]
+    fit_keys = [k for k in keys if doc["missions"][k]["seed"] % 2 == 0]
+    test_keys = [k for k in keys if doc["missions"][k]["seed"] % 2 == 1]
+
+    def data(ks: list[str]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        xs, rs, seqs = [], [], []
+        for k in ks:
+            r = doc["missions"][k]
+            rows = [x for x in r["edge_rows"] if x.get("alone") is not None]
+            if not rows:
+                continue
+            terrain = _terrain(SITUATIONS[r["situation"]]["family"], r["seed"], doc["setup"]["terrain_size_m"])
+            edges = EdgeBatch(np.array([x["pose"] for x in rows]), np.array([x["primitive"] for x in rows]), terrain)
+            pred = model.predict(edges)
+            xs.append(spread_features(edges, pred))
+            rs.append(np.array([x["alone"] for x in rows]) - np.asarray(pred.net))
+            seqs.append(len(rows))
+        return np.concatenate(xs), np.concatenate(rs), seqs
+
+    xf, rf, nf = data(fit_keys)
+    xt, rt, nt = data(test_keys)
+    new = ResidualSpread().fit(xf, rf)
+    out: dict[str, Any] = {"fit_missions": len(fit_keys), "fit_edges": int(rf.size), "test_missions": len(test_keys),
+                           "test_edges": int(rt.size)}
+    for label, sp in (("shipped_met_only", shipped), ("refit_met_gravelpit_utias", new)):
+        z = (rt - sp.bias(xt)) / sp.std(xt)
+        seqs = np.split(z, np.cumsum(nt)[:-1])
+        rho, pairs = _lag1(seqs)
+        out[label] = {"per_edge_coverage_test": interval_coverage(rt - sp.bias(xt), sp.std(xt), LEVELS),
+                      "per_edge_residual_mean_test_j": float(np.mean(rt - sp.bias(xt))),
+                      "lag1_corr_alone_test": rho, "lag1_pairs": pairs}
+    zf = (rf - new.bias(xf)) / new.std(xf)
+    rho_fit, _ = _lag1(np.split(zf, np.cumsum(nf)[:-1]))
+    new.edge_correlation = float(np.clip(rho_fit, 0.0, 0.99)) if rho_fit is not None else 0.0
+    new.meta = {"model": MODEL, "fitted_on": "per-edge truth of the plain missions with even seeds of "
+                "benchmarks/results/adaptation.json (MET 260-, Gravelpit 290-, UTIAS 210-)", "n": int(rf.size)}
+    out["refit_spread"] = new.to_dict()
+    for label, sp in (("shipped_met_only", shipped), ("refit_met_gravelpit_utias", new)):
+        sub = {"missions": _restd(doc, sp, test_keys)}
+        out[label]["path_calibration_test"] = calibration(sub, {"all": ["nominal", "gravelpit", "utias"],
+                                                               "met": ["nominal"], "gravelpit": ["gravelpit"],
+                                                               "utias": ["utias"]})
+    return out
 
 
 def _lag1(seqs: list[np.ndarray]) -> tuple[float | None, int]:
@@ -303,6 +405,7 @@ def main() -> None:
     ap.add_argument("--replan-every", type=int, default=2)
     ap.add_argument("--max-edges", type=int, default=20)
     ap.add_argument("--size", type=float, default=16.0)
+    ap.add_argument("--skip-per-edge", action="store_true", help="Skip the per-edge truth and the spread refit.")
     args = ap.parse_args()
     doc: dict[str, Any] = json.loads(args.out.read_text()) if args.out.is_file() else {}
     doc["setup"] = {"model": MODEL, "replan_every": args.replan_every, "max_edges": args.max_edges,
@@ -310,10 +413,16 @@ def main() -> None:
                     "window_edges": WINDOW, "situations": SITUATIONS,
                     "drive_overhead": dataclasses.asdict(DRIVE_OVERHEAD)}
     t0 = time.perf_counter()
+    doc["_out"] = args.out
     run_missions(args, doc)
+    if not args.skip_per_edge:
+        per_edge_truth(doc, ["nominal", "gravelpit", "utias"])
+    doc.pop("_out", None)
     doc["summary"] = summary(doc)
     doc["calibration"] = calibration(doc, {"met": ["nominal"], "gravelpit": ["gravelpit"], "utias": ["utias"],
                                            "all": ["nominal", "gravelpit", "utias"]})
+    if not args.skip_per_edge:
+        doc["refit"] = refit(doc)
     doc["wall_s_last_run"] = time.perf_counter() - t0
     write_json(args.out, _clean(doc))
     print(json.dumps(doc["summary"], indent=1))

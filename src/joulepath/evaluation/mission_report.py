@@ -24,7 +24,7 @@ from scipy.stats import norm
 
 from joulepath.evaluation.figures import plot_mission, savefig
 from joulepath.fileio import write_text
-from joulepath.planning.budget import DRIVE_OVERHEAD, WH, DriveOverhead
+from joulepath.planning.budget import WH, DriveOverhead
 from joulepath.planning.mission import Mission
 from joulepath.terrain.heightmap import HeightMap
 
@@ -36,10 +36,12 @@ _CSS = ("body{font-family:system-ui,sans-serif;margin:2em;max-width:75em}table{b
         ".bad{color:#b00}img{max-width:100%}p.note{color:#444;font-size:0.9em}")
 
 
-def edge_intervals(mission: Mission, overhead: DriveOverhead = DRIVE_OVERHEAD, level: float = INTERVAL
+def edge_intervals(mission: Mission, overhead: DriveOverhead | None = None, level: float = INTERVAL
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each edge's predicted net energy in the drive [J]: mean (m,), and the central ``level`` interval's low and
-    high ends (m,): N(predicted_mean + overhead mean, predicted_std² + τ²) (all NaN without a distribution)."""
+    high ends (m,): N(predicted_mean + overhead mean, predicted_std² + τ²) (all NaN without a distribution);
+    ``overhead`` None: the mission's (none for an adapted mission, whose posterior learned it)."""
+    overhead = mission.overhead if overhead is None else overhead
     m = len(mission.edges)
     if not mission.has_distribution:
         nan = np.full(m, math.nan)
@@ -53,7 +55,7 @@ def edge_intervals(mission: Mission, overhead: DriveOverhead = DRIVE_OVERHEAD, l
 
 
 def plot_mission_energy(mission: Mission, path: str | Path, *, title: str = "",
-                        overhead: DriveOverhead = DRIVE_OVERHEAD, level: float = INTERVAL) -> Path:
+                        overhead: DriveOverhead | None = None, level: float = INTERVAL) -> Path:
     """Predicted (with intervals) against measured energy along the route, and the battery state; a PNG at ``path``.
 
     Panels: per edge (predicted ``predicted_energy`` ●, its central ``level`` interval in the drive, measured ◆);
@@ -94,7 +96,9 @@ def plot_mission_energy(mission: Mission, path: str | Path, *, title: str = "",
         mean = np.concatenate([[0.0], band])
         s = np.concatenate([[0.0], std])
         ax.fill_between(dist, mean - z * s, mean + z * s, color="#4c72b0", alpha=0.2, label=f"predicted {pct}")
-        ax.plot(dist, mean, "-", c="#4c72b0", label="predicted mean (+ drive overhead)")
+        ov = mission.overhead if overhead is None else overhead
+        ax.plot(dist, mean, "-", c="#4c72b0",
+                label="predicted mean" + (" + drive overhead" if ov.offset_j or ov.std_j else " (posterior)"))
     ax.plot(dist, np.concatenate([[0.0], np.cumsum(pred + hotel)]), ":", c="#4c72b0", label="predicted (plans)")
     ax.plot(dist, cum_meas, "-o", ms=3, c="#dd8452", label="measured")
     ax.set_xlabel("arc length driven [m]")

@@ -25,6 +25,7 @@ drive) and `Mission.battery_wh` the battery state for a starting charge (docs/ba
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ from joulepath.errors import PlanningError
 from joulepath.models.adaptive import AdaptiveEnergyModel
 from joulepath.models.base import EnergyModel
 from joulepath.models.uncertainty import ResidualSpread, UncertainEnergyModel
-from joulepath.planning.budget import DRIVE_OVERHEAD, WH, DriveOverhead
+from joulepath.planning.budget import DRIVE_OVERHEAD, NO_OVERHEAD, WH, DriveOverhead
 from joulepath.planning.planner import DEFAULT_TOLERANCE, Planner
 from joulepath.planning.result import PlanResult
 from joulepath.rover import RoverSpec
@@ -140,6 +141,10 @@ class Mission:
         Starting charge [J] of `battery_wh` (None: no battery state).
     adaptation : dict or None
         The adaptive model's posterior at the end (`AdaptiveEnergyModel.state`) and the rovers, with ``adapt``.
+    overhead : DriveOverhead
+        What an edge costs inside one drive on top of its predictive distribution (`energy_band`):
+        `DRIVE_OVERHEAD` for a model of edges driven alone; `NO_OVERHEAD` with ``adapt``, whose posterior learns
+        from the drives themselves (its offset absorbs the overhead, its noise includes τ).
     """
 
     start: np.ndarray
@@ -157,6 +162,7 @@ class Mission:
     hotel_w: float = 0.0
     battery_j: float | None = None
     adaptation: dict[str, Any] | None = None
+    overhead: DriveOverhead = DRIVE_OVERHEAD
 
     @property
     def replans(self) -> int:
@@ -194,15 +200,16 @@ class Mission:
         """Whether every edge recorded a predictive distribution (finite ``predicted_std``)."""
         return bool(self.edges) and all(math.isfinite(e.predicted_std) for e in self.edges)
 
-    def energy_band(self, overhead: DriveOverhead = DRIVE_OVERHEAD) -> tuple[np.ndarray, np.ndarray]:
+    def energy_band(self, overhead: DriveOverhead | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Predicted cumulative energy [J] after each edge, mean (m,) and std (m,), hotel load included.
 
         Edge i costs N(predicted_mean_i, predicted_std_i²) (``predicted_energy`` and σ = 0 where no distribution
         was recorded) plus its drive overhead o_i ~ N(a + c·|κ_i − κ_{i−1}|, τ²) (κ_{−1} = 0 at the first edge of
         each plan: every drive restarts from rest) plus ``hotel_w · edge_time_s``; the edges' errors are AR(1)-
         correlated with ``edge_correlation`` *within* a mission, the overheads independent
-        (`joulepath.planning.budget.path_energy`, cumulatively).
+        (`joulepath.planning.budget.path_energy`, cumulatively). ``overhead`` None: the mission's own.
         """
+        overhead = self.overhead if overhead is None else overhead
         m = len(self.edges)
         if m == 0:
             return np.zeros(0), np.zeros(0)
@@ -266,7 +273,8 @@ class Mission:
             mean, std = self.energy_band()
             out["predicted_band"] = {"mean_j": _list(mean), "std_j": _list(std),
                                      "edge_correlation": float(self.edge_correlation), "hotel_w": self.hotel_w,
-                                     "edge_time_s": self.edge_time_s}
+                                     "edge_time_s": self.edge_time_s,
+                                     "drive_overhead": dataclasses.asdict(self.overhead)}
         if self.battery_j is not None:
             left = self.battery_wh()
             out["battery"] = {"start_wh": self.battery_j / WH, "hotel_w": self.hotel_w,
@@ -360,7 +368,8 @@ def run_mission(
     mission = Mission(start=start, goal=goal, tolerance=float(tolerance), model=planner.model_name,
                       edge_correlation=float(getattr(sp, "edge_correlation", 0.0) or 0.0),
                       edge_time_s=float(planner.lattice.length) / float(planner.spec.control.speed),
-                      hotel_w=float(hotel_w), battery_j=None if battery_j is None else float(battery_j))
+                      hotel_w=float(hotel_w), battery_j=None if battery_j is None else float(battery_j),
+                      overhead=NO_OVERHEAD if isinstance(model, AdaptiveEnergyModel) else DRIVE_OVERHEAD)
     dist = _distribution_model(planner.model, spread)
     own = simulator is None
     if own:
