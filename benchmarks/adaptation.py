@@ -13,9 +13,10 @@ terrain generated for the mission's seed (never a training seed) between a start
 * ``gravelpit``: the default rover on the Gravelpit family (dense 2–5 cm stones), which the model never trained on;
 * ``utias`` (calibration only, no adaptation runs): the default rover on the UTIAS family.
 
-Each mission is driven three ways: ``plain`` (no adaptation: the baseline), ``adapt`` (``drive --adapt``: a fresh
-`AdaptiveEnergyModel` per mission) and ``campaign`` (adaptation carried over the situation's missions in seed order:
-a field team driving one rover all day). Per mission: each edge's prediction before it was driven (the plan's, and
+Each mission is driven as ``plain`` (no adaptation: the baseline) and ``adapt`` (``drive --adapt``: a fresh
+`AdaptiveEnergyModel` per mission); the payload and rolling-resistance missions also as ``campaign`` (adaptation
+carried over the situation's missions in seed order: a field team driving one rover all day; the only way 10 m
+missions of ~8 edges reach "after 20 edges"). Per mission: each edge's prediction before it was driven (the plan's, and
 the predictive mean and σ), its measured energy, the per-edge error in windows of 5 edges after 0, 5, 10, 20 edges
 (campaign: counted over the campaign), the second-half error, the mission energies predicted and measured, reached.
 
@@ -74,10 +75,10 @@ def rovers() -> dict[str, RoverSpec]:
 
 
 SITUATIONS: dict[str, dict[str, Any]] = {
-    "nominal": {"family": "met", "rover": "default", "seed0": 260, "variants": VARIANTS},
+    "nominal": {"family": "met", "rover": "default", "seed0": 260, "variants": ("plain", "adapt")},
     "payload_12kg": {"family": "met", "rover": "payload_12kg", "seed0": 270, "variants": VARIANTS},
     "rolling_x3": {"family": "met", "rover": "rolling_x3", "seed0": 280, "variants": VARIANTS},
-    "gravelpit": {"family": "gravelpit", "rover": "default", "seed0": 290, "variants": VARIANTS},
+    "gravelpit": {"family": "gravelpit", "rover": "default", "seed0": 290, "variants": ("plain", "adapt")},
     "utias": {"family": "utias", "rover": "default", "seed0": 210, "variants": ("plain",)},
 }
 """Situation → terrain family, simulated rover, first terrain seed (seed0 + i for mission i), variants driven."""
@@ -179,6 +180,8 @@ def run_missions(args: argparse.Namespace, doc: dict[str, Any]) -> None:
                         campaign.load_state(missions[key]["posterior"])
                         offset = missions[key]["campaign_offset"] + missions[key]["edges"]
                     continue
+                if variant != "plain" and sit["rover"] == "default" and i >= args.adapt_seeds:
+                    continue  # the extra default-rover seeds are for the calibration only
                 if terrain is None:
                     terrain = _terrain(sit["family"], seed, args.size)
                     prob = sample_problems([terrain], 1, seed=seed, min_distance=9.5, max_distance=10.5, margin=2.0)[0]
@@ -302,6 +305,41 @@ def refit(doc: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def replay(doc: dict[str, Any], prior_stds: dict[str, list[float]]) -> dict[str, Any]:
+    """Adaptation on the *same* edges as the baseline: each ``plain`` mission's edges in order, the measured energies
+    of the first 2j edges (its re-plan cadence) updating a fresh `AdaptiveEnergyModel` before edges 2j, 2j+1 are
+    predicted. The ``adapt`` missions drive other edges than ``plain`` ones (the posterior changes the plans), so
+    this isolates the error of the predictions from the choice of edges. Per situation and prior: second-half MAE."""
+    from joulepath.features.edges import EdgeBatch
+
+    model = load_model(MODEL, spec=default_spec())
+    spread = ResidualSpread.load(spread_path(MODEL))
+    every = int(doc["setup"]["replan_every"])
+    out: dict[str, Any] = {}
+    for _key, r in sorted(doc["missions"].items()):
+        rows = r["edge_rows"]
+        if r["variant"] != "plain" or not rows or "pose" not in rows[0] or r["fault"] is not None:
+            continue
+        terrain = _terrain(SITUATIONS[r["situation"]]["family"], r["seed"], doc["setup"]["terrain_size_m"])
+        edges = EdgeBatch(np.array([x["pose"] for x in rows]), np.array([x["primitive"] for x in rows]), terrain)
+        y = np.array([x["measured"] for x in rows])
+        half = len(rows) // 2
+        res = {"plain": float(np.mean(np.abs(y[half:] - np.array([x["predicted"] for x in rows])[half:])))}
+        for label, ps in prior_stds.items():
+            ad = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j, prior_std=np.array(ps))
+            pred = np.zeros(len(rows))
+            for j in range(0, len(rows), every):
+                idx = np.arange(j, min(j + every, len(rows)))
+                pred[idx] = ad.predict(edges.subset(idx)).net
+                ad.update(edges.subset(idx), y[idx])
+            res[label] = float(np.mean(np.abs(y[half:] - pred[half:])))
+        out.setdefault(r["situation"], {})[str(r["seed"])] = res
+    for per in out.values():
+        labels = next(iter(per.values())).keys()
+        per["mean"] = {k: float(np.mean([v[k] for s, v in per.items() if s != "mean"])) for k in labels}
+    return out
+
+
 def _lag1(seqs: list[np.ndarray]) -> tuple[float | None, int]:
     a = np.concatenate([s[:-1] for s in seqs if s.size > 1] or [np.zeros(0)])
     b = np.concatenate([s[1:] for s in seqs if s.size > 1] or [np.zeros(0)])
@@ -359,8 +397,8 @@ def calibration(doc: dict[str, Any], groups: dict[str, list[str]]) -> dict[str, 
 def summary(doc: dict[str, Any]) -> dict[str, Any]:
     """Per situation and variant: mean over missions of the window errors, second-half error, totals, reached."""
     out: dict[str, Any] = {}
-    for sname in SITUATIONS:
-        for variant in VARIANTS:
+    for sname, sit in SITUATIONS.items():
+        for variant in sit["variants"]:
             recs = [r for r in doc["missions"].values() if r["situation"] == sname and r["variant"] == variant]
             if not recs:
                 continue
@@ -395,19 +433,66 @@ def _pooled_windows(recs: list[dict[str, Any]], *, campaign: bool) -> dict[str, 
     return {f"after_{n}": {"mae_j": float(np.mean(v)) if v else None, "edges": len(v)} for n, v in errs.items()}
 
 
+def _f(v: Any, spec: str = ".1f") -> str:
+    return "—" if v is None else format(v, spec)
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """The tables of docs/battery.md from a results file: per mission, the windows, the calibration."""
+    lines = ["| situation | seed | edges plain / adapt / campaign | 2nd-half error plain → adapt (campaign) [J] | "
+             "ratio | mission energy measured / predicted, plain; adapt [J] | reached |",
+             "| --- | ---: | --- | --- | ---: | --- | --- |"]
+    ms = doc["missions"]
+    for sname, sit in SITUATIONS.items():
+        if "adapt" not in sit["variants"]:
+            continue
+        seeds = sorted({r["seed"] for r in ms.values() if r["situation"] == sname})
+        for seed in seeds:
+            rec = {v: ms.get(f"{sname}/{seed}/{v}") for v in sit["variants"]}
+            if rec.get("plain") is None or rec.get("adapt") is None:
+                continue
+            p, a, c = rec["plain"], rec["adapt"], rec.get("campaign")
+            camp = f" ({_f(c['mae_second_half_j'])})" if c else ""
+            ratio = (a["mae_second_half_j"] / p["mae_second_half_j"]
+                     if p["mae_second_half_j"] and a["mae_second_half_j"] is not None else None)
+            lines.append(
+                f"| {sname} | {seed} | {p['edges']} / {a['edges']} / {c['edges'] if c else '—'} | "
+                f"{_f(p['mae_second_half_j'])} → {_f(a['mae_second_half_j'])}"
+                f"{camp} | "
+                f"{_f(ratio, '.2f')} | {p['measured_total_j']:.0f} / {p['predicted_total_j']:.0f}; "
+                f"{a['measured_total_j']:.0f} / {a['predicted_total_j']:.0f} | "
+                f"{'yes' if p['reached'] else p['reason']} / {'yes' if a['reached'] else a['reason']}"
+                + (f" / {'yes' if c['reached'] else c['reason']}" if c else "") + " |")
+    lines += ["", "| situation | variant | missions | error after 0 / 5 / 10 / 20 edges [J] (edges in window) | "
+              "2nd-half error [J] | mission measured / predicted [J] |", "| --- | --- | ---: | --- | ---: | --- |"]
+    for sname, rows in doc.get("summary", {}).items():
+        for variant, r in rows.items():
+            w = r["windows_pooled"]
+            win = " / ".join(f"{_f(w[f'after_{n}']['mae_j'])} ({w[f'after_{n}']['edges']})" for n in WINDOWS)
+            lines.append(f"| {sname} | {variant} | {r['missions']} | {win} | {_f(r['mae_second_half_j'])} | "
+                         f"{_f(r['measured_total_j'], '.0f')} / {_f(r['predicted_total_j'], '.0f')} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/adaptation.json"))
     ap.add_argument("--situations", nargs="+", default=list(SITUATIONS), choices=list(SITUATIONS))
     ap.add_argument("--missions", type=int, default=5, help="Missions (seeds) per adaptation situation.")
-    ap.add_argument("--calibration-missions", type=int, default=8,
+    ap.add_argument("--calibration-missions", type=int, default=6,
                     help="Missions (seeds) per default-rover situation (nominal, gravelpit, utias).")
+    ap.add_argument("--adapt-seeds", type=int, default=3,
+                    help="Of the default-rover situations' missions, the first N are also driven with adaptation.")
     ap.add_argument("--replan-every", type=int, default=2)
     ap.add_argument("--max-edges", type=int, default=20)
     ap.add_argument("--size", type=float, default=16.0)
     ap.add_argument("--skip-per-edge", action="store_true", help="Skip the per-edge truth and the spread refit.")
+    ap.add_argument("--markdown", action="store_true", help="Only print the tables of an existing --out file.")
     args = ap.parse_args()
     doc: dict[str, Any] = json.loads(args.out.read_text()) if args.out.is_file() else {}
+    if args.markdown:
+        print(markdown(doc), end="")
+        return
     doc["setup"] = {"model": MODEL, "replan_every": args.replan_every, "max_edges": args.max_edges,
                     "terrain_size_m": args.size, "problem_distance_m": [9.5, 10.5], "timestep_s": 0.001,
                     "window_edges": WINDOW, "situations": SITUATIONS,
@@ -421,6 +506,7 @@ def main() -> None:
     doc["summary"] = summary(doc)
     doc["calibration"] = calibration(doc, {"met": ["nominal"], "gravelpit": ["gravelpit"], "utias": ["utias"],
                                            "all": ["nominal", "gravelpit", "utias"]})
+    doc["replay"] = replay(doc, {"prior_10_5_5": [10.0, 5.0, 5.0], "prior_10_1_1": [10.0, 1.0, 1.0]})
     if not args.skip_per_edge:
         doc["refit"] = refit(doc)
     doc["wall_s_last_run"] = time.perf_counter() - t0
