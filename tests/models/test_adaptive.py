@@ -136,3 +136,31 @@ def test_default_prior_with_extra_noise_and_a_stored_posterior_round_trips():
     np.testing.assert_allclose(again.predict_net(new)[0], ad.predict_net(new)[0], rtol=1e-10)
     np.testing.assert_allclose(again.predict_net(new)[1], ad.predict_net(new)[1], rtol=1e-10)
     assert again.n_updates_ == 9
+
+
+def test_a_large_negative_correction_never_takes_the_net_energy_below_the_physics_floor():
+    """Measured energies far below the prediction pull the posterior mean down; uphill on a 10 % plane the corrected
+    prediction stops at the floor (≈ 35 J) instead of going below it, and passes `check_energy_model`."""
+    from models_synth import plane_terrain
+
+    from joulepath.models import check_energy_model
+    from joulepath.models.base import net_floor
+
+    terrain = plane_terrain(size=8.0, slope=0.1)
+    up = EdgeBatch(np.tile([3.0, 4.0, 0.0], (9, 1)), np.arange(9), terrain)
+
+    class Constant:
+        name = "constant"
+
+        def predict(self, edges: EdgeBatch) -> EnergyPrediction:
+            return EnergyPrediction(np.full(len(edges), 60.0), np.zeros(len(edges)))
+
+    model = AdaptiveEnergyModel(Constant(), noise_std=1.0, prior_std=np.array([100.0]),
+                                basis=lambda e, p: np.ones((len(e), 1)), k=1)
+    model.update(up, np.full(9, -40.0))
+    mean, _, _ = model.predict_net(up)
+    floor = net_floor(up)
+    assert (mean < floor - 20.0).all()  # the unclamped posterior mean is far below the floor
+    np.testing.assert_allclose(model.predict(up).net, floor, rtol=1e-9)
+    np.testing.assert_allclose(model.predict_distribution(up)[0].net, floor, rtol=1e-9)
+    check_energy_model(model, up)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from joulepath.features.edges import EdgeBatch
-from joulepath.models.base import EnergyModel, EnergyPrediction
+from joulepath.models.base import EnergyModel, EnergyPrediction, bounded
 from joulepath.models.uncertainty import ResidualSpread, shift_net, spread_features
 
 Basis = Callable[[EdgeBatch, EnergyPrediction], np.ndarray]
@@ -141,14 +141,15 @@ class AdaptiveEnergyModel:
 
     def predict(self, edges: EdgeBatch) -> EnergyPrediction:
         """The corrected prediction (an `EnergyModel`): a positive correction adds to E_c, a negative one to E_r,
-        so ``net`` is the predictive mean and both stay ≥ 0."""
+        so ``net`` is the predictive mean and both stay ≥ 0; a correction never takes the net energy below the
+        physics floor (`joulepath.models.base.bounded`)."""
         mean, _, pred = self.predict_net(edges)
-        return shift_net(pred, mean - np.asarray(pred.net, dtype=np.float64))
+        return bounded(shift_net(pred, mean - np.asarray(pred.net, dtype=np.float64)), edges)
 
     def predict_distribution(self, edges: EdgeBatch) -> tuple[EnergyPrediction, np.ndarray]:
         """(corrected prediction, predictive std (n,) [J]) — the `DistributionModel` interface."""
         mean, var, pred = self.predict_net(edges)
-        return shift_net(pred, mean - np.asarray(pred.net, dtype=np.float64)), np.sqrt(var)
+        return bounded(shift_net(pred, mean - np.asarray(pred.net, dtype=np.float64)), edges), np.sqrt(var)
 
     def state(self) -> dict[str, Any]:
         """JSON-ready posterior (for a mission log)."""

@@ -25,7 +25,7 @@ from scipy.stats import norm
 
 from joulepath.errors import ModelFileError
 from joulepath.features.edges import EdgeBatch
-from joulepath.models.base import EnergyModel, EnergyPrediction
+from joulepath.models.base import EnergyModel, EnergyPrediction, bounded
 
 FEATURE_NAMES = ("const", "log_abs_net", "abs_curvature", "plane_residual", "abs_pitch", "abs_roll")
 """Columns of `spread_features`."""
@@ -226,12 +226,13 @@ class UncertainEnergyModel:
 
     def predict_distribution(self, edges: EdgeBatch) -> tuple[EnergyPrediction, np.ndarray]:
         """(prediction with the spread's bias added to its net energy, σ (n,) [J]): the predictive
-        distribution of each edge's net energy is N(prediction.net, σ²)."""
+        distribution of each edge's net energy is N(prediction.net, σ²); the bias never takes the net energy below
+        the physics floor (`joulepath.models.base.bounded`)."""
         pred = self.model.predict(edges)
         if not isinstance(self.spread, ResidualSpread):
             return pred, np.full(len(edges), float(self.spread))
         x = spread_features(edges, pred)
-        return shift_net(pred, self.spread.bias(x)), self.spread.std(x)
+        return bounded(shift_net(pred, self.spread.bias(x)), edges), self.spread.std(x)
 
 
 def shift_net(pred: EnergyPrediction, delta: np.ndarray) -> EnergyPrediction:
