@@ -666,6 +666,8 @@ def assemble_features(
     spec: RoverSpec,
     max_step: float,
     gap_rows: int,
+    *,
+    fast_fill: bool = False,
 ) -> EdgeFeatures:
     """Grids (cell means, filled), steps, gaps and flags from per-cell point counts and height sums.
 
@@ -685,19 +687,21 @@ def assemble_features(
         Whether the plane fit was well posed (≥ 3 points, non-degenerate); False sets ``no_data``.
     spec, max_step, gap_rows
         Limits; ``gap_rows`` is the longest allowed run of rows without a point in a wheel band.
+    fast_fill : bool
+        Fill the holes with `_fill_lines_fast` (within 1e-9 m of the definition; the raster path) instead of
+        exactly (the exact path: datasets and training).
     """
     n = bcount.shape[0]
     f32 = np.float32
     filled = bcount > 0
-    mean = np.divide(bsum, bcount, out=np.zeros(bsum.shape), where=filled)
+    mean = bsum / np.maximum(bcount, 1)  # empty cells: 0 (overwritten by the fill)
     mean -= offset[:, None, None]
-    mean = mean.astype(f32)
-    grid = _fill_linear(mean, filled)  # along travel, per column
-    missing = np.isnan(grid)
-    if missing.any():  # whole columns empty: across the columns of each row, then zero (the reference)
+    grid, some_empty = (_fill_lines_fast if fast_fill else _fill_lines)(mean.astype(f32), filled)  # along travel
+    if some_empty:  # whole columns empty: across the columns of each row, then zero (the reference)
+        missing = np.isnan(grid)
         across = _fill_linear(np.ascontiguousarray(grid.transpose(0, 2, 1)), ~missing.transpose(0, 2, 1))
         grid = np.nan_to_num(across.transpose(0, 2, 1), nan=0.0)
-    coverage = np.count_nonzero(filled.reshape(n, -1), axis=1) / float(GRID_COLS * GRID_ROWS)
+    coverage = filled.reshape(n, -1).sum(axis=1) / float(GRID_COLS * GRID_ROWS)
 
     # Data gaps along each wheel band and steps along the filled grid.
     hit = filled.reshape(n, 2, N_CENTRAL, GRID_ROWS).any(axis=2)  # (n, 2 bands, 32)
@@ -738,18 +742,23 @@ def _fill_linear(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     values : (..., m) float
     known : (..., m) bool
     """
+    return _fill_lines(values, known)[0]
+
+
+def _fill_lines(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`_fill_linear`, and whether some line had no known entry (and so holds NaN)."""
     shape = values.shape
     m = shape[-1]
     v = values.reshape(-1)
     kn = known.reshape(-1, m)
     holes = np.flatnonzero(~kn)
     if holes.size == 0:
-        return values.copy()
+        return values.copy(), False
     out = v.copy()
     kidx = np.flatnonzero(kn)
     if kidx.size == 0:
         out[holes] = np.nan
-        return out.reshape(shape)
+        return out.reshape(shape), True
     # Interior holes lie between two known entries of the same line, so interpolating over the flat index is exact
     # for them; holes before the first / after the last known entry of a line take that entry's value.
     fill = np.interp(holes, kidx, v[kidx])
@@ -760,8 +769,45 @@ def _fill_linear(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     base = line * m
     fill = np.where(j < first[line], v[base + first[line]], fill)
     fill = np.where(j > last[line], v[base + last[line]], fill)
-    out[holes] = np.where(has[line], fill, np.nan)
-    return out.reshape(shape)
+    some_empty = not has.all()
+    out[holes] = np.where(has[line], fill, np.nan) if some_empty else fill
+    return out.reshape(shape), some_empty
+
+
+_LINE_GAP = float(2**36)
+"""Spacing of consecutive lines on `_fill_lines_fast`'s interpolation axis (in entries)."""
+_LINE_AXIS: dict[tuple[int, int], np.ndarray] = {}
+"""`_fill_lines_fast`'s interpolation coordinate of every flat entry, per (size, line length)."""
+
+
+def _fill_lines_fast(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`_fill_lines` in one ``numpy.interp`` call (≈ 10 array operations instead of ≈ 25), to within 1e-9 m.
+
+    The lines are laid one after the other on one axis, ``line · 2³⁶ + j``, and all holes are interpolated at once.
+    An interior hole lies between two known entries of its own line with exact integer distances, so it gets the
+    per-line value bit for bit. A hole before the first (after the last) known entry of its line is interpolated
+    towards the previous (next) line's nearest known entry 2³⁶ entries away instead of being held constant: it
+    differs from that entry's value by at most |Δy| · 32 / 2³⁶ (5e-10 m for a 1 m height difference), which the
+    float32 result rounds away except below 1e-4 m (tested: ≤ 1e-9 m). Lines without any known entry are detected
+    (the result is then `_fill_lines`'s); ``line · 2³⁶`` stays exact in float64 up to 2¹⁷ lines (16k edges).
+    """
+    shape = values.shape
+    m = shape[-1]
+    kn = known.reshape(-1)
+    if not known.reshape(-1, m).any(axis=1).all() or kn.size // m > 2**17:
+        return _fill_lines(values, known)
+    v = values.reshape(-1)
+    holes = np.flatnonzero(~kn)
+    out = v.copy()
+    if holes.size == 0:
+        return out.reshape(shape), False
+    axis = _LINE_AXIS.get((kn.size, m))
+    if axis is None:
+        j = np.arange(kn.size)
+        axis = _LINE_AXIS[(kn.size, m)] = j + (j // m) * (_LINE_GAP - m)
+    kidx = np.flatnonzero(kn)
+    out[holes] = np.interp(axis.take(holes), axis.take(kidx), v.take(kidx))
+    return out.reshape(shape), False
 
 
 def _longest_false_run(flags: np.ndarray) -> np.ndarray:

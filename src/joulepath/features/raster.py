@@ -37,7 +37,6 @@ from joulepath.features.grid import (
     assemble_features,
     edge_arguments,
     fit_plane,
-    plane_angles,
 )
 from joulepath.lattice import Lattice, arc_poses
 from joulepath.rover import RoverSpec
@@ -157,6 +156,8 @@ class _Template:
         (u, v) [m] of the central-band samples (the last S_c = 4 · 32 · sub² samples).
     w : (p, S) complex
         u + i·v [m] of each sample.
+    chord : (p, 2) float
+        cos, sin of half the primitive's heading change (κL/2): the chord heading relative to the start yaw.
 
     The S = 12 · 32 · sub² samples are ordered (lateral cell, row, sub-cell) with the lateral cells in the order
     of `_LATERAL_ORDER`: the 8 band cells first (grid-column order), then the 4 central ones.
@@ -166,6 +167,7 @@ class _Template:
     ones: np.ndarray
     central: np.ndarray
     w: np.ndarray
+    chord: np.ndarray
 
 
 _TEMPLATES: dict[tuple, _Template] = {}
@@ -193,11 +195,13 @@ def _template(lattice: Lattice, s_start: float, sub: int) -> _Template:
     v = v.reshape(shape)[:, _LATERAL_ORDER].transpose(0, 1, 3, 2, 4).reshape(curv.size, -1)
     nb = 2 * N_CENTRAL * GRID_ROWS * sub * sub
     central = np.ascontiguousarray(np.stack([u[:, nb:], v[:, nb:]], axis=1))
+    half = curv * lattice.length / 2.0  # the arithmetic of `plane_angles`
     out = _TEMPLATES[key] = _Template(
         curvatures=curv,
         ones=np.ones(u.shape[1]),
         central=central,
         w=u + 1j * v,
+        chord=np.stack([np.cos(half), np.sin(half)], axis=1),
     )
     return out
 
@@ -261,21 +265,25 @@ def _raster_chunk(
     nx, ny = raster.shape
     # World position in raster cells of every sample: (u + iv)·e^{iθ}/cell + pivot, as one complex product.
     inv = 1.0 / raster.cell
-    rot = np.exp(1j * poses[:, 2]) * inv
-    origin = (poses[:, 0] - raster.lo[0]) * inv + 1j * ((poses[:, 1] - raster.lo[1]) * inv)
-    f = tmpl.w[primitives] * rot[:, None]
-    f += origin[:, None]
+    px = poses[:, 0] - raster.lo[0]  # pivot relative to the raster's corner [m]
+    py = poses[:, 1] - raster.lo[1]
+    rot = np.exp(1j * poses[:, 2])
+    rot *= inv
+    f = tmpl.w.take(primitives, axis=0)
+    f *= rot[:, None]
+    f.real += (px * inv)[:, None]
+    f.imag += (py * inv)[:, None]
     # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
     # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
-    ij = f.view(np.float64).astype(np.int64).reshape(n, -1, 2)
-    flat = ij[..., 1] * nx
-    flat += ij[..., 0]
-    margin = _REACH * inv
-    safe_x = (origin.real >= margin) & (origin.real < nx - margin)
-    if not np.all(safe_x & (origin.imag >= margin) & (origin.imag < ny - margin)):  # some samples may lie off it
-        inside = (ij[..., 0].view(np.uint64) < nx) & (ij[..., 1].view(np.uint64) < ny)
+    ij = f.view(np.float64).astype(np.int64)  # (n, 2 S): x, y cell of each sample, interleaved
+    flat = ij[:, 1::2] * nx
+    flat += ij[:, 0::2]
+    reach = _REACH * inv  # no sample lies farther than this from its pivot [raster cells]
+    if not (px.min() * inv >= reach and px.max() * inv < nx - reach and py.min() * inv >= reach
+            and py.max() * inv < ny - reach):  # some samples may lie off the raster: read the empty row for them
+        inside = (ij[:, 0::2].view(np.uint64) < nx) & (ij[:, 1::2].view(np.uint64) < ny)
         flat = np.where(inside, flat, raster.empty_index)
-    st = np.take(raster.stats, np.take(raster.index, flat), axis=0)  # (n, S, 11): moments of the cells' points, top
+    st = raster.stats.take(raster.index.take(flat), axis=0)  # (n, S, 11): moments of the cells' points, top
 
     # Plane: the exact least-squares fit over the points of the sampled raster cells, from their moments summed per
     # edge, in the raster's axes (x, y relative to its corner; fit_plane centres the moments, so that loses nothing
@@ -283,24 +291,35 @@ def _raster_chunk(
     mom = tmpl.ones @ st  # (n, 11): a matrix product is the fastest sum over the samples
     n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
     gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
-    ref += gx * (poses[:, 0] - raster.lo[0])
-    ref += gy * (poses[:, 1] - raster.lo[1])
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    ref += gx * px
+    ref += gy * py
+    c, s = rot.real / inv, rot.imag / inv
     gu, gv = c * gx + s * gy, c * gy - s * gx
-    reference_z = np.where(n1 > 0, ref + raster.centre_z, np.nan)
-    pitch, roll = plane_angles(gu, gv, tmpl.curvatures[primitives], arc_length)
+    reference_z = ref + raster.centre_z
+    if not n1.all():
+        reference_z[n1 == 0] = np.nan
+    ca, sa = tmpl.chord.take(primitives, axis=0).T
+    slope_fwd = gu * ca + gv * sa  # `plane_angles` with the chord's cos, sin from the template
+    slope_left = gv * ca - gu * sa
+    pitch = np.arctan(slope_fwd)
+    roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
 
     # Belly: highest raster-cell maximum of the central band above the plane (at the sample position).
     nb = 2 * N_CENTRAL * GRID_ROWS * k  # samples of the two wheel bands (they come first)
-    uvc = tmpl.central[primitives]
+    uvc = tmpl.central.take(primitives, axis=0)
     above = st[:, nb:, -1] - ref[:, None]
     above -= gu[:, None] * uvc[:, 0]
     above -= gv[:, None] * uvc[:, 1]
     max_belly = above.max(axis=1)
 
     per_cell = (n, 2 * N_CENTRAL, GRID_ROWS, k)
-    bcount = st[:, :nb, 0].reshape(per_cell).sum(axis=3)
-    bsum = st[:, :nb, 6].reshape(per_cell).sum(axis=3)
+    bcount = st[:, :nb, 0].reshape(per_cell)
+    bsum = st[:, :nb, 6].reshape(per_cell)
+    if k > 1:
+        bcount, bsum = bcount.sum(axis=3), bsum.sum(axis=3)
+    else:
+        bcount, bsum = bcount[..., 0], bsum[..., 0]
     return assemble_features(
-        bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows
+        bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows,
+        fast_fill=True,
     )
