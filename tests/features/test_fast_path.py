@@ -18,7 +18,7 @@ from reference_raster import _fill_linear as reference_fill
 from reference_raster import reference_assemble, reference_raster_features
 
 import joulepath.features.grid as grid_module
-from joulepath.features.grid import _fill_lines, _fill_lines_fast, edge_features
+from joulepath.features.grid import EdgeFeatures, _fill_lines, _fill_lines_fast, edge_features
 from joulepath.features.raster import raster_features
 from joulepath.lattice import Lattice
 from joulepath.rover import default_spec
@@ -94,10 +94,17 @@ def test_exact_path_is_bit_identical_to_the_reference(kind, monkeypatch):
         assert np.array_equal(getattr(new, name), getattr(ref, name), equal_nan=True), name
 
 
+@pytest.mark.parametrize("per_call", [9, None])
 @pytest.mark.parametrize("kind", KINDS)
-def test_raster_path_matches_the_reference_raster_path(kind):
+def test_raster_path_matches_the_reference_raster_path(kind, per_call):
+    """All edges in one call (vectorised planes) and 9 per call (the planner's node: planes in Python floats)."""
     cloud, poses, prims = _case(kind)
-    new = raster_features(cloud, poses, prims, LAT, SPEC)
+    if per_call is None:
+        new = raster_features(cloud, poses, prims, LAT, SPEC)
+    else:
+        parts = [raster_features(cloud, poses[i : i + per_call], prims[i : i + per_call], LAT, SPEC)
+                 for i in range(0, len(prims), per_call)]
+        new = EdgeFeatures.concatenate(parts)
     ref = reference_raster_features(cloud, poses, prims, LAT, SPEC)
     assert np.abs(new.grids.astype(np.float64) - ref.grids).max() <= 1e-9  # the fast fill's bound [m]
     for name in FIELDS:  # the plane, belly and steps: same arithmetic up to rounding [rad, m]

@@ -705,16 +705,16 @@ def assemble_features(
 
     # Data gaps along each wheel band and steps along the filled grid.
     hit = filled.reshape(n, 2, N_CENTRAL, GRID_ROWS).any(axis=2)  # (n, 2 bands, 32)
-    gap = _longest_false_run(hit).max(axis=1)
+    gap_failed = _gap_exceeds(hit, gap_rows)
     profile = np.add.reduce(grid.reshape(n, 2, N_CENTRAL, GRID_ROWS), axis=2) / f32(N_CENTRAL)  # (n, 2 bands, 32)
     step = np.abs(profile[:, :, 2:] - profile[:, :, :-2]).max(axis=(1, 2)).astype(np.float64)
 
     lim = spec.limits
-    values = np.stack([np.abs(pitch), np.abs(roll), residual, max_belly, step, gap])  # (6, n), in _FLAG_BITS order
-    belly = spec.geometry.belly_clearance
-    limits = np.array([lim.max_pitch, lim.max_roll, lim.max_residual, belly, max_step, gap_rows], dtype=np.float64)
-    failed = values > limits[:, None]
-    failed[5] |= ~fit_ok
+    values = np.stack([np.abs(pitch), np.abs(roll), residual, max_belly, step])  # (5, n), in _FLAG_BITS order
+    limits = np.array([lim.max_pitch, lim.max_roll, lim.max_residual, spec.geometry.belly_clearance, max_step])
+    failed = np.empty((6, n), dtype=bool)
+    np.greater(values, limits[:, None], out=failed[:5])
+    np.logical_or(gap_failed, ~fit_ok, out=failed[5])
     flags = _FLAG_BITS @ failed
     return EdgeFeatures(
         grids=np.ascontiguousarray(grid.transpose(0, 2, 1), dtype=f32),
@@ -808,6 +808,27 @@ def _fill_lines_fast(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray,
     kidx = np.flatnonzero(kn)
     out[holes] = np.interp(axis.take(holes), axis.take(kidx), v.take(kidx))
     return out.reshape(shape), False
+
+
+def _gap_exceeds(hit: np.ndarray, gap_rows: int) -> np.ndarray:
+    """(n,) bool: some line of ``hit`` (n, b, m) bool has a run of more than ``gap_rows`` consecutive False.
+
+    A run of w = gap_rows + 1 False entries is a window whose OR is False: w − 1 ORs of shifted slices (a handful
+    of tiny operations for the default 4 rows) instead of an accumulate over every entry.
+    """
+    m = hit.shape[-1]
+    w = int(gap_rows) + 1
+    if w > m:
+        return np.zeros(hit.shape[0], dtype=bool)
+    if w < 1:  # no gap allowed at all (a negative max_gap): every edge fails
+        return np.ones(hit.shape[0], dtype=bool)
+    if w > 8:
+        return _longest_false_run(hit).max(axis=1) > gap_rows
+    span = m - w + 1
+    window = hit[..., :span].copy()
+    for d in range(1, w):
+        window |= hit[..., d : d + span]
+    return ~window.reshape(hit.shape[0], -1).all(axis=1)
 
 
 def _longest_false_run(flags: np.ndarray) -> np.ndarray:

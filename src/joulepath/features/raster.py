@@ -21,6 +21,7 @@ exact path and where each path is used (exact for datasets, training and evaluat
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 
@@ -265,23 +266,20 @@ def _raster_chunk(
     nx, ny = raster.shape
     # World position in raster cells of every sample: (u + iv)·e^{iθ}/cell + pivot, as one complex product.
     inv = 1.0 / raster.cell
-    px = poses[:, 0] - raster.lo[0]  # pivot relative to the raster's corner [m]
-    py = poses[:, 1] - raster.lo[1]
-    rot = np.exp(1j * poses[:, 2])
-    rot *= inv
+    xy = poses[:, :2] - raster.lo  # (n, 2) pivots relative to the raster's corner [m]
+    lo, hi = xy.min(axis=0) * inv, xy.max(axis=0) * inv
+    heading = np.exp(1j * poses[:, 2])  # (n,) cos θ + i sin θ
     f = tmpl.w.take(primitives, axis=0)
-    f *= rot[:, None]
-    f.real += (px * inv)[:, None]
-    f.imag += (py * inv)[:, None]
+    f *= (heading * inv)[:, None]
+    f += xy.view(np.complex128) * inv  # (n, 1): x + iy of the pivot [raster cells]
     # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
     # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
     ij = f.view(np.float64).astype(np.int64)  # (n, 2 S): x, y cell of each sample, interleaved
     flat = ij[:, 1::2] * nx
     flat += ij[:, 0::2]
     reach = _REACH * inv  # no sample lies farther than this from its pivot [raster cells]
-    if not (px.min() * inv >= reach and px.max() * inv < nx - reach and py.min() * inv >= reach
-            and py.max() * inv < ny - reach):  # some samples may lie off the raster: read the empty row for them
-        inside = (ij[:, 0::2].view(np.uint64) < nx) & (ij[:, 1::2].view(np.uint64) < ny)
+    if not (lo[0] >= reach and lo[1] >= reach and hi[0] < nx - reach and hi[1] < ny - reach):
+        inside = (ij[:, 0::2].view(np.uint64) < nx) & (ij[:, 1::2].view(np.uint64) < ny)  # off the raster: empty row
         flat = np.where(inside, flat, raster.empty_index)
     st = raster.stats.take(raster.index.take(flat), axis=0)  # (n, S, 11): moments of the cells' points, top
 
@@ -289,20 +287,13 @@ def _raster_chunk(
     # edge, in the raster's axes (x, y relative to its corner; fit_plane centres the moments, so that loses nothing
     # on maps up to kilometres); then moved to the pivot and the slopes rotated into the start frame.
     mom = tmpl.ones @ st  # (n, 11): a matrix product is the fastest sum over the samples
-    n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
-    gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
-    ref += gx * px
-    ref += gy * py
-    c, s = rot.real / inv, rot.imag / inv
-    gu, gv = c * gx + s * gy, c * gy - s * gx
+    chord = tmpl.chord.take(primitives, axis=0)  # (n, 2): cos, sin of the chord heading relative to the start
+    planes = _planes_few if n <= _FEW else _planes_many
+    gu, gv, ref, residual, ok, pitch, roll = planes(mom, xy, heading, chord)
+    n1 = mom[:, 0]
     reference_z = ref + raster.centre_z
     if not n1.all():
         reference_z[n1 == 0] = np.nan
-    ca, sa = tmpl.chord.take(primitives, axis=0).T
-    slope_fwd = gu * ca + gv * sa  # `plane_angles` with the chord's cos, sin from the template
-    slope_left = gv * ca - gu * sa
-    pitch = np.arctan(slope_fwd)
-    roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
 
     # Belly: highest raster-cell maximum of the central band above the plane (at the sample position).
     nb = 2 * N_CENTRAL * GRID_ROWS * k  # samples of the two wheel bands (they come first)
@@ -323,3 +314,78 @@ def _raster_chunk(
         bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows,
         fast_fill=True,
     )
+
+
+_FEW = 16
+"""Batches of at most this many edges (the planner's 9 successors) fit their planes in Python floats."""
+
+
+def _planes_many(
+    mom: np.ndarray, xy: np.ndarray, heading: np.ndarray, chord: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Planes of n edges from their summed raster moments, vectorised.
+
+    Parameters
+    ----------
+    mom : (n, 11) float
+        Σ of `PointRaster.stats` over each edge's samples (x, y relative to the raster corner).
+    xy : (n, 2) float
+        Pivots relative to the raster corner [m].
+    heading : (n,) complex
+        e^{iθ} of the start yaw.
+    chord : (n, 2) float
+        cos, sin of the chord heading relative to the start yaw.
+
+    Returns
+    -------
+    gu, gv, ref, residual, ok, pitch, roll : (n,) arrays
+        Start-frame slopes [m/m], plane height at the pivot relative to ``centre_z`` [m], RMS residual [m], fit
+        well posed, pitch and roll [rad] (`fit_plane` and `plane_angles`' arithmetic).
+    """
+    n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
+    gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
+    ref += gx * xy[:, 0]
+    ref += gy * xy[:, 1]
+    c, s = heading.real, heading.imag
+    gu, gv = c * gx + s * gy, c * gy - s * gx
+    ca, sa = chord.T
+    slope_fwd = gu * ca + gv * sa
+    slope_left = gv * ca - gu * sa
+    pitch = np.arctan(slope_fwd)
+    roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
+    return gu, gv, ref, residual, ok, pitch, roll
+
+
+def _planes_few(
+    mom: np.ndarray, xy: np.ndarray, heading: np.ndarray, chord: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """`_planes_many` for a few edges, edge by edge in Python floats: the same arithmetic in the same order (IEEE
+    double either way; ``math.atan``/``atan2`` may differ from numpy's in the last bit), without the ≈ 60 numpy calls
+    on 9-element arrays that cost more than the arithmetic (tested equal to 1e-12)."""
+    rows = []
+    for (cnt, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz, _), (x0, y0), th, (ca, sa) in zip(
+        mom.tolist(), xy.tolist(), heading.tolist(), chord.tolist(), strict=True
+    ):
+        safe = cnt if cnt > 1.0 else 1.0
+        ubar, vbar, zbar = sx / safe, sy / safe, sz / safe
+        cuu = sxx - sx * ubar
+        cvv = syy - sy * vbar
+        cuv = sxy - sx * vbar
+        cuz = sxz - sx * zbar
+        cvz = syz - sy * zbar
+        czz = szz - sz * zbar
+        det = cuu * cvv - cuv * cuv
+        ok = cnt >= 3 and det > 1e-9 * max(cuu * cvv, 1e-300)
+        gx = (cvv * cuz - cuv * cvz) / det if ok else 0.0
+        gy = (cuu * cvz - cuv * cuz) / det if ok else 0.0
+        residual = math.sqrt(max(czz - gx * cuz - gy * cvz, 0.0) / safe)
+        ref = zbar - gx * ubar - gy * vbar
+        ref += gx * x0
+        ref += gy * y0
+        c, s = th.real, th.imag
+        gu, gv = c * gx + s * gy, c * gy - s * gx
+        fwd = gu * ca + gv * sa
+        left = gv * ca - gu * sa
+        rows.append((gu, gv, ref, residual, ok, math.atan(fwd), math.atan2(left, math.sqrt(1.0 + fwd * fwd))))
+    gu, gv, ref, residual, ok, pitch, roll = np.array(rows, dtype=np.float64).T
+    return gu, gv, ref, residual, ok.astype(bool), pitch, roll
