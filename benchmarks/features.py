@@ -10,6 +10,14 @@ Patterns measured in one run on the same cloud, for the exact path (``edge_featu
     the vectorised results.
 
     .venv/bin/python benchmarks/features.py [--quick] [--families] [--accuracy]
+    .venv/bin/python benchmarks/features.py --node [--quick]
+
+``--node`` (issue 9: features + safety check per planner node) times, in one run and interleaved, the raster path
+against its frozen pre-issue-9 copy (``tests/features/reference_raster.py``) and the exact path: 9 edges per call
+on the benchmark cloud, then inside the planner (conv1d, the planner's defaults) on the 14 m met problem of issue 9
+(met 30 m seed 5, (6, 6, 0) → (18, 14)) and on the ``benchmarks/planner.py --range`` conv1d problems (met 44 m seed
+1, 5–50 m): features + safety ms per node, model ms per node, node time, wall time. Writes
+benchmarks/results/features_node.json.
 
 ``--families`` also reports, for 3,000 random edges on each procedural terrain family (seed 1, sampled at
 256 pts/m²), the fraction that passes the safety check and how often each flag fires.
@@ -221,13 +229,133 @@ def raster_accuracy(lattice: Lattice, spec, n: int = 3000, subs: tuple[int, ...]
     return out
 
 
+def _reference_raster():
+    """The raster path as it was before issue 9 (a frozen copy kept with the tests)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "features"))
+    from reference_raster import reference_raster_features
+
+    return reference_raster_features
+
+
+def node_benchmark(args: argparse.Namespace) -> None:
+    """``--node``: the module docstring's figures, printed and written to ``args.out`` (features_node.json)."""
+    import joulepath.features.raster as raster_module
+    from joulepath.models import load_model
+    from joulepath.planning import Planner
+    from joulepath.terrain import Terrain, sample_cloud
+    from joulepath.terrain.families import generate
+
+    paths = {"new": raster_module.raster_features, "old": _reference_raster()}
+    lattice, spec = Lattice(), default_spec()
+    rep = 3 if args.quick else 7
+    load_start = os.getloadavg()[0]
+
+    # 1. Nine edges per call (one planner node), 200 nodes of the benchmark cloud.
+    cloud = make_cloud()
+    cloud_raster(cloud, RASTER_SUB)
+    cloud_data(cloud)
+    nodes = np.random.default_rng(0).uniform(3.0, SIZE - 3.0, (200, 3))
+    nine = np.arange(9)
+    calls = {"new": paths["new"], "old": paths["old"], "exact": edge_features}
+    wall: dict[str, list[float]] = {k: [] for k in calls}
+    cpu: dict[str, list[float]] = {k: [] for k in calls}
+    for _ in range(rep):  # interleaved, so that a burst of load hits all three alike
+        for name, fn in calls.items():
+            t, c = time.perf_counter(), time.process_time()
+            for node in nodes:
+                fn(cloud, np.repeat(node[None], 9, axis=0), nine, lattice, spec)
+            wall[name].append((time.perf_counter() - t) / len(nodes) * 1e3)
+            cpu[name].append((time.process_time() - c) / len(nodes) * 1e3)
+    per_call = {name: {"node_ms_wall_best": min(wall[name]), "node_ms_wall_median": float(np.median(wall[name])),
+                       "node_ms_cpu_best": min(cpu[name])} for name in calls}
+    per_call["ratio_old_over_new_wall_median"] = float(np.median(np.array(wall["old"]) / np.array(wall["new"])))
+    per_call["ratio_old_over_new_cpu_best"] = min(cpu["old"]) / min(cpu["new"])
+    print(f"9 edges per call (200 nodes, best of {rep}, load {os.getloadavg()[0]:.1f}):")
+    for name in calls:
+        print(f"  {name:6s} {per_call[name]['node_ms_wall_best']:.3f} ms wall (median "
+              f"{per_call[name]['node_ms_wall_median']:.3f}), {per_call[name]['node_ms_cpu_best']:.3f} ms CPU")
+    print(f"  old / new: ×{per_call['ratio_old_over_new_wall_median']:.2f} wall (median of pairs), "
+          f"×{per_call['ratio_old_over_new_cpu_best']:.2f} CPU")
+
+    # 2. Inside the planner: the conv1d with plan's defaults, fresh planner per query (cold caches).
+    model = load_model("conv1d", spec=spec)
+    hm = generate("met", size=30.0, resolution=0.0625, seed=5)
+    problems = [("met30_seed5_14m", Terrain(sample_cloud(hm, density=256.0, seed=0), hm, "met"),
+                 np.array([6.0, 6.0, 0.0]), np.array([18.0, 14.0]))]
+    if not args.quick:
+        import importlib.util
+
+        spec_mod = importlib.util.spec_from_file_location("bench_planner", Path(__file__).parent / "planner.py")
+        bench_planner = importlib.util.module_from_spec(spec_mod)
+        spec_mod.loader.exec_module(bench_planner)
+        hm44 = generate("met", size=44.0, resolution=0.0625, seed=1)
+        t44 = Terrain(sample_cloud(hm44, density=256.0, seed=0), hm44, "met")
+        for d, start, goal in bench_planner.range_problems(44.0, (5.0, 15.0, 30.0, 50.0)):
+            problems.append((f"met44_seed1_{d:.0f}m_{'a' if start[1] < 22 else 'b'}", t44, start, goal))
+    rows = []
+    for name, terrain, start, goal in problems:
+        Planner(model, terrain).plan(start, goal)  # warm-up: raster, index, model session
+        row: dict[str, object] = {"problem": name, "start": start.tolist(), "goal": goal.tolist()}
+        for _ in range(1 if args.quick else 2):
+            for path, fn in paths.items():
+                raster_module.raster_features = fn
+                try:
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    r = Planner(model, terrain).plan(start, goal)
+                    wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+                finally:
+                    raster_module.raster_features = paths["new"]
+                n = max(r.nodes_expanded, 1)
+                res = {"reason": r.reason, "nodes_expanded": r.nodes_expanded, "wall_s": wall_s, "cpu_s": cpu_s,
+                       "features_safety_ms_per_node": 1e3 * r.stats["safety_time_s"] / n,
+                       "model_ms_per_node": 1e3 * r.stats["model_time_s"] / n, "node_time_ms": 1e3 * r.node_time_s,
+                       "cost_j": float(r.search_cost) if r.found else None}
+                best = row.get(path)
+                if best is None or res["node_time_ms"] < best["node_time_ms"]:
+                    row[path] = res
+        rows.append(row)
+        new, old = row["new"], row["old"]
+        print(f"{name}: {new['nodes_expanded']} nodes ({old['nodes_expanded']} old); features+safety "
+              f"{new['features_safety_ms_per_node']:.3f} ms/node (old {old['features_safety_ms_per_node']:.3f}), "
+              f"model {new['model_ms_per_node']:.3f}, node {new['node_time_ms']:.3f} ms (old "
+              f"{old['node_time_ms']:.3f}), search wall {new['wall_s']:.2f} s (old {old['wall_s']:.2f} s), CPU "
+              f"{new['cpu_s']:.2f} s (old {old['cpu_s']:.2f} s)")
+
+    def mean_of(path: str, key: str) -> float:  # weighted by nodes: total time over total nodes
+        num = sum(r[path][key] * r[path]["nodes_expanded"] for r in rows)
+        return num / max(sum(r[path]["nodes_expanded"] for r in rows), 1)
+
+    summary = {path: {k: mean_of(path, k) for k in ("features_safety_ms_per_node", "model_ms_per_node",
+                                                    "node_time_ms")} for path in paths}
+    print(f"all problems, per node: features+safety {summary['new']['features_safety_ms_per_node']:.3f} ms (old "
+          f"{summary['old']['features_safety_ms_per_node']:.3f}), node {summary['new']['node_time_ms']:.3f} ms (old "
+          f"{summary['old']['node_time_ms']:.3f}); load {load_start:.1f} → {os.getloadavg()[0]:.1f}")
+    doc = {"benchmark": "features_node", "target_features_safety_ms_per_node": 0.3,
+           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min_start": load_start,
+                       "load_avg_1min_end": os.getloadavg()[0]},
+           "timing": f"9-edge calls: best and median of {rep} interleaved runs; planner: best node time of "
+                     f"{1 if args.quick else 2} fresh planners per path",
+           "per_call_9_edges": per_call, "planner": rows, "planner_per_node": summary}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--families", action="store_true", help="safety-check statistics per terrain family")
     ap.add_argument("--accuracy", action="store_true", help="raster path vs exact path on five terrains")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "features.json"))
+    ap.add_argument("--node", action="store_true", help="issue 9: raster path per planner node, new vs old")
+    ap.add_argument("--out", default=None, help="JSON path (default results/features.json, --node: features_node.json)")
     args = ap.parse_args()
+    results = Path(__file__).parent / "results"
+    if args.node:
+        args.out = args.out or str(results / "features_node.json")
+        node_benchmark(args)
+        return
+    args.out = args.out or str(results / "features.json")
     rep = 2 if args.quick else 5
     lattice, spec = Lattice(), default_spec()
     rng = np.random.default_rng(0)

@@ -263,24 +263,13 @@ def _raster_chunk(
 ) -> EdgeFeatures:
     n = poses.shape[0]
     k = raster.sub * raster.sub
-    nx, ny = raster.shape
-    # World position in raster cells of every sample: (u + iv)·e^{iθ}/cell + pivot, as one complex product.
-    inv = 1.0 / raster.cell
     xy = poses[:, :2] - raster.lo  # (n, 2) pivots relative to the raster's corner [m]
-    lo, hi = xy.min(axis=0) * inv, xy.max(axis=0) * inv
     heading = np.exp(1j * poses[:, 2])  # (n,) cos θ + i sin θ
-    f = tmpl.w.take(primitives, axis=0)
-    f *= (heading * inv)[:, None]
-    f += xy.view(np.complex128) * inv  # (n, 1): x + iy of the pivot [raster cells]
-    # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
-    # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
-    ij = f.view(np.float64).astype(np.int64)  # (n, 2 S): x, y cell of each sample, interleaved
-    flat = ij[:, 1::2] * nx
-    flat += ij[:, 0::2]
-    reach = _REACH * inv  # no sample lies farther than this from its pivot [raster cells]
-    if not (lo[0] >= reach and lo[1] >= reach and hi[0] < nx - reach and hi[1] < ny - reach):
-        inside = (ij[:, 0::2].view(np.uint64) < nx) & (ij[:, 1::2].view(np.uint64) < ny)  # off the raster: empty row
-        flat = np.where(inside, flat, raster.empty_index)
+    flat = None
+    if n <= _FEW and (n == 1 or (poses[1:] == poses[0]).all()):  # one planner node: its pivot's cell offsets
+        flat = _node_cells(raster, tmpl, xy[0].tolist(), float(poses[0, 2]), heading[:1], primitives)
+    if flat is None:
+        flat = _sample_cells(raster, tmpl, xy, heading, primitives)
     st = raster.stats.take(raster.index.take(flat), axis=0)  # (n, S, 11): moments of the cells' points, top
 
     # Plane: the exact least-squares fit over the points of the sampled raster cells, from their moments summed per
@@ -314,6 +303,84 @@ def _raster_chunk(
         bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows,
         fast_fill=True,
     )
+
+
+def _sample_cells(
+    raster: PointRaster, tmpl: _Template, xy: np.ndarray, heading: np.ndarray, primitives: np.ndarray
+) -> np.ndarray:
+    """(n, S) int64 flat raster cell of every sample of n edges (`PointRaster.empty_index` off the raster).
+
+    The world position in raster cells of every sample is (u + iv)·e^{iθ}/cell + pivot, one complex product;
+    ``xy`` (n, 2) are the pivots relative to the raster corner [m], ``heading`` (n,) e^{iθ}.
+    """
+    nx, ny = raster.shape
+    inv = 1.0 / raster.cell
+    lo, hi = xy.min(axis=0) * inv, xy.max(axis=0) * inv
+    f = tmpl.w.take(primitives, axis=0)
+    f *= (heading * inv)[:, None]
+    f += xy.view(np.complex128) * inv  # (n, 1): x + iy of the pivot [raster cells]
+    # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
+    # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
+    ij = f.view(np.float64).astype(np.int64)  # (n, 2 S): x, y cell of each sample, interleaved
+    flat = ij[:, 1::2] * nx
+    flat += ij[:, 0::2]
+    reach = _REACH * inv  # no sample lies farther than this from its pivot [raster cells]
+    if not (lo[0] >= reach and lo[1] >= reach and hi[0] < nx - reach and hi[1] < ny - reach):
+        inside = (ij[:, 0::2].view(np.uint64) < nx) & (ij[:, 1::2].view(np.uint64) < ny)  # off the raster: empty row
+        flat = np.where(inside, flat, raster.empty_index)
+    return flat
+
+
+_OFFSETS: dict[tuple, np.ndarray | int] = {}
+"""`_node_cells`' tables: per (raster width, cell, template, yaw, rounded fractional pivot cell) the (p, S) flat cell
+offsets of every primitive's samples, or how often the key was seen before its table is built (at the second
+sighting; −1: refused)."""
+_OFFSETS_MAX = 4096
+"""Keys `_OFFSETS` holds at most (lattice mode needs heading bins × a few fractions; hybrid poses rarely repeat)."""
+_FRACTION_DIGITS = 9
+"""Pivots whose fractional cell position agrees to this many decimals share a table."""
+_TIE = 1e-6
+"""A table is refused when a sample lies within this [raster cells] of a cell boundary, where the pivot's own
+fraction (within 5e-10 of the key's) could floor it the other way."""
+
+
+def _node_cells(
+    raster: PointRaster, tmpl: _Template, pivot: list[float], yaw: float, heading: np.ndarray, primitives: np.ndarray
+) -> np.ndarray | None:
+    """`_sample_cells` for edges that all start at one pose (a planner node), from a cached table; None: not cached.
+
+    The lattice planner's states repeat the same headings at the same fractional raster position (its 0.125 m
+    cells are 2 raster cells), so a sample's cell is the pivot's cell plus an offset fixed per (heading,
+    primitive): floor(o + d) = floor(o) + floor(frac(o) + d) for pivot o and rotated sample offset d. The table is
+    built from the exact ``d`` of `_sample_cells` and refused if any frac + d lies within `_TIE` of an integer, so
+    a cached result equals `_sample_cells`' exactly (tested); off-raster pivots, unseen keys and ties return None.
+    """
+    inv = 1.0 / raster.cell
+    ox, oy = pivot[0] * inv, pivot[1] * inv
+    ix, iy = math.floor(ox), math.floor(oy)
+    nx, ny = raster.shape
+    reach = _REACH * inv
+    if not (reach <= ix and ix + 1 < nx - reach and reach <= iy and iy + 1 < ny - reach):
+        return None
+    fx, fy = round(ox - ix, _FRACTION_DIGITS), round(oy - iy, _FRACTION_DIGITS)
+    key = (nx, raster.cell, id(tmpl), yaw, fx, fy)  # what the offsets depend on (templates live for good)
+    table = _OFFSETS.get(key, 0)
+    if isinstance(table, int):  # not built: count the sighting, build at the second one
+        if table == 0:
+            if len(_OFFSETS) < _OFFSETS_MAX:
+                _OFFSETS[key] = 1
+            return None
+        f = tmpl.w * (heading[0] * inv)  # (p, S): the same rotated offsets as `_sample_cells`
+        f += complex(fx, fy)
+        part = f.view(np.float64)
+        if np.abs(part - np.round(part)).min() < _TIE:
+            _OFFSETS[key] = table = -1  # a sample on a cell boundary: never cached
+        else:
+            ij = np.floor(part).astype(np.int64)
+            table = _OFFSETS[key] = ij[:, 1::2] * nx + ij[:, 0::2]
+    if isinstance(table, int):
+        return None
+    return table.take(primitives, axis=0) + (iy * nx + ix)
 
 
 _FEW = 16
