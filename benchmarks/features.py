@@ -294,13 +294,26 @@ def node_benchmark(args: argparse.Namespace) -> None:
         t44 = Terrain(sample_cloud(hm44, density=256.0, seed=0), hm44, "met")
         for d, start, goal in bench_planner.range_problems(44.0, (5.0, 15.0, 30.0, 50.0)):
             problems.append((f"met44_seed1_{d:.0f}m_{'a' if start[1] < 22 else 'b'}", t44, start, goal))
+    spent = {"cpu": 0.0, "wall": 0.0}
+
+    def clocked(fn):  # the features call's own CPU and wall time, robust to the machine's load
+        def call(*a, **kw):
+            t, c = time.perf_counter(), time.process_time()
+            try:
+                return fn(*a, **kw)
+            finally:
+                spent["cpu"] += time.process_time() - c
+                spent["wall"] += time.perf_counter() - t
+        return call
+
     rows = []
     for name, terrain, start, goal in problems:
         Planner(model, terrain).plan(start, goal)  # warm-up: raster, index, model session
         row: dict[str, object] = {"problem": name, "start": start.tolist(), "goal": goal.tolist()}
-        for _ in range(1 if args.quick else 2):
+        for _ in range(1 if args.quick else 3):
             for path, fn in paths.items():
-                raster_module.raster_features = fn
+                raster_module.raster_features = clocked(fn)
+                spent.update(cpu=0.0, wall=0.0)
                 try:
                     t0, c0 = time.perf_counter(), time.process_time()
                     r = Planner(model, terrain).plan(start, goal)
@@ -310,6 +323,9 @@ def node_benchmark(args: argparse.Namespace) -> None:
                 n = max(r.nodes_expanded, 1)
                 res = {"reason": r.reason, "nodes_expanded": r.nodes_expanded, "wall_s": wall_s, "cpu_s": cpu_s,
                        "features_safety_ms_per_node": 1e3 * r.stats["safety_time_s"] / n,
+                       "features_call_ms_per_node_wall": 1e3 * spent["wall"] / n,
+                       "features_call_ms_per_node_cpu": 1e3 * spent["cpu"] / n,
+                       "node_time_ms_cpu": 1e3 * cpu_s / n,
                        "model_ms_per_node": 1e3 * r.stats["model_time_s"] / n, "node_time_ms": 1e3 * r.node_time_s,
                        "cost_j": float(r.search_cost) if r.found else None}
                 best = row.get(path)
@@ -318,7 +334,8 @@ def node_benchmark(args: argparse.Namespace) -> None:
         rows.append(row)
         new, old = row["new"], row["old"]
         print(f"{name}: {new['nodes_expanded']} nodes ({old['nodes_expanded']} old); features+safety "
-              f"{new['features_safety_ms_per_node']:.3f} ms/node (old {old['features_safety_ms_per_node']:.3f}), "
+              f"{new['features_safety_ms_per_node']:.3f} ms/node (old {old['features_safety_ms_per_node']:.3f}; "
+              f"CPU {new['features_call_ms_per_node_cpu']:.3f}, old {old['features_call_ms_per_node_cpu']:.3f}), "
               f"model {new['model_ms_per_node']:.3f}, node {new['node_time_ms']:.3f} ms (old "
               f"{old['node_time_ms']:.3f}), search wall {new['wall_s']:.2f} s (old {old['wall_s']:.2f} s), CPU "
               f"{new['cpu_s']:.2f} s (old {old['cpu_s']:.2f} s)")
@@ -327,16 +344,20 @@ def node_benchmark(args: argparse.Namespace) -> None:
         num = sum(r[path][key] * r[path]["nodes_expanded"] for r in rows)
         return num / max(sum(r[path]["nodes_expanded"] for r in rows), 1)
 
-    summary = {path: {k: mean_of(path, k) for k in ("features_safety_ms_per_node", "model_ms_per_node",
-                                                    "node_time_ms")} for path in paths}
-    print(f"all problems, per node: features+safety {summary['new']['features_safety_ms_per_node']:.3f} ms (old "
-          f"{summary['old']['features_safety_ms_per_node']:.3f}), node {summary['new']['node_time_ms']:.3f} ms (old "
-          f"{summary['old']['node_time_ms']:.3f}); load {load_start:.1f} → {os.getloadavg()[0]:.1f}")
+    keys = ("features_safety_ms_per_node", "features_call_ms_per_node_cpu", "model_ms_per_node", "node_time_ms",
+            "node_time_ms_cpu")
+    summary = {path: {k: mean_of(path, k) for k in keys} for path in paths}
+    sn, so = summary["new"], summary["old"]
+    print(f"all problems, per node: features+safety {sn['features_safety_ms_per_node']:.3f} ms wall (old "
+          f"{so['features_safety_ms_per_node']:.3f}), features call {sn['features_call_ms_per_node_cpu']:.3f} ms CPU "
+          f"(old {so['features_call_ms_per_node_cpu']:.3f}); node {sn['node_time_ms']:.3f} ms wall (old "
+          f"{so['node_time_ms']:.3f}), {sn['node_time_ms_cpu']:.3f} ms CPU (old {so['node_time_ms_cpu']:.3f}); "
+          f"load {load_start:.1f} → {os.getloadavg()[0]:.1f}")
     doc = {"benchmark": "features_node", "target_features_safety_ms_per_node": 0.3,
            "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min_start": load_start,
                        "load_avg_1min_end": os.getloadavg()[0]},
            "timing": f"9-edge calls: best and median of {rep} interleaved runs; planner: best node time of "
-                     f"{1 if args.quick else 2} fresh planners per path",
+                     f"{1 if args.quick else 3} fresh planners per path; *_cpu: process CPU time (robust to load)",
            "per_call_9_edges": per_call, "planner": rows, "planner_per_node": summary}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")

@@ -337,6 +337,9 @@ offsets of every primitive's samples, or how often the key was seen before its t
 sighting; −1: refused)."""
 _OFFSETS_MAX = 4096
 """Keys `_OFFSETS` holds at most (lattice mode needs heading bins × a few fractions; hybrid poses rarely repeat)."""
+_TABLES_MAX = 512
+"""Tables `_OFFSETS` builds at most (27 kB each for 9 primitives at ``sub = 1``: ≤ 14 MB)."""
+_TABLES_BUILT = [0]
 _FRACTION_DIGITS = 9
 """Pivots whose fractional cell position agrees to this many decimals share a table."""
 _TIE = 1e-6
@@ -366,10 +369,11 @@ def _node_cells(
     key = (nx, raster.cell, id(tmpl), yaw, fx, fy)  # what the offsets depend on (templates live for good)
     table = _OFFSETS.get(key, 0)
     if isinstance(table, int):  # not built: count the sighting, build at the second one
-        if table == 0:
-            if len(_OFFSETS) < _OFFSETS_MAX:
+        if table <= 0 or _TABLES_BUILT[0] >= _TABLES_MAX:
+            if table == 0 and len(_OFFSETS) < _OFFSETS_MAX:
                 _OFFSETS[key] = 1
             return None
+        _TABLES_BUILT[0] += 1
         f = tmpl.w * (heading[0] * inv)  # (p, S): the same rotated offsets as `_sample_cells`
         f += complex(fx, fy)
         part = f.view(np.float64)
@@ -378,8 +382,8 @@ def _node_cells(
         else:
             ij = np.floor(part).astype(np.int64)
             table = _OFFSETS[key] = ij[:, 1::2] * nx + ij[:, 0::2]
-    if isinstance(table, int):
-        return None
+        if isinstance(table, int):
+            return None
     return table.take(primitives, axis=0) + (iy * nx + ix)
 
 
