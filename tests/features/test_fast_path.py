@@ -167,19 +167,24 @@ def test_hole_fill_exact_is_bit_identical_and_fast_is_within_its_bound():
     assert fast_cases >= 5
 
 
-def test_node_cell_tables_give_exactly_the_general_sample_cells():
+@pytest.mark.parametrize("sub", [1, 2])
+def test_node_cell_tables_give_exactly_the_general_sample_cells(sub, monkeypatch):
     """Lattice-mode nodes (0.125 m cells, 32 headings) read their samples' raster cells from a cached table: the
     cells equal the general complex-product path's on every node, and a table is refused where a sample lies on a
     cell boundary (a grid-aligned cloud: the raster's corner and the lattice share binary fractions)."""
-    from joulepath.features.raster import _OFFSETS, _node_cells, _sample_cells, _template, cloud_raster
+    import joulepath.features.raster as raster_module
+    from joulepath.features.raster import _node_cells, _sample_cells, _template, cloud_raster
+
+    monkeypatch.setattr(raster_module, "_OFFSETS", {})  # fresh tables: other tests' planners may have used the cap
+    monkeypatch.setattr(raster_module, "_TABLES_BUILT", [0])
 
     aligned = np.stack(np.meshgrid(np.arange(0, 8, 1 / 32), np.arange(0, 8, 1 / 32)), -1).reshape(-1, 2)
     clouds = [held_out_cloud("bumps", 0)[0], PointCloud(np.c_[aligned, 0.1 * np.sin(aligned[:, 0])])]
-    tmpl = _template(LAT, -SPEC.geometry.wheelbase / 2.0, 1)
+    tmpl = _template(LAT, -SPEC.geometry.wheelbase / 2.0, sub)
     rng = np.random.default_rng(3)
     used = refused = 0
     for cloud, (lo, hi) in zip(clouds, [(-2.0, 2.0), (2.5, 5.5)], strict=True):
-        raster = cloud_raster(cloud)
+        raster = cloud_raster(cloud, sub)
         for _ in range(2):  # the second sighting of a key builds its table
             for _ in range(150):
                 cell = rng.integers(round(lo / 0.125), round(hi / 0.125), 2)
@@ -191,5 +196,6 @@ def test_node_cell_tables_give_exactly_the_general_sample_cells():
                 if table is not None:
                     used += 1
                     assert np.array_equal(table, _sample_cells(raster, tmpl, xy, heading, prims))
-        refused += sum(1 for v in _OFFSETS.values() if isinstance(v, int) and v < 0)
+        tables = [v for k, v in raster_module._OFFSETS.items() if k[0] == raster.shape[0]]
+        refused += sum(1 for v in tables if isinstance(v, int) and v < 0)
     assert used > 100 and refused > 0
