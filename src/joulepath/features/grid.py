@@ -776,8 +776,9 @@ def _fill_lines(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, bool
 
 _LINE_GAP = float(2**36)
 """Spacing of consecutive lines on `_fill_lines_fast`'s interpolation axis (in entries)."""
-_LINE_AXIS: dict[tuple[int, int], np.ndarray] = {}
-"""`_fill_lines_fast`'s interpolation coordinate of every flat entry, per (size, line length)."""
+_LINE_AXIS: dict[int, np.ndarray] = {}
+"""`_fill_lines_fast`'s interpolation coordinate of every flat entry, per line length (one array, grown as needed:
+the coordinates of n entries are the first n of any longer one)."""
 
 
 def _fill_lines_fast(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -801,10 +802,10 @@ def _fill_lines_fast(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray,
     out = v.copy()
     if holes.size == 0:
         return out.reshape(shape), False
-    axis = _LINE_AXIS.get((kn.size, m))
-    if axis is None:
-        j = np.arange(kn.size)
-        axis = _LINE_AXIS[(kn.size, m)] = j + (j // m) * (_LINE_GAP - m)
+    axis = _LINE_AXIS.get(m)
+    if axis is None or axis.size < kn.size:
+        j = np.arange(min(max(kn.size, 2 * (0 if axis is None else axis.size)), 2**17 * m))
+        axis = _LINE_AXIS[m] = j + (j // m) * (_LINE_GAP - m)
     kidx = np.flatnonzero(kn)
     out[holes] = np.interp(axis.take(holes), axis.take(kidx), v.take(kidx))
     return out.reshape(shape), False
