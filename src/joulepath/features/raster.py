@@ -9,7 +9,8 @@ then reads, for each of its 32 × 12 swath cells, the ``sub²`` raster cells und
 per primitive, moved to the edge's pose: a complex product, a floor and two gathers), sums the moments, and runs
 the exact path's arithmetic on them:
 
-* cell mean = Σz / Σ1 over the cell's sampled raster cells (empty cells filled along travel, as the exact path);
+* cell mean = Σz / Σ1 over the cell's sampled raster cells (empty cells filled along travel as the exact path, to
+  within 1e-9 m: `grid._fill_lines_fast`);
 * plane fit, residual: the exact least-squares fit over the points of the sampled raster cells (from their moments);
 * belly = highest raster-cell maximum in the central band above the plane; steps, gaps, coverage as exact.
 
