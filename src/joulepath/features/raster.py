@@ -9,7 +9,8 @@ then reads, for each of its 32 × 12 swath cells, the ``sub²`` raster cells und
 per primitive, moved to the edge's pose: a complex product, a floor and two gathers), sums the moments, and runs
 the exact path's arithmetic on them:
 
-* cell mean = Σz / Σ1 over the cell's sampled raster cells (empty cells filled along travel, as the exact path);
+* cell mean = Σz / Σ1 over the cell's sampled raster cells (empty cells filled along travel as the exact path, to
+  within 1e-9 m: `grid._fill_lines_fast`);
 * plane fit, residual: the exact least-squares fit over the points of the sampled raster cells (from their moments);
 * belly = highest raster-cell maximum in the central band above the plane; steps, gaps, coverage as exact.
 
@@ -21,6 +22,7 @@ exact path and where each path is used (exact for datasets, training and evaluat
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 
@@ -37,7 +39,6 @@ from joulepath.features.grid import (
     assemble_features,
     edge_arguments,
     fit_plane,
-    plane_angles,
 )
 from joulepath.lattice import Lattice, arc_poses
 from joulepath.rover import RoverSpec
@@ -157,6 +158,8 @@ class _Template:
         (u, v) [m] of the central-band samples (the last S_c = 4 · 32 · sub² samples).
     w : (p, S) complex
         u + i·v [m] of each sample.
+    chord : (p, 2) float
+        cos, sin of half the primitive's heading change (κL/2): the chord heading relative to the start yaw.
 
     The S = 12 · 32 · sub² samples are ordered (lateral cell, row, sub-cell) with the lateral cells in the order
     of `_LATERAL_ORDER`: the 8 band cells first (grid-column order), then the 4 central ones.
@@ -166,6 +169,7 @@ class _Template:
     ones: np.ndarray
     central: np.ndarray
     w: np.ndarray
+    chord: np.ndarray
 
 
 _TEMPLATES: dict[tuple, _Template] = {}
@@ -193,11 +197,13 @@ def _template(lattice: Lattice, s_start: float, sub: int) -> _Template:
     v = v.reshape(shape)[:, _LATERAL_ORDER].transpose(0, 1, 3, 2, 4).reshape(curv.size, -1)
     nb = 2 * N_CENTRAL * GRID_ROWS * sub * sub
     central = np.ascontiguousarray(np.stack([u[:, nb:], v[:, nb:]], axis=1))
+    half = curv * lattice.length / 2.0  # the arithmetic of `plane_angles`
     out = _TEMPLATES[key] = _Template(
         curvatures=curv,
         ones=np.ones(u.shape[1]),
         central=central,
         w=u + 1j * v,
+        chord=np.stack([np.cos(half), np.sin(half)], axis=1),
     )
     return out
 
@@ -258,49 +264,200 @@ def _raster_chunk(
 ) -> EdgeFeatures:
     n = poses.shape[0]
     k = raster.sub * raster.sub
-    nx, ny = raster.shape
-    # World position in raster cells of every sample: (u + iv)·e^{iθ}/cell + pivot, as one complex product.
-    inv = 1.0 / raster.cell
-    rot = np.exp(1j * poses[:, 2]) * inv
-    origin = (poses[:, 0] - raster.lo[0]) * inv + 1j * ((poses[:, 1] - raster.lo[1]) * inv)
-    f = tmpl.w[primitives] * rot[:, None]
-    f += origin[:, None]
-    # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
-    # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
-    ij = f.view(np.float64).astype(np.int64).reshape(n, -1, 2)
-    flat = ij[..., 1] * nx
-    flat += ij[..., 0]
-    margin = _REACH * inv
-    safe_x = (origin.real >= margin) & (origin.real < nx - margin)
-    if not np.all(safe_x & (origin.imag >= margin) & (origin.imag < ny - margin)):  # some samples may lie off it
-        inside = (ij[..., 0].view(np.uint64) < nx) & (ij[..., 1].view(np.uint64) < ny)
-        flat = np.where(inside, flat, raster.empty_index)
-    st = np.take(raster.stats, np.take(raster.index, flat), axis=0)  # (n, S, 11): moments of the cells' points, top
+    xy = poses[:, :2] - raster.lo  # (n, 2) pivots relative to the raster's corner [m]
+    heading = np.exp(1j * poses[:, 2])  # (n,) cos θ + i sin θ
+    flat = None
+    if n <= _FEW and (n == 1 or (poses[1:] == poses[0]).all()):  # one planner node: its pivot's cell offsets
+        flat = _node_cells(raster, tmpl, xy[0].tolist(), float(poses[0, 2]), heading[:1], primitives)
+    if flat is None:
+        flat = _sample_cells(raster, tmpl, xy, heading, primitives)
+    st = raster.stats.take(raster.index.take(flat), axis=0)  # (n, S, 11): moments of the cells' points, top
 
     # Plane: the exact least-squares fit over the points of the sampled raster cells, from their moments summed per
     # edge, in the raster's axes (x, y relative to its corner; fit_plane centres the moments, so that loses nothing
     # on maps up to kilometres); then moved to the pivot and the slopes rotated into the start frame.
     mom = tmpl.ones @ st  # (n, 11): a matrix product is the fastest sum over the samples
-    n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
-    gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
-    ref += gx * (poses[:, 0] - raster.lo[0])
-    ref += gy * (poses[:, 1] - raster.lo[1])
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    gu, gv = c * gx + s * gy, c * gy - s * gx
-    reference_z = np.where(n1 > 0, ref + raster.centre_z, np.nan)
-    pitch, roll = plane_angles(gu, gv, tmpl.curvatures[primitives], arc_length)
+    chord = tmpl.chord.take(primitives, axis=0)  # (n, 2): cos, sin of the chord heading relative to the start
+    planes = _planes_few if n <= _FEW else _planes_many
+    gu, gv, ref, residual, ok, pitch, roll = planes(mom, xy, heading, chord)
+    n1 = mom[:, 0]
+    reference_z = ref + raster.centre_z
+    if not n1.all():
+        reference_z[n1 == 0] = np.nan
 
     # Belly: highest raster-cell maximum of the central band above the plane (at the sample position).
     nb = 2 * N_CENTRAL * GRID_ROWS * k  # samples of the two wheel bands (they come first)
-    uvc = tmpl.central[primitives]
+    uvc = tmpl.central.take(primitives, axis=0)
     above = st[:, nb:, -1] - ref[:, None]
     above -= gu[:, None] * uvc[:, 0]
     above -= gv[:, None] * uvc[:, 1]
     max_belly = above.max(axis=1)
 
     per_cell = (n, 2 * N_CENTRAL, GRID_ROWS, k)
-    bcount = st[:, :nb, 0].reshape(per_cell).sum(axis=3)
-    bsum = st[:, :nb, 6].reshape(per_cell).sum(axis=3)
+    bcount = st[:, :nb, 0].reshape(per_cell)
+    bsum = st[:, :nb, 6].reshape(per_cell)
+    if k > 1:
+        bcount, bsum = bcount.sum(axis=3), bsum.sum(axis=3)
+    else:
+        bcount, bsum = bcount[..., 0], bsum[..., 0]
     return assemble_features(
-        bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows
+        bcount, bsum, ref, pitch, roll, residual, n1, ok, reference_z, max_belly, spec, max_step, gap_rows,
+        fast_fill=True,
     )
+
+
+def _sample_cells(
+    raster: PointRaster, tmpl: _Template, xy: np.ndarray, heading: np.ndarray, primitives: np.ndarray
+) -> np.ndarray:
+    """(n, S) int64 flat raster cell of every sample of n edges (`PointRaster.empty_index` off the raster).
+
+    The world position in raster cells of every sample is (u + iv)·e^{iθ}/cell + pivot, one complex product;
+    ``xy`` (n, 2) are the pivots relative to the raster corner [m], ``heading`` (n,) e^{iθ}.
+    """
+    nx, ny = raster.shape
+    inv = 1.0 / raster.cell
+    lo, hi = xy.min(axis=0) * inv, xy.max(axis=0) * inv
+    f = tmpl.w.take(primitives, axis=0)
+    f *= (heading * inv)[:, None]
+    f += xy.view(np.complex128) * inv  # (n, 1): x + iy of the pivot [raster cells]
+    # Truncation is floor() for samples on the raster (≥ 0); a sample in (−1, 0) lands in row or column 0, which is
+    # empty by construction (the raster starts one cell before the first point), like a sample off the raster.
+    ij = f.view(np.float64).astype(np.int64)  # (n, 2 S): x, y cell of each sample, interleaved
+    flat = ij[:, 1::2] * nx
+    flat += ij[:, 0::2]
+    reach = _REACH * inv  # no sample lies farther than this from its pivot [raster cells]
+    if not (lo[0] >= reach and lo[1] >= reach and hi[0] < nx - reach and hi[1] < ny - reach):
+        inside = (ij[:, 0::2].view(np.uint64) < nx) & (ij[:, 1::2].view(np.uint64) < ny)  # off the raster: empty row
+        flat = np.where(inside, flat, raster.empty_index)
+    return flat
+
+
+_OFFSETS: dict[tuple, np.ndarray | int] = {}
+"""`_node_cells`' tables: per (raster width, cell, template, yaw, rounded fractional pivot cell) the (p, S) flat cell
+offsets of every primitive's samples, or how often the key was seen before its table is built (at the second
+sighting; −1: refused)."""
+_OFFSETS_MAX = 4096
+"""Keys `_OFFSETS` holds at most (lattice mode needs heading bins × a few fractions; hybrid poses rarely repeat)."""
+_TABLES_MAX = 512
+"""Tables `_OFFSETS` builds at most (27 kB each for 9 primitives at ``sub = 1``: ≤ 14 MB)."""
+_TABLES_BUILT = [0]
+_FRACTION_DIGITS = 9
+"""Pivots whose fractional cell position agrees to this many decimals share a table."""
+_TIE = 1e-6
+"""A table is refused when a sample lies within this [raster cells] of a cell boundary, where the pivot's own
+fraction (within 5e-10 of the key's) could floor it the other way."""
+
+
+def _node_cells(
+    raster: PointRaster, tmpl: _Template, pivot: list[float], yaw: float, heading: np.ndarray, primitives: np.ndarray
+) -> np.ndarray | None:
+    """`_sample_cells` for edges that all start at one pose (a planner node), from a cached table; None: not cached.
+
+    The lattice planner's states repeat the same headings at the same fractional raster position (its 0.125 m
+    cells are 2 raster cells), so a sample's cell is the pivot's cell plus an offset fixed per (heading,
+    primitive): floor(o + d) = floor(o) + floor(frac(o) + d) for pivot o and rotated sample offset d. The table is
+    built from the exact ``d`` of `_sample_cells` and refused if any frac + d lies within `_TIE` of an integer, so
+    a cached result equals `_sample_cells`' exactly (tested); off-raster pivots, unseen keys and ties return None.
+    """
+    inv = 1.0 / raster.cell
+    ox, oy = pivot[0] * inv, pivot[1] * inv
+    ix, iy = math.floor(ox), math.floor(oy)
+    nx, ny = raster.shape
+    reach = _REACH * inv
+    if not (reach <= ix and ix + 1 < nx - reach and reach <= iy and iy + 1 < ny - reach):
+        return None
+    fx, fy = round(ox - ix, _FRACTION_DIGITS), round(oy - iy, _FRACTION_DIGITS)
+    key = (nx, raster.cell, id(tmpl), yaw, fx, fy)  # what the offsets depend on (templates live for good)
+    table = _OFFSETS.get(key, 0)
+    if isinstance(table, int):  # not built: count the sighting, build at the second one
+        if table <= 0 or _TABLES_BUILT[0] >= _TABLES_MAX:
+            if table == 0 and len(_OFFSETS) < _OFFSETS_MAX:
+                _OFFSETS[key] = 1
+            return None
+        _TABLES_BUILT[0] += 1
+        f = tmpl.w * (heading[0] * inv)  # (p, S): the same rotated offsets as `_sample_cells`
+        f += complex(fx, fy)
+        part = f.view(np.float64)
+        if np.abs(part - np.round(part)).min() < _TIE:
+            _OFFSETS[key] = table = -1  # a sample on a cell boundary: never cached
+        else:
+            ij = np.floor(part).astype(np.int64)
+            table = _OFFSETS[key] = ij[:, 1::2] * nx + ij[:, 0::2]
+        if isinstance(table, int):
+            return None
+    return table.take(primitives, axis=0) + (iy * nx + ix)
+
+
+_FEW = 16
+"""Batches of at most this many edges (the planner's 9 successors) fit their planes in Python floats."""
+
+
+def _planes_many(
+    mom: np.ndarray, xy: np.ndarray, heading: np.ndarray, chord: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Planes of n edges from their summed raster moments, vectorised.
+
+    Parameters
+    ----------
+    mom : (n, 11) float
+        Σ of `PointRaster.stats` over each edge's samples (x, y relative to the raster corner).
+    xy : (n, 2) float
+        Pivots relative to the raster corner [m].
+    heading : (n,) complex
+        e^{iθ} of the start yaw.
+    chord : (n, 2) float
+        cos, sin of the chord heading relative to the start yaw.
+
+    Returns
+    -------
+    gu, gv, ref, residual, ok, pitch, roll : (n,) arrays
+        Start-frame slopes [m/m], plane height at the pivot relative to ``centre_z`` [m], RMS residual [m], fit
+        well posed, pitch and roll [rad] (`fit_plane` and `plane_angles`' arithmetic).
+    """
+    n1, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz = mom[:, :-1].T
+    gx, gy, ref, residual, ok = fit_plane(n1, sx, sy, sz, sxx, syy, sxy, sxz, syz, szz)
+    ref += gx * xy[:, 0]
+    ref += gy * xy[:, 1]
+    c, s = heading.real, heading.imag
+    gu, gv = c * gx + s * gy, c * gy - s * gx
+    ca, sa = chord.T
+    slope_fwd = gu * ca + gv * sa
+    slope_left = gv * ca - gu * sa
+    pitch = np.arctan(slope_fwd)
+    roll = np.arctan2(slope_left, np.sqrt(1.0 + slope_fwd * slope_fwd))
+    return gu, gv, ref, residual, ok, pitch, roll
+
+
+def _planes_few(
+    mom: np.ndarray, xy: np.ndarray, heading: np.ndarray, chord: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """`_planes_many` for a few edges, edge by edge in Python floats: the same arithmetic in the same order (IEEE
+    double either way; ``math.atan``/``atan2`` may differ from numpy's in the last bit), without the ≈ 60 numpy calls
+    on 9-element arrays that cost more than the arithmetic (tested equal to 1e-12)."""
+    rows = []
+    for (cnt, sx, sy, sxx, syy, sxy, sz, sxz, syz, szz, _), (x0, y0), th, (ca, sa) in zip(
+        mom.tolist(), xy.tolist(), heading.tolist(), chord.tolist(), strict=True
+    ):
+        safe = cnt if cnt > 1.0 else 1.0
+        ubar, vbar, zbar = sx / safe, sy / safe, sz / safe
+        cuu = sxx - sx * ubar
+        cvv = syy - sy * vbar
+        cuv = sxy - sx * vbar
+        cuz = sxz - sx * zbar
+        cvz = syz - sy * zbar
+        czz = szz - sz * zbar
+        det = cuu * cvv - cuv * cuv
+        ok = cnt >= 3 and det > 1e-9 * max(cuu * cvv, 1e-300)
+        gx = (cvv * cuz - cuv * cvz) / det if ok else 0.0
+        gy = (cuu * cvz - cuv * cuz) / det if ok else 0.0
+        residual = math.sqrt(max(czz - gx * cuz - gy * cvz, 0.0) / safe)
+        ref = zbar - gx * ubar - gy * vbar
+        ref += gx * x0
+        ref += gy * y0
+        c, s = th.real, th.imag
+        gu, gv = c * gx + s * gy, c * gy - s * gx
+        fwd = gu * ca + gv * sa
+        left = gv * ca - gu * sa
+        rows.append((gu, gv, ref, residual, ok, math.atan(fwd), math.atan2(left, math.sqrt(1.0 + fwd * fwd))))
+    gu, gv, ref, residual, ok, pitch, roll = np.array(rows, dtype=np.float64).T
+    return gu, gv, ref, residual, ok.astype(bool), pitch, roll
