@@ -232,7 +232,7 @@ MALFORMED = {  # manifest.json content → words of the one-line error
     "no_seed": ({"-config.seed": None}, "lacks config key(s) seed"),
     "no_timestep_no_shard_size": ({"-config.timestep": None, "-config.shard_size": None},
                                   "lacks config key(s) shard_size, timestep"),
-    "version": ({"version": 2}, "format version 2"),
+    "version": ({"version": 3}, "format version 3"),  # 1 (older) and 2 (current) are read
 }
 
 

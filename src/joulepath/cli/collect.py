@@ -64,6 +64,9 @@ def collect(
         str | None, typer.Option("--ray-address", help="Ray cluster to join (default: $RAY_ADDRESS, else local).")
     ] = None,
     topic: Annotated[str | None, typer.Option("--topic", help="PointCloud2 topic of a ROS bag terrain.")] = None,
+    pairs: Annotated[
+        bool, typer.Option("--pairs", help="Consecutive primitive pairs: meter each edge driven on from another.")
+    ] = False,
 ) -> None:
     """Drive random primitives over a terrain in the simulator and write them as a Parquet dataset."""
     from joulepath.sim.collection import collect as run_collect
@@ -104,6 +107,7 @@ def collect(
             resolution=resolution,
             progress=progress,
             ray_address=ray_address,
+            pairs=pairs,
         )
     except KeyboardInterrupt:
         bar.stop()

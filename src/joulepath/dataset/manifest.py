@@ -16,7 +16,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from joulepath.dataset.schema import FORMAT, FORMAT_VERSION, MANIFEST
+from joulepath.dataset.schema import FORMAT, FORMAT_VERSION, MANIFEST, READABLE_VERSIONS
 from joulepath.errors import DatasetError
 from joulepath.fileio import write_json
 
@@ -102,7 +102,8 @@ def read_manifest(out: str | os.PathLike) -> dict[str, Any]:
     Raises
     ------
     DatasetError
-        Directory or manifest missing, not JSON, not a joulepath manifest, another format version, or a known key
+        Directory or manifest missing, not JSON, not a joulepath manifest, a format version not in
+        `READABLE_VERSIONS` (version 1 is read: `read_dataset` upgrades its shards), or a known key
         of the wrong type (`CONFIG_TYPES`; ``complete`` a bool; ``shards`` names → SHA-256), one line naming it.
     """
     path = Path(out) / MANIFEST
@@ -119,8 +120,11 @@ def read_manifest(out: str | os.PathLike) -> dict[str, Any]:
         raise DatasetError(f"{path} is not valid JSON (nested too deeply)") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT or "config" not in data:
         raise DatasetError(f"{path} is not a joulepath dataset manifest")
-    if data.get("version") != FORMAT_VERSION:
-        raise DatasetError(f"{path} has format version {data.get('version')!r}, this joulepath reads {FORMAT_VERSION}")
+    version = data.get("version")
+    if isinstance(version, bool) or version not in READABLE_VERSIONS:
+        older = ", ".join(str(v) for v in READABLE_VERSIONS if v != FORMAT_VERSION)
+        raise DatasetError(f"{path} has format version {version!r}, this joulepath reads {FORMAT_VERSION} "
+                           f"(and {older})")
     _check_types(path, data)
     return data
 

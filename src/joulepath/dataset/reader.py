@@ -10,7 +10,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from joulepath.dataset.manifest import file_sha256, read_manifest, require_config
-from joulepath.dataset.schema import shard_path
+from joulepath.dataset.schema import SCHEMA_V1, shard_path, upgrade_v1
 from joulepath.dataset.shards import is_well_formed, plan_shards, read_shard_bytes
 from joulepath.errors import DatasetError
 from joulepath.terrain import Terrain, load_terrain
@@ -22,7 +22,8 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
     Returns
     -------
     pyarrow.Table
-        Schema `SCHEMA`, one row per sample.
+        Schema `SCHEMA`, one row per sample. A version-1 dataset's shards (`SCHEMA_V1`) are read with the
+        transition columns at their settled-start defaults (`upgrade_v1`).
 
     Raises
     ------
@@ -35,6 +36,7 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
     cfg = require_config(manifest, ("n_trajectories", "shard_size"), path)
     recorded = manifest.get("shards", {})
     n, size = int(cfg["n_trajectories"]), int(cfg["shard_size"])
+    v1 = manifest.get("version") == 1
     ranges = plan_shards(n, size)
     tables = []
     missing: list[int] = []
@@ -51,6 +53,8 @@ def read_dataset(path: str | os.PathLike, *, include_faults: bool = False) -> pa
             continue
         if f.name in recorded and digest != recorded[f.name]:
             raise DatasetError(f"shard {f} changed after it was written (its sha256 differs from the manifest's)")
+        if v1 and t.schema.equals(SCHEMA_V1):
+            t = upgrade_v1(t)
         if not is_well_formed(t, stop - start):
             damaged.append(k)
             continue

@@ -18,7 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from joulepath.dataset.schema import SCHEMA, STATUSES
+from joulepath.dataset.schema import SCHEMA, SETTLED, STATUSES
 from joulepath.errors import DatasetError
 from joulepath.fileio import atomic_path
 
@@ -49,6 +49,12 @@ def shard_table(
     seed: int,
     curvature: np.ndarray,
     speed: float,
+    prev_primitives: np.ndarray | None = None,
+    prev_curvature: np.ndarray | None = None,
+    steering_energy: np.ndarray | None = None,
+    prev_energy: np.ndarray | None = None,
+    settled_energy: np.ndarray | None = None,
+    prev_settled_energy: np.ndarray | None = None,
 ) -> pa.Table:
     """One shard's table (schema `SCHEMA`) from per-sample arrays of length n.
 
@@ -71,8 +77,36 @@ def shard_table(
         Curvature of each sample's primitive [1/m].
     speed : float
         Commanded speed [m/s].
+    prev_primitives, prev_curvature : (n,) int, (n,) float, optional
+        Primitive driven just before the metered one (`SETTLED` = −1: a settled start, the default) and the
+        curvature [1/m] the rover comes from (default: ``curvature``, the settled start's steering preset).
+    steering_energy : (n,) float, optional
+        Net energy [J] of the steering motor over the metered arc (default null: not metered; NaN becomes null).
+    prev_energy : (n,) float, optional
+        Driven net energy [J] of the previous edge, wheels and steering (default null: none driven).
+    settled_energy, prev_settled_energy : (n,) float, optional
+        Net wheel energy [J] of the metered / the previous edge each driven alone from a settled start (defaults:
+        E_c − E_r, the row's own energy, and null).
     """
     n = len(ids)
+
+    def col(v: np.ndarray | None) -> pa.Array:  # NaN and None become null: not metered
+        if v is None:
+            return pa.nulls(n, pa.float64())
+        v = np.asarray(v, dtype=np.float64) + 0.0
+        return pa.array(v, pa.float64(), mask=~np.isfinite(v))
+
+    ec = np.asarray(energy_consumed, dtype=np.float64)
+    er = np.asarray(energy_recovered, dtype=np.float64)
+    prev = np.full(n, SETTLED) if prev_primitives is None else np.asarray(prev_primitives)
+    extra = {
+        "prev_primitive": pa.array(prev.astype(np.int8), pa.int8()),
+        "prev_curvature": pa.array(curvature if prev_curvature is None else prev_curvature, pa.float64()),
+        "steering_energy": col(steering_energy),
+        "prev_energy": col(prev_energy),
+        "settled_energy": col(ec - er if settled_energy is None else settled_energy),
+        "prev_settled_energy": col(prev_settled_energy),
+    }
     cols = {
         "sample_id": pa.array(ids, pa.int64()),
         "terrain": pa.array([terrain] * n, pa.string()),
@@ -90,6 +124,7 @@ def shard_table(
         "end_yaw": pa.array(end_poses[:, 2], pa.float64()),
         "seed": pa.array(np.full(n, seed, dtype=np.int64), pa.int64()),
         "shard": pa.array(np.full(n, shard, dtype=np.int32), pa.int32()),
+        **extra,
     }
     return pa.Table.from_arrays(list(cols.values()), schema=SCHEMA)
 

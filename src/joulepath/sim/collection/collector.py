@@ -29,6 +29,7 @@ import pyarrow as pa
 
 from joulepath.dataset import (
     DEFAULT_SHARD_SIZE,
+    FORMAT_VERSION,
     MANIFEST,
     SHARD_DIR,
     config_diff,
@@ -104,6 +105,7 @@ def collect(
     margin: float = 0.25,
     progress: ProgressFn | None = None,
     ray_address: str | None = None,
+    pairs: bool = False,
 ) -> CollectSummary:
     """Collect a dataset of simulated primitives on one terrain into directory ``out``.
 
@@ -137,6 +139,10 @@ def collect(
         ``progress(samples_done, samples_total)`` after each driven chunk.
     ray_address : str or None
         Cluster to join with ``backend="ray"`` (None: ``RAY_ADDRESS`` or a local instance).
+    pairs : bool
+        Collect consecutive primitive pairs (`joulepath.sim.transition.drive_pairs`): each sample drives a random
+        previous primitive into its metered one in one closed-loop drive (docs/dataset.md, "Transitions").
+        With ``resume`` it must match the manifest.
 
     Returns
     -------
@@ -161,6 +167,10 @@ def collect(
     _probe_lock(out)
 
     old = read_manifest(out) if (out / MANIFEST).exists() else None
+    if resume and old is not None and old.get("version") != FORMAT_VERSION:
+        raise DatasetError(f"{out} was collected by dataset format version {old.get('version')}; this joulepath "
+                           f"writes version {FORMAT_VERSION}: resume it with the joulepath that started it, or "
+                           "collect into a new directory")
     if resume and old is not None:
         oc = require_config(old, RESUME_KEYS, out)
         terrain = terrain if terrain is not None else out / oc["terrain"]
@@ -169,6 +179,7 @@ def collect(
         timestep = timestep if timestep is not None else oc["timestep"]
         resolution = resolution if resolution is not None else oc["resolution"]
         shard_size = shard_size if shard_size is not None else oc["shard_size"]
+        pairs = pairs or bool(oc.get("pairs", False))
     shard_size = DEFAULT_SHARD_SIZE if shard_size is None else shard_size
     if terrain is None or n_trajectories is None or seed is None:
         raise DatasetError("--terrain, --trajectories and --seed are required unless --resume finds a manifest")
@@ -191,6 +202,7 @@ def collect(
         spec=spec,
         lattice=lattice,
         sampler=PoseSampler.for_rover(spec, lattice, default_run_in(spec), margin),
+        pairs=bool(pairs),
     )
     config = job_config(job, file_sha256(terrain), resolution)
     fingerprint = config_fingerprint(config)

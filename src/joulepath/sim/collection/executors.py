@@ -12,6 +12,7 @@ thread polls the parent pid (`die_with_parent`).
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import signal
 import sys
@@ -23,8 +24,9 @@ from typing import Any
 import pyarrow as pa
 
 from joulepath.errors import DatasetError
-from joulepath.sim.collection.job import CollectJob, collect_shard
+from joulepath.sim.collection.job import CollectJob, DriveFn, collect_shard
 from joulepath.sim.simulator import Simulator
+from joulepath.sim.transition import drive_pairs
 from joulepath.terrain.heightmap import HeightMap
 
 BACKENDS = ("local", "ray")
@@ -59,6 +61,11 @@ def run_shards(
     return run_pool(job, hm, shards, min(int(workers), len(shards)), on_samples)
 
 
+def drive_fn(job: CollectJob, sim: Simulator) -> DriveFn:
+    """What drives ``job``'s samples on ``sim``: ``sim.drive``, or `drive_pairs` on it for a pair job."""
+    return functools.partial(drive_pairs, sim) if job.pairs else sim.drive
+
+
 def _simulator(hm: HeightMap, job: CollectJob, nthread: int | None) -> Simulator:
     return Simulator(hm, spec=job.spec, lattice=job.lattice, timestep=job.timestep, nthread=nthread)
 
@@ -70,7 +77,7 @@ def run_inline(
     sim = _simulator(hm, job, None)
     try:
         for k in shards:
-            yield k, collect_shard(job, hm, sim.drive, k, on_samples=on_samples)
+            yield k, collect_shard(job, hm, drive_fn(job, sim), k, on_samples=on_samples)
     finally:
         sim.close()
 
@@ -116,7 +123,8 @@ def _worker_init(hm: HeightMap, job: CollectJob, nthread: int | None, queue: Any
 def _worker_shard(shard: int) -> tuple[int, pa.Table]:
     w = _WORKER
     q = w["queue"]
-    table = collect_shard(w["job"], w["hm"], w["sim"].drive, shard, on_samples=q.put if q is not None else None)
+    table = collect_shard(w["job"], w["hm"], drive_fn(w["job"], w["sim"]), shard,
+                          on_samples=q.put if q is not None else None)
     return shard, table
 
 
@@ -180,7 +188,7 @@ class _RayShardWorker:
         self.sim = _simulator(hm, job, 1)
 
     def run(self, shard: int) -> tuple[int, pa.Table]:
-        return shard, collect_shard(self.job, self.hm, self.sim.drive, shard)
+        return shard, collect_shard(self.job, self.hm, drive_fn(self.job, self.sim), shard)
 
 
 def run_ray(

@@ -18,7 +18,7 @@ from joulepath.dataset import SCHEMA, fingerprint_of, read_shard, shard_path, sh
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec
 from joulepath.sim import simulator
-from joulepath.sim.collection.sampling import PoseSampler, sample_starts
+from joulepath.sim.collection.sampling import PoseSampler, sample_pairs, sample_starts
 from joulepath.terrain.heightmap import HeightMap
 
 
@@ -29,8 +29,9 @@ class DriveResultLike(Protocol):
     end_poses: np.ndarray
 
 
-DriveFn = Callable[[np.ndarray, np.ndarray], DriveResultLike]
-"""``drive(poses (n, 3), primitives (n,)) -> DriveResult``, e.g. ``Simulator.drive``."""
+DriveFn = Callable[..., DriveResultLike]
+"""``drive(poses (n, 3), primitives (n,)) -> DriveResult``, e.g. ``Simulator.drive``; for a pair job
+``drive(poses, prev_primitives (n,), primitives) -> PairDriveResult`` (`joulepath.sim.transition.drive_pairs`)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,9 @@ class CollectJob:
     sampler : PoseSampler
     chunk : int
         Samples per ``drive`` call inside a shard (progress granularity; does not change results).
+    pairs : bool
+        Consecutive primitive pairs (`joulepath.sim.transition.drive_pairs`, `sample_pairs`) instead of single
+        edges from a settled start.
     """
 
     terrain: str
@@ -60,6 +64,7 @@ class CollectJob:
     lattice: Lattice
     sampler: PoseSampler
     chunk: int = 16
+    pairs: bool = False
 
     @property
     def n_shards(self) -> int:
@@ -86,11 +91,28 @@ class CollectJob:
         energy_recovered: np.ndarray,
         status: Sequence[str],
         end_poses: np.ndarray,
+        prev_primitives: np.ndarray | None = None,
+        **transition: np.ndarray | None,
     ) -> pa.Table:
-        """Shard ``shard``'s table (`joulepath.dataset.shard_table`) from per-sample arrays of length n."""
+        """Shard ``shard``'s table (`joulepath.dataset.shard_table`) from per-sample arrays of length n.
+
+        ``prev_primitives`` (`SETTLED` = −1 for a settled start) and ``transition`` (``steering_energy``,
+        ``prev_energy``, ``settled_energy``, ``prev_settled_energy``) fill the transition columns."""
+        k = self.lattice.curvature(primitives)
+        prev_k = None
+        if prev_primitives is not None:
+            prev_primitives = np.asarray(prev_primitives, dtype=np.int64)
+            prev_k = np.where(prev_primitives < 0, k, self.lattice.curvature(np.maximum(prev_primitives, 0)))
         return shard_table(shard, ids, poses, primitives, energy_consumed, energy_recovered, status, end_poses,
-                           terrain=self.terrain, seed=self.seed, curvature=self.lattice.curvature(primitives),
-                           speed=self.spec.control.speed)
+                           terrain=self.terrain, seed=self.seed, curvature=k, speed=self.spec.control.speed,
+                           prev_primitives=prev_primitives, prev_curvature=prev_k, **transition)
+
+    def draw(self, hm: HeightMap, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(poses (n, 3), primitives (n,), previous primitives (n,) or None) of samples ``ids``."""
+        if self.pairs:
+            return sample_pairs(hm, self.sampler, self.seed, ids)
+        poses, prims = sample_starts(hm, self.sampler, self.seed, ids)
+        return poses, prims, None
 
 
 def job_config(job: CollectJob, terrain_sha256: str, resolution: float | None) -> dict[str, Any]:
@@ -114,7 +136,7 @@ def job_config(job: CollectJob, terrain_sha256: str, resolution: float | None) -
             "half_width": job.sampler.half_width,
             "margin": job.sampler.margin,
         },
-    }
+    } | ({"pairs": True} if job.pairs else {})  # only pair jobs carry the key: older configs keep their fingerprint
 
 
 def protocol_config() -> dict[str, float]:
@@ -145,22 +167,33 @@ def collect_shard(
     """
     start, stop = job.shard_range(shard)
     ids = np.arange(start, stop, dtype=np.int64)
-    poses, prims = sample_starts(hm, job.sampler, job.seed, ids)
+    poses, prims, prev = job.draw(hm, ids)
     n = ids.size
     e_c = np.empty(n)
     e_r = np.empty(n)
     status = np.empty(n, dtype=object)
     end = np.empty((n, 3))
+    extra = {k: np.full(n, np.nan) for k in _TRANSITION_FIELDS}
     for a in range(0, n, job.chunk):
         b = min(a + job.chunk, n)
-        res = drive(poses[a:b], prims[a:b])
+        res = drive(poses[a:b], prims[a:b]) if prev is None else drive(poses[a:b], prev[a:b], prims[a:b])
         e_c[a:b] = np.asarray(res.energy_consumed, dtype=np.float64)
         e_r[a:b] = np.asarray(res.energy_recovered, dtype=np.float64)
         status[a:b] = [str(s) for s in res.status]
         end[a:b] = np.asarray(res.end_poses, dtype=np.float64).reshape(-1, 3)
+        for k in _TRANSITION_FIELDS:
+            v = getattr(res, k, None)
+            if v is not None:
+                extra[k][a:b] = np.asarray(v, dtype=np.float64)
         if on_samples is not None:
             on_samples(b - a)
-    return job.table(shard, ids, poses, prims, e_c, e_r, status, end)
+    if prev is None:
+        extra.pop("settled_energy")  # the row's own E_c − E_r
+    return job.table(shard, ids, poses, prims, e_c, e_r, status, end, prev, **extra)
+
+
+_TRANSITION_FIELDS = ("steering_energy", "prev_energy", "settled_energy", "prev_settled_energy")
+"""Drive-result attributes that fill the transition columns where the drive reports them."""
 
 
 SHORT = "short"
@@ -200,9 +233,11 @@ def check_shard(
     e = np.stack([table.column(c).to_numpy() for c in ("energy_consumed", "energy_recovered")])
     if not np.all(e[:, np.asarray(table.column("status").to_pylist()) == "ok"] >= 0):
         return "it has negative energies on 'ok' rows"
-    poses, prims = sample_starts(hm, job.sampler, job.seed, np.arange(start, stop))
+    poses, prims, prev = job.draw(hm, np.arange(start, stop))
+    prev = np.full(prims.shape, -1) if prev is None else prev
     got = np.stack([table.column(c).to_numpy() for c in ("x", "y", "yaw")], axis=1)
-    if not (np.array_equal(got, poses) and np.array_equal(table.column("primitive").to_numpy(), prims)):
+    if not (np.array_equal(got, poses) and np.array_equal(table.column("primitive").to_numpy(), prims)
+            and np.array_equal(table.column("prev_primitive").to_numpy(), prev)):
         return f"its start poses are not the ones seed {job.seed} draws on this terrain with these settings"
     return None
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from joulepath.dataset.schema import SETTLED
 from joulepath.errors import DatasetError
 from joulepath.lattice import Lattice
 from joulepath.rover import RoverSpec
@@ -135,10 +136,38 @@ def sample_starts(
     DatasetError
         If some sample finds no admissible position in ``max_tries`` (map too small or mostly no-data).
     """
+    poses, primitives, _ = _draw(hm, sampler, seed, sample_ids, False, batch, max_tries)
+    return poses, primitives
+
+
+def sample_pairs(
+    hm: HeightMap, sampler: PoseSampler, seed: int, sample_ids: np.ndarray, *, batch: int = 16, max_tries: int = 4096
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start poses, primitives and previous primitives of pair samples ``sample_ids``, each from ``(seed, id)``.
+
+    As `sample_starts`, except that sample ``i`` draws its previous primitive (uniform over the lattice's ids)
+    right after its primitive, and a position is admissible only when the previous arc ending at it (with its own
+    run-in and the rover's reach) is admissible too.
+
+    Returns
+    -------
+    poses : (n, 3) float64
+        Nominal start pose of the metered (second) edge.
+    primitives, prev_primitives : (n,) int64
+    """
+    return _draw(hm, sampler, seed, sample_ids, True, batch, max_tries)
+
+
+def _draw(
+    hm: HeightMap, sampler: PoseSampler, seed: int, sample_ids: np.ndarray, pairs: bool, batch: int, max_tries: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`sample_starts` (``pairs`` False: previous primitives all `SETTLED`) or `sample_pairs`."""
     ids = np.asarray(sample_ids, dtype=np.int64).reshape(-1)
     n = ids.shape[0]
     rngs = [np.random.default_rng([int(seed), int(i)]) for i in ids]
     primitives = np.array([r.integers(0, sampler.lattice.n) for r in rngs], dtype=np.int64)
+    prev = (np.array([r.integers(0, sampler.lattice.n) for r in rngs], dtype=np.int64) if pairs
+            else np.full(n, SETTLED, dtype=np.int64))
     yaw = np.array([-np.pi + 2.0 * np.pi * r.random() for r in rngs], dtype=np.float64)
     poses = np.full((n, 3), np.nan)
     poses[:, 2] = yaw
@@ -156,14 +185,20 @@ def sample_starts(
             )
         xy = lo + span * np.stack([rngs[p].random((batch, 2)) for p in pending])  # (m, batch, 2)
         cand = np.concatenate([xy, np.broadcast_to(yaw[pending, None, None], (pending.size, batch, 1))], axis=-1)
-        ok = sampler.admissible(hm, cand.reshape(-1, 3), np.repeat(primitives[pending], batch)).reshape(-1, batch)
+        flat = cand.reshape(-1, 3)
+        ok = sampler.admissible(hm, flat, np.repeat(primitives[pending], batch))
+        if pairs:  # the previous arc, its run-in and the rover's reach behind it stay on the map too
+            before = np.repeat(prev[pending], batch)
+            back = sampler.lattice.sample(flat, before, np.array([-sampler.lattice.length]))[:, 0, :]
+            ok &= sampler.admissible(hm, back, before)
+        ok = ok.reshape(-1, batch)
         found = ok.any(axis=1)
         first = ok.argmax(axis=1)
         hit = pending[found]
         poses[hit] = cand[found, first[found]]
         pending = pending[~found]
         tries += batch
-    return poses, primitives
+    return poses, primitives, prev
 
 
 def default_run_in(spec: RoverSpec) -> float:
