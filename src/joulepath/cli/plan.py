@@ -128,8 +128,12 @@ def plan(
     confidence: Annotated[float, typer.Option("--confidence", help="P of staying within --battery-wh.")] = 0.95,
     hotel_power: Annotated[float, typer.Option(
         "--hotel-power", help="Avionics load [W] over the driving time (with --battery-wh).")] = 0.0,
+    per_edge: Annotated[bool, typer.Option(
+        "--per-edge", help="Price every edge from a settled start (the paper's protocol), not the curvature "
+        "changes too (docs/planning.md, Transitions).")] = False,
 ) -> None:
     """Plan an energy-optimal path with one or more energy models (A* over the 9-arc lattice)."""
+    from joulepath.models.transition import TransitionModel
     from joulepath.planning.verify import make_simulator, verify_plan
     from joulepath.terrain import load_terrain
     from joulepath.terrain.formats.rosbag import DEFAULT_FRAME, bag_frame_id, is_bag
@@ -148,8 +152,8 @@ def plan(
     sim = None
     results = []
     for m in models:
-        planner = _planner(m, terr, heuristic, heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen,
-                           grid)
+        planner = _planner(m if per_edge or battery_wh is not None else TransitionModel(m), terr, heuristic,
+                           heuristic_constants, max_nodes, mode, tolerance, weight, max_reopen, grid)
         res = planner.plan(start_pose, goal_xy) if battery_wh is None else _budget_plan(
             m, model[len(results)], terr, battery_wh, confidence, hotel_power, planner, start_pose, goal_xy)
         if verify and res.found:

@@ -18,6 +18,7 @@ from joulepath.errors import PlanningError
 from joulepath.features.edges import EdgeBatch
 from joulepath.lattice import Lattice, StateGrid
 from joulepath.models.base import EnergyModel
+from joulepath.models.transition import is_transition_aware
 from joulepath.planning.collision import FeatureSafetyCheck, SafetyCheck, SwathBounds
 from joulepath.planning.heuristics import BoundHeuristic, CostGridHeuristic, Heuristic, make_heuristic
 from joulepath.planning.result import PlanResult
@@ -181,9 +182,12 @@ class Planner:
         if clamp is None:
             from joulepath.models.sim import SimulatorModel
 
-            clamp = not isinstance(model, SimulatorModel)
+            clamp = not isinstance(getattr(model, "base", model), SimulatorModel)
         self.clamp = bool(clamp)
         self.anytime_s = None if anytime_s is None else float(anytime_s)
+        self.transition_aware = is_transition_aware(model)
+        """Whether states carry their incoming primitive and edges pay for the curvature change (the model is a
+        `joulepath.models.transition.TransitionModel`); otherwise every edge is priced from a settled start."""
         self.bounds = SwathBounds(terrain.heightmap, self.lattice, self.spec)
         self._local_ends = self.lattice.end_poses(np.zeros((self.lattice.n, 3)), np.arange(self.lattice.n))
         if feature_path is None:
@@ -219,6 +223,7 @@ class Planner:
     def _cache_key(self, pose: np.ndarray, key: Hashable) -> Hashable:
         """Edge-cost cache key: the state in lattice mode (its pose is the cell centre, a function of the key), the
         exact pose in hybrid mode, so a cached cost is only ever served for the pose it was computed from."""
+        key = spatial_key(key)
         if self.mode == "lattice" or key == START_KEY:
             return key
         return (key, tuple(float(v) for v in pose))
@@ -304,9 +309,40 @@ class Planner:
                 self.counters["edges_clamped"] += int(below.sum())
                 cost = np.where(below, floor, cost)
         succ = Successors(poses, [tuple(k) for k in keys_arr.tolist()], idx, cost)
+        if self.transition_aware:
+            succ = self._transition_successors(succ, key)
         if self.mode == "lattice":
             self._succ_cache[key] = succ
         return succ
+
+    # --- transition-aware state (docs/planning.md, "Transitions") ----------------------------------------------
+
+    def _transition_successors(self, succ: Successors, key: Hashable) -> Successors:
+        """``succ`` with each successor's key extended by the primitive that reaches it, and the cost of entering
+        that primitive from the one ``key`` was reached by (`TransitionModel.transition_energy`, ≥ 0) added.
+
+        The state becomes (cell, heading bin, incoming primitive): up to 9× the states, sharing one set of
+        per-edge energies per (cell, heading bin), so the model is not called more often. The start has no
+        incoming primitive (a settled start): its edges carry no term, as in the per-edge protocol.
+        """
+        incoming = incoming_primitive(key)
+        prims = np.asarray(succ.primitives, dtype=np.int64)
+        cost = np.asarray(succ.costs, dtype=np.float64)
+        if incoming is not None and prims.size:
+            k = self.lattice.curvature(prims)
+            cost = cost + self.model.transition_energy(np.full(prims.size, self.lattice.curvature([incoming])[0]), k)
+        keys = [(*k, int(p)) for k, p in zip(succ.keys, prims.tolist(), strict=True)]
+        return Successors(succ.poses, keys, succ.primitives, cost)
+
+    def path_transitions(self, primitives: np.ndarray) -> np.ndarray:
+        """(k,) transition energy [J] of each edge of a path of ``primitives`` (k,) (0 for the first: a settled
+        start; all 0 when the model is not transition-aware)."""
+        prims = np.asarray(primitives, dtype=np.int64).reshape(-1)
+        out = np.zeros(prims.size)
+        if self.transition_aware and prims.size > 1:
+            k = self.lattice.curvature(prims)
+            out[1:] = self.model.transition_energy(k[:-1], k[1:])
+        return out
 
     def _ends(self, pose: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """(m, 3) end poses of primitives ``idx`` from ``pose``: the precomputed local ends moved to the pose."""
@@ -440,6 +476,9 @@ class Planner:
         exact_unsafe = 0
         if self.feature_path == "raster" and prims.size and self._reads_features():
             ec, er, exact_unsafe = self._exact_energies(poses[:-1], prims)
+        transitions = self.path_transitions(prims)
+        ec = ec + transitions  # the curvature changes are consumed energy (0 without a transition-aware model)
+        search_energy += float(np.sum(transitions))
         # the guarantee (docs/planning.md): exact on the fixed lattice graph for costs ≥ the bound
         certified = found and self.mode == "lattice" and (self.clamp or self.counters["edges_below_bound"] == 0)
         gap = max(out.cost - out.lower_bound, 0.0) if certified else float("nan")
@@ -457,6 +496,8 @@ class Planner:
             lower_bound_j=float(out.lower_bound) if np.isfinite(out.lower_bound) else None,
             feature_path=self.feature_path,
             search_energy_j=search_energy,
+            transition_aware=self.transition_aware,
+            transition_energy_j=float(np.sum(transitions)),
             path_edges_unsafe_exact=int(exact_unsafe),
         )
         if self.anytime_s is not None:
@@ -543,7 +584,7 @@ class Planner:
         """Whether the model's costs depend on the features path (the simulator's do not: it drives the map)."""
         from joulepath.models.sim import SimulatorModel
 
-        return not isinstance(self.model, SimulatorModel)
+        return not isinstance(getattr(self.model, "base", self.model), SimulatorModel)
 
     def _exact_energies(self, poses: np.ndarray, prims: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """(E_c (k,), E_r (k,)) [J] of the path's edges from poses (k, 3) re-predicted on the exact features path in
@@ -603,6 +644,17 @@ def cloud_density(terrain: Terrain) -> float:
     hm = terrain.heightmap
     area = float(np.isfinite(hm.z).sum()) * hm.resolution**2
     return len(cloud) / area if cloud is not None and area > 0 else 0.0
+
+
+def spatial_key(key: Hashable) -> Hashable:
+    """The (cell, heading bin) part of a state key: a transition-aware state's key without its incoming primitive
+    (edge energies from a pose do not depend on how it was reached)."""
+    return key[:3] if isinstance(key, tuple) and len(key) == 4 else key
+
+
+def incoming_primitive(key: Hashable) -> int | None:
+    """The primitive a transition-aware state was reached by, or None (the start, or a per-edge state)."""
+    return int(key[3]) if isinstance(key, tuple) and len(key) == 4 else None
 
 
 def _fmt(p: np.ndarray) -> str:
