@@ -27,8 +27,9 @@ from joulepath.sim.simulator import CONTROL_PERIOD, Simulator
 from joulepath.sim.transition import drive_pairs, previous_starts
 
 HAND_TOLERANCE = 0.30
-"""Relative tolerance of the hand copper loss: the spike model ignores the overlap of successive spikes and
-the wheel servo's share of the inertia (measured: −9 % at Δκ = 2.28 m⁻¹)."""
+"""Relative tolerance of the hand copper loss: the spike model ignores the overlap of successive spikes (the
+slow pole K_p/K_d = 20 s⁻¹ is longer than T_c), the wheel servo's share of the load and the asin in φ(κ)
+(measured: −1 % at |Δκ| = 2.28 m⁻¹, −3 % at 1.14 m⁻¹)."""
 
 
 def hand_copper(dk: float) -> float:

@@ -112,3 +112,15 @@ def test_resume_keeps_the_pair_setting_and_refuses_a_mismatch(pairs_ref, tmp_pat
     with pytest.raises(DatasetError, match="pairs"):
         collect(None, mixed, None, None, resume=True, pairs=True)
     assert shard_bytes(mixed) == before
+
+
+def test_resume_of_a_version_1_dataset_is_refused_untouched(pairs_ref, tmp_path):
+    old = tmp_path / "v1"
+    shutil.copytree(pairs_ref, old)
+    m = json.loads((old / "manifest.json").read_text())
+    m["version"] = 1
+    (old / "manifest.json").write_text(json.dumps(m))
+    before = shard_bytes(old)
+    with pytest.raises(DatasetError, match="format version 1"):
+        collect(None, old, None, None, resume=True)
+    assert shard_bytes(old) == before

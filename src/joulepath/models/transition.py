@@ -7,9 +7,10 @@ fitted on consecutive primitive pairs (`joulepath collect --pairs`, docs/dataset
     T(κ_prev → κ) = E_pair − E_settled(prev) − E_settled(edge)   [J]
 
 (the pair drive's two edges, wheels and steering motor, minus each edge driven alone from a settled start), by
-least squares on ``|Δκ|`` and ``Δκ²`` without intercept (so T(κ → κ) = 0: an edge driven on at its own
-curvature costs what the per-edge protocol says), and clamped at 0. It is added to E_c of the edge *after* the
-change. `TransitionModel.predict` is the wrapped model's prediction unchanged (the paper's per-edge protocol,
+non-negative least squares on an intercept, ``|Δκ|`` and ``Δκ²``. The intercept covers the *two* edges of a
+pair (closed-loop driving on rough ground against open-loop settled drives), so half of it is charged per
+edge driven on (``offset``); T is ≥ 0 and grows with |Δκ|. It is added to E_c of the edge *after* the change.
+`TransitionModel.predict` is the wrapped model's prediction unchanged (the paper's per-edge protocol,
 prev = settled); `TransitionModel.predict_from` adds T. Why this design, and its fit: docs/planning.md,
 "Transitions".
 """
@@ -45,26 +46,34 @@ def design(prev_curvature: np.ndarray, curvature: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TransitionParams:
-    """Fitted coefficients of T = c_abs·|Δκ| + c_sq·Δκ² [J] (clamped at 0) and how they were fitted.
+    """Fitted T = offset + c_abs·|Δκ| + c_sq·Δκ² [J] (clamped at 0) per edge driven on, and how it was fitted.
 
     Attributes
     ----------
     coef : (2,) tuple of float
         [J·m, J·m²] for `FEATURES`.
+    offset : float
+        [J] charged on every edge driven on from another (not from a settled start): half the pairs' intercept.
     fit : dict
         Fit report (samples, held-out R² and MAE [J], sources); informational.
     """
 
     coef: tuple[float, float]
+    offset: float = 0.0
     fit: dict[str, Any] = field(default_factory=dict)
 
     def energy(self, prev_curvature: np.ndarray, curvature: np.ndarray) -> np.ndarray:
         """(n,) transition energy [J] ≥ 0 of edges of ``curvature`` entered from ``prev_curvature`` [1/m]."""
-        return np.maximum(design(prev_curvature, curvature) @ np.asarray(self.coef, dtype=np.float64), 0.0)
+        t = design(prev_curvature, curvature) @ np.asarray(self.coef, dtype=np.float64) + self.offset
+        return np.maximum(t, 0.0)
+
+    def pair_energy(self, prev_curvature: np.ndarray, curvature: np.ndarray) -> np.ndarray:
+        """(n,) T [J] of a whole pair as `pair_targets` measures it (both edges' offsets)."""
+        return self.energy(prev_curvature, curvature) + self.offset
 
     def to_json(self) -> dict[str, Any]:
         return {"format": TRANSITION_FORMAT, "version": 1, "features": list(FEATURES),
-                "coef": [float(c) for c in self.coef], "fit": self.fit}
+                "coef": [float(c) for c in self.coef], "offset": float(self.offset), "fit": self.fit}
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the parameters atomically as JSON."""
@@ -84,7 +93,10 @@ class TransitionParams:
             and all(isinstance(c, int | float) and np.isfinite(c) for c in coef)
         ):
             raise ModelFileError(f"{path}: not a joulepath transition parameter file")
-        return cls(coef=(float(coef[0]), float(coef[1])), fit=dict(data.get("fit", {})))
+        offset = data.get("offset", 0.0)
+        if isinstance(offset, bool) or not isinstance(offset, int | float) or not np.isfinite(offset):
+            raise ModelFileError(f"{path}: offset must be a number")
+        return cls(coef=(float(coef[0]), float(coef[1])), offset=float(offset), fit=dict(data.get("fit", {})))
 
 
 def pair_targets(table: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -106,14 +118,19 @@ def pair_targets(table: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def fit_transition(prev_curvature: np.ndarray, curvature: np.ndarray, target: np.ndarray,
-                   fit: dict[str, Any] | None = None) -> TransitionParams:
-    """Least-squares T on `design` (no intercept); the coefficients are kept ≥ 0 (non-negative least squares
-    over the two columns), so T(|Δκ|) is non-decreasing and ≥ 0."""
+                   fit: dict[str, Any] | None = None, *, intercept: bool = True) -> TransitionParams:
+    """Non-negative least squares of the pairs' T (`pair_targets`) on [1, `design`] (``intercept``) or `design`:
+    every coefficient ≥ 0, so T ≥ 0 and non-decreasing in |Δκ|. The intercept is a pair's (two edges'), so the
+    per-edge ``offset`` is half of it."""
     from scipy.optimize import nnls
 
     X = design(prev_curvature, curvature)
+    if intercept:
+        X = np.column_stack([np.ones(X.shape[0]), X])
     coef, _ = nnls(X, np.asarray(target, dtype=np.float64))
-    return TransitionParams(coef=(float(coef[0]), float(coef[1])), fit=dict(fit or {}))
+    offset = 0.5 * float(coef[0]) if intercept else 0.0
+    c = coef[1:] if intercept else coef
+    return TransitionParams(coef=(float(c[0]), float(c[1])), offset=offset, fit=dict(fit or {}))
 
 
 class TransitionModel:
