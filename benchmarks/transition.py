@@ -7,8 +7,8 @@ short contributes the shards it finished). Pairs with sample_id % 4 == 3 are hel
 (`joulepath.models.transition.fit_transition`: NNLS on [1, |Δκ|, Δκ²]) uses the rest. Writes
 benchmarks/results/transition.json (fit, held-out R² and MAE per terrain, binned means) and
 benchmarks/results/transition_pairs.csv (every usable pair: poses, primitives, energies — enough to re-derive
-the fit); ``--write-params`` also replaces the shipped parameters (models/shipped/transition.json), fitted on
-all usable pairs.
+the fit). Every terrain weighs the same in the fit. ``--write-params`` also replaces the shipped parameters
+(models/shipped/transition.json), fitted on all usable pairs.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ def read_pairs(path: Path) -> pa.Table:
 def scores(y: np.ndarray, pred: np.ndarray) -> dict[str, float]:
     ss = float(np.sum((y - y.mean()) ** 2))
     return {"n": int(y.size), "r2": float(1.0 - np.sum((y - pred) ** 2) / ss) if ss > 0 else float("nan"),
-            "mae_j": float(np.mean(np.abs(y - pred))), "mean_j": float(y.mean())}
+            "mae_j": float(np.mean(np.abs(y - pred))), "mean_j": float(y.mean()),
+            "mae_per_edge_protocol_j": float(np.mean(np.abs(y)))}  # T = 0: what the per-edge protocol predicts
 
 
 def main() -> None:
@@ -69,9 +70,14 @@ def main() -> None:
             rows.append([name] + [full[c][i] for c in COLUMNS] + [float(tt[i])])
     cat = {key: np.concatenate([p[key] for p in parts.values()]) for key in ("prev_k", "k", "y", "held")}
     train = ~cat["held"]
+    # every terrain weighs the same in the fit, whatever its pair count (the flat pairs are the cleanest, not
+    # the most representative)
+    size = np.concatenate([np.full(p["y"].size, (~p["held"]).sum()) for p in parts.values()])
+    size_all = np.concatenate([np.full(p["y"].size, p["y"].size) for p in parts.values()])
     fits = {}
     for label, intercept in (("with_offset", True), ("no_offset", False)):
-        p = fit_transition(cat["prev_k"][train], cat["k"][train], cat["y"][train], intercept=intercept)
+        p = fit_transition(cat["prev_k"][train], cat["k"][train], cat["y"][train], intercept=intercept,
+                           weights=1.0 / size[train])
         held = {"all": scores(cat["y"][~train], p.pair_energy(cat["prev_k"][~train], cat["k"][~train]))}
         for name, q in parts.items():
             h = q["held"]
@@ -96,14 +102,15 @@ def main() -> None:
         for r in rows:
             w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in r])
     if args.write_params:
-        p = fit_transition(cat["prev_k"], cat["k"], cat["y"], intercept=True,
+        p = fit_transition(cat["prev_k"], cat["k"], cat["y"], intercept=True, weights=1.0 / size_all,
                            fit={"pairs": int(cat["y"].size), "datasets": sorted(parts),
                                 "held_out": fits["with_offset"]["held_out"],
                                 "source": "benchmarks/results/transition_pairs.csv (benchmarks/transition.py)"})
         p.save(SHIPPED_TRANSITION)
     for label, f in fits.items():
         print(label, {k: round(v, 3) for k, v in f.items() if k != "held_out"},
-              {n: (round(s["r2"], 3), round(s["mae_j"], 2), s["n"]) for n, s in f["held_out"].items()})
+              {n: (round(s["r2"], 3), round(s["mae_j"], 2), round(s["mae_per_edge_protocol_j"], 2), s["n"])
+               for n, s in f["held_out"].items()})
 
 
 if __name__ == "__main__":

@@ -118,16 +118,22 @@ def pair_targets(table: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def fit_transition(prev_curvature: np.ndarray, curvature: np.ndarray, target: np.ndarray,
-                   fit: dict[str, Any] | None = None, *, intercept: bool = True) -> TransitionParams:
+                   fit: dict[str, Any] | None = None, *, intercept: bool = True,
+                   weights: np.ndarray | None = None) -> TransitionParams:
     """Non-negative least squares of the pairs' T (`pair_targets`) on [1, `design`] (``intercept``) or `design`:
     every coefficient ≥ 0, so T ≥ 0 and non-decreasing in |Δκ|. The intercept is a pair's (two edges'), so the
-    per-edge ``offset`` is half of it."""
+    per-edge ``offset`` is half of it. ``weights`` (m,) ≥ 0 weight the squared residuals (e.g. each terrain
+    equally)."""
     from scipy.optimize import nnls
 
     X = design(prev_curvature, curvature)
     if intercept:
         X = np.column_stack([np.ones(X.shape[0]), X])
-    coef, _ = nnls(X, np.asarray(target, dtype=np.float64))
+    y = np.asarray(target, dtype=np.float64)
+    if weights is not None:
+        w = np.sqrt(np.asarray(weights, dtype=np.float64))
+        X, y = X * w[:, None], y * w
+    coef, _ = nnls(X, y)
     offset = 0.5 * float(coef[0]) if intercept else 0.0
     c = coef[1:] if intercept else coef
     return TransitionParams(coef=(float(c[0]), float(c[1])), offset=offset, fit=dict(fit or {}))
