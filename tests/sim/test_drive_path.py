@@ -13,7 +13,7 @@ from joulepath.sim.analytic import plane_heightmap
 LAT = Lattice()
 SPEC = default_spec()
 DRIVEN_KEYS = {"status", "energy", "energy_consumed", "energy_recovered", "per_edge", "goal_miss_m",
-               "cross_track_rms_m", "cross_track_max_m", "duration_s"}
+               "cross_track_rms_m", "cross_track_max_m", "duration_s", "approach_energy"}
 
 
 def chain(start, prims) -> np.ndarray:
@@ -138,3 +138,37 @@ def test_planned_met_paths_meet_the_tracking_target(prims):
     # Curvature changes and the steering motor are paid for in the drive, never in per-edge drives.
     assert r.energy > single.energy_net.sum()
     assert r.steering_energy > 0.0
+
+
+@pytest.mark.parametrize("ahead, left", [(0.0, 0.45), (-0.4, -0.2), (0.35, 0.1)])
+def test_terminal_approach_ends_near_the_goal_on_flat_ground(flat6, ahead, left):
+    """A plan stops anywhere inside the planner's 0.5 m goal radius; the drive then backs up if it must and drives
+    to the goal point, metered apart from the planned edges."""
+    prims = np.array([4, 6])
+    poses = chain([-3.0, 0.0, 0.0], prims)
+    end = poses[-1]
+    c, s = np.cos(end[2]), np.sin(end[2])
+    goal = end[:2] + ahead * np.array([c, s]) + left * np.array([-s, c])
+    plain = flat6.drive_path(poses, prims, goal=goal, approach=False)
+    r = flat6.drive_path(poses, prims, goal=goal)
+    assert plain.goal_miss_m == pytest.approx(np.hypot(ahead, left), abs=0.01) and plain.approach_energy == 0.0
+    assert r.complete and r.goal_miss_m < 0.15
+    assert r.goal_miss_m == pytest.approx(np.hypot(*(r.end_pose[:2] - goal)), rel=1e-12)
+    assert r.approach_segments == (1 if ahead > 0 else 2)
+    # The planned edges are driven and metered exactly as without the approach; the approach is apart.
+    np.testing.assert_allclose(r.per_edge, plain.per_edge, rtol=1e-12)
+    assert r.cross_track_max_m == plain.cross_track_max_m and r.duration_s == plain.duration_s
+    assert r.energy == pytest.approx(float(np.sum(r.per_edge)), rel=1e-12)
+    # At most 1.5 m of slow driving and two slow swings of the articulation at rest; never free.
+    assert 1.0 < r.approach_energy < 60.0 and r.approach_duration_s > 0.0
+    record = r.to_json()
+    assert record["approach_energy"] == pytest.approx(r.approach_energy)
+
+
+def test_no_approach_far_from_the_goal(flat6):
+    """A receding-horizon stretch ends far from the mission's goal: the drive ends where the plan does."""
+    prims = np.array([4])
+    poses = chain([-3.0, 0.0, 0.0], prims)
+    r = flat6.drive_path(poses, prims, goal=np.array([3.0, 0.0]))
+    assert r.complete and r.approach_segments == 0 and r.approach_energy == 0.0
+    assert r.goal_miss_m == pytest.approx(3.0 - (-3.0 + LAT.length), abs=0.01)

@@ -68,3 +68,42 @@ def test_articulating_wheel_speeds():
     w = articulating_wheel_speeds(np.zeros(1), 1.0, 0.0, spec)[0]
     half_track, r = 0.5 * spec.geometry.track, spec.geometry.wheel_radius
     np.testing.assert_allclose(w, np.array([-0.5, 0.5, 0.5, -0.5]) * half_track / r, atol=1e-12)
+
+
+@pytest.mark.parametrize("goal", [(0.3, 0.05), (0.0, 0.45), (-0.3, 0.2), (0.2, -0.35), (-0.45, 0.0)])
+def test_terminal_approach_reaches_points_beside_and_behind(goal):
+    pose = np.array([1.0, -2.0, 0.7])
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    g = pose[:2] + goal[0] * np.array([c, s]) + goal[1] * np.array([-s, c])
+    segs = tracking.terminal_approach(pose, g, max_curvature=1.0, max_length=1.5, tolerance=0.05)
+    assert segs and sum(x.length for x in segs) <= 1.5 + 1e-9
+    assert all(abs(x.curvature) <= 1.0 + 1e-12 for x in segs)
+    assert np.hypot(*(segs[-1].end[:2] - g)) <= 0.05
+    # A point ahead within reach of one arc is driven to forwards; one beside or behind needs a cusp.
+    assert [x.direction for x in segs] == ([1] if goal[0] > 0.1 and abs(goal[1]) < 0.1 else [-1, 1])
+    # Segments join: the forward arc starts where the backward one ends, heading turned by π (same body heading).
+    if len(segs) == 2:
+        np.testing.assert_allclose(segs[1].start[:2], segs[0].end[:2], atol=1e-12)
+        assert abs(float(tracking.wrap_angle(segs[1].start[2] - segs[0].end[2] - np.pi))) < 1e-9
+        back = segs[0]
+        np.testing.assert_allclose(back.start[:2], pose[:2])
+
+
+def test_terminal_approach_is_empty_when_already_at_the_goal():
+    pose = np.array([0.0, 0.0, 0.0])
+    assert tracking.terminal_approach(pose, np.array([0.03, 0.01]), tolerance=0.05) == []
+
+
+def test_arc_reference_is_the_arc():
+    start = np.array([0.5, 0.5, -0.3])
+    ref = tracking.arc_reference(start, 0.8, 0.6, before=0.1, after=0.2)
+    assert ref.s[0] == pytest.approx(-0.1) and ref.s[-1] >= 0.8 - 1e-9 and ref.total == pytest.approx(0.6)
+    end = ref.poses[np.argmin(np.abs(ref.s - 0.6))]
+    np.testing.assert_allclose(end, arc_end(start, 0.8, 0.6), atol=1e-9)
+
+
+def arc_end(start, k, s):
+    """End pose (3,) of the arc of curvature k [1/m] and length s [m] from ``start``, written out."""
+    th = start[2] + k * s
+    return np.array([start[0] + (np.sin(th) - np.sin(start[2])) / k, start[1] - (np.cos(th) - np.cos(start[2])) / k,
+                     th])

@@ -15,7 +15,7 @@ REASONS = ("found", "no_path", "budget_exhausted")
 
 
 DRIVEN_KEYS = ("status", "energy", "energy_consumed", "energy_recovered", "per_edge", "goal_miss_m",
-               "cross_track_rms_m", "cross_track_max_m", "duration_s")
+               "cross_track_rms_m", "cross_track_max_m", "duration_s", "approach_energy")
 """Keys of plan.json's ``"driven"`` record (`joulepath.sim.simulator.PathDriveResult.to_json`)."""
 
 

@@ -39,6 +39,18 @@ DROP_CLEARANCE = 0.003
 """Gap [m] left under the lowest wheel when the rover is placed; it drops onto the ground while settling."""
 CONTROL_PERIOD = 0.02
 """Period [s] of the path tracker in `Simulator.drive_path` (50 Hz; the servo loops run at every physics step)."""
+APPROACH_STEER_RATE = 0.25
+"""Rate [rad/s] the approach swings the articulation at rest (a full 1.1 rad swing in ≈ 4 s): at 1 rad/s a
+swing cost ≈ 3 × as much (wheel scrub and steering copper loss, measured on flat ground, docs/sim.md)."""
+APPROACH_TOLERANCE = 0.1
+"""A drive that ends farther than this [m] from its goal point (and within `APPROACH_RADIUS`) makes a terminal
+approach (`Simulator.drive_path`)."""
+APPROACH_RADIUS = 1.0
+"""Farther than this [m] from the goal the drive ends where the plan does (a receding-horizon stretch)."""
+APPROACH_DECEL = 0.4
+"""Braking and acceleration [m/s²] of the terminal approach (the per-edge protocol's run-in rate)."""
+APPROACH_MIN_SPEED = 0.02
+"""Creep speed [m/s] the approach keeps at the start and end of a segment, so it reaches its end line."""
 
 
 @dataclass(frozen=True)
@@ -123,7 +135,16 @@ class PathDriveResult:
     edge_end_poses : (k, 3) float
         Pivot pose at each edge's end-line crossing (NaN for edges not completed).
     end_pose : (3,) float
-        Pivot pose at the end of the drive.
+        Pivot pose at the end of the drive (after the terminal approach when there was one).
+    approach_consumed, approach_recovered : float
+        E_c, E_r [J] (≥ 0) of the terminal approach, wheels and steering motor: braking after the last end line,
+        backing up and driving to the goal point (`Simulator.drive_path`). Not part of `energy` (the planned
+        edges', what a prediction is compared with); what the battery paid for the whole drive is
+        `energy` + `approach_energy`.
+    approach_duration_s : float
+        Time [s] of the terminal approach.
+    approach_segments : int
+        Arcs of the terminal approach (0: none, 1: one forward arc, 2: backwards, then forwards).
     """
 
     status: str
@@ -138,6 +159,10 @@ class PathDriveResult:
     edges_completed: int
     edge_end_poses: np.ndarray
     end_pose: np.ndarray
+    approach_consumed: float = 0.0
+    approach_recovered: float = 0.0
+    approach_duration_s: float = 0.0
+    approach_segments: int = 0
 
     @property
     def complete(self) -> bool:
@@ -169,6 +194,11 @@ class PathDriveResult:
         """Net energy [J] of the steering motor over the drive (part of `energy`)."""
         return float(np.sum(self.steering_consumed) - np.sum(self.steering_recovered))
 
+    @property
+    def approach_energy(self) -> float:
+        """Net energy [J] of the terminal approach (not part of `energy`)."""
+        return float(self.approach_consumed - self.approach_recovered)
+
     def to_json(self) -> dict[str, object]:
         """plan.json's ``"driven"`` record: plain floats (never null), ``per_edge`` a list of floats [J]."""
         return {
@@ -181,6 +211,7 @@ class PathDriveResult:
             "cross_track_rms_m": float(self.cross_track_rms_m),
             "cross_track_max_m": float(self.cross_track_max_m),
             "duration_s": float(self.duration_s),
+            "approach_energy": self.approach_energy,
         }
 
 
@@ -510,7 +541,8 @@ class Simulator:
 
     def drive_path(self, poses: np.ndarray, primitives: np.ndarray, goal: np.ndarray | None = None,
                    tracker: PreviewTracker | PurePursuit | None = None,
-                   control_period: float = CONTROL_PERIOD, record: list | None = None) -> PathDriveResult:
+                   control_period: float = CONTROL_PERIOD, record: list | None = None, approach: bool = True
+                   ) -> PathDriveResult:
         """Drive a planned chain of arcs in one closed-loop drive and meter it, wheels and steering motor.
 
         Parameters
@@ -529,6 +561,11 @@ class Simulator:
         record : list, optional
             Receives the sensor rows (nc, nsensordata) of every control period, from the first step on
             (`joulepath.sim.ingest.record_drive` makes drive logs of them).
+        approach : bool
+            When ``goal`` is given and the last end line is crossed between `APPROACH_TOLERANCE` and
+            `APPROACH_RADIUS` from it, finish with a terminal approach (`_approach`): brake to a stop on the
+            extended last arc, then drive the shortest manoeuvre of `tracking.terminal_approach` (one forward arc,
+            or backwards then forwards) to the goal point, closed-loop, metered apart (``approach_*``).
 
         Returns
         -------
@@ -651,11 +688,21 @@ class Simulator:
                 if not finished:
                     t_end = step
                 break
-        end_row = rows[min(max(t_end - (step - nc), 0), nc - 1)] if finished else last_finite
+        r_end = min(max(t_end - (step - nc), 0), nc - 1)
+        end_row = rows[r_end] if finished else last_finite
         end_pose = self._pose_at(end_row[None])[0]  # a diverged drive: where it last had a finite state
         err = np.concatenate(errors) if errors else np.zeros(1)
         err = err[np.isfinite(err)] if np.isfinite(err).any() else np.zeros(1)
         miss = float(np.hypot(*(end_pose[:2] - goal_xy)))
+        appr = np.zeros(2)
+        appr_steps, appr_segments = 0, 0
+        if (approach and goal is not None and finished and status == faults.OK
+                and APPROACH_TOLERANCE < miss <= APPROACH_RADIUS):
+            appr += self._row_energy(rows[r_end:])  # past the last end line: the approach's
+            status, end_pose, appr_steps, appr_segments = self._approach(d, ref, tracker, goal_xy, nc, appr,
+                                                                         record)
+            appr_steps += nc - r_end
+            miss = float(np.hypot(*(end_pose[:2] - goal_xy)))
         return PathDriveResult(
             status=str(status),
             wheel_consumed=wheel[0], wheel_recovered=wheel[1],
@@ -665,7 +712,134 @@ class Simulator:
             duration_s=float((t_end - t0) * dt) if j >= 0 else 0.0,
             edges_completed=int(max(j, 0)) if not finished else kk,
             edge_end_poses=edge_end, end_pose=end_pose,
+            approach_consumed=float(appr[0]), approach_recovered=float(appr[1]),
+            approach_duration_s=float(appr_steps * dt), approach_segments=int(appr_segments),
         )
+
+    def _row_energy(self, rows: np.ndarray) -> np.ndarray:
+        """(2,) E_c, E_r [J] (≥ 0) of sensor rows (steps, nsensordata): four wheel motors and the steering motor."""
+        ss, spec = self._sens, self.spec
+        out = np.zeros(2)
+        for motor, om, tau in ((None, "omega", "tau"), (spec.steering_motor, "steer_omega", "steer_tau")):
+            e = motor_power(rows[:, ss[om]], rows[:, ss[tau]], spec, motor) * self.timestep
+            e = np.where(np.isfinite(e), e, 0.0)
+            out += np.where(e > 0.0, e, 0.0).sum(), -np.where(e < 0.0, e, 0.0).sum()
+        return out
+
+    def _approach(self, d: mujoco.MjData, ref: tracking.Reference, tracker: PreviewTracker | PurePursuit,
+                  goal_xy: np.ndarray, nc: int, energy: np.ndarray, record: list | None
+                  ) -> tuple[str, np.ndarray, int, int]:
+        """Terminal approach of `drive_path` from the state ``d`` just past the last end line: brake at
+        `APPROACH_DECEL` on the planned reference ``ref`` (extended past its end), plan
+        `tracking.terminal_approach` from the pose where the rover stopped, and drive each of its arcs: steer to
+        the arc's articulation at rest, accelerate and brake at `APPROACH_DECEL` (never below
+        `APPROACH_MIN_SPEED`) so it stops on the arc's end line; backwards arcs are tracked in their travel frame
+        (heading + π, articulation −φ: the rover is symmetric front to back). Every row is metered into
+        ``energy`` (2,) [J] (E_c, E_r, added to in place) and checked for faults as in `drive_path` (a segment's
+        time is up after 3 × its nominal time + 3 s: ``stall``).
+
+        Returns
+        -------
+        status : str
+        end_pose : (3,) float
+            Pivot pose when the last arc's end line was crossed (or at the fault, or where braking stopped).
+        steps : int
+            Physics steps simulated.
+        segments : int
+            Arcs planned.
+        """
+        m, spec, dt, ss = self.model, self.spec, self.timestep, self._sens
+        a = 0.5 * spec.geometry.wheelbase
+        steps = 0
+        last = d.sensordata.copy()
+
+        def period(phi_cmd: float, speed: float, path: tracking.Reference, flip: bool, hint: int,
+                   overdue: bool) -> tuple[np.ndarray, str, int]:
+            """One control period at articulation set-point ``phi_cmd`` [rad], pivot speed ``speed`` [m/s]."""
+            nonlocal steps, last
+            phi_meas, rate = float(last[ss["steer"]][0]), float(last[ss["steer_omega"]][0])
+            w = articulating_wheel_speeds(phi_meas, rate, speed, spec)[0]
+            rows = np.empty((nc, m.nsensordata))
+            for r in range(nc):
+                d.ctrl[CTRL_P] = w
+                d.ctrl[CTRL_I] = w.mean()
+                d.ctrl[CTRL_STEER] = phi_cmd
+                mujoco.mj_step(m, d)
+                rows[r] = d.sensordata
+            steps += nc
+            if record is not None:
+                record.append(rows.copy())
+            last = rows[-1].copy()
+            energy[:] += self._row_energy(rows)
+            with np.errstate(invalid="ignore"):
+                ridx, _, cross = tracking.project(path, rows[:, ss["pivot"]][:, :2], hint)
+                yaw = self._pose_at(rows)[:, 2] + (np.pi if flip else 0.0)
+                dyaw = tracking.heading_error(path, ridx, yaw)
+            qstate = np.concatenate([d.qpos, d.qvel, d.act])
+            st = faults.classify_rows(sens=rows, qstate=qstate, slices=ss, heightmap=self.heightmap,
+                                      cross_track=cross, heading_error=dyaw, overdue=overdue)
+            return rows, st, int(ridx[-1]) if ridx.size else hint
+
+        def travel_pose(flip: bool) -> np.ndarray:
+            p = self._pose_at(last[None])[0]
+            if flip:
+                p[2] = wrap_angle(p[2] + np.pi)
+            return p
+
+        # Brake on the planned reference (its extension past the last end line).
+        hint = max(int(np.searchsorted(ref.s, ref.total)) - 40, 0)
+        v = self.speed
+        while v > 0.0:
+            v = max(v - APPROACH_DECEL * nc * dt, 0.0)
+            pose = travel_pose(False)
+            idx, s_now, cr = tracking.project(ref, pose[None, :2], hint)
+            phi = tracker.steer(ref, pose, float(s_now[0]), float(cr[0]), float(last[ss["steer"]][0]), a)
+            _, st, hint = period(phi, v, ref, False, int(idx[0]), False)
+            if st != faults.OK:
+                return st, travel_pose(False), steps, 0
+        segments = tracking.terminal_approach(travel_pose(False), goal_xy)
+        for seg in segments:
+            flip = seg.direction < 0
+            path = tracking.arc_reference(seg.start, seg.curvature, seg.length, before=0.3, after=0.5, smoothing=a)
+            phi_t = float(2.0 * np.arcsin(np.clip(a * seg.curvature, -1.0, 1.0)))
+            phi_body = -phi_t if flip else phi_t
+            phi_set = float(last[ss["steer"]][0])
+            n_swing = int(np.ceil((abs(phi_body - phi_set) / APPROACH_STEER_RATE + 1.0) / (nc * dt)))
+            for _ in range(n_swing):  # swing the articulation at rest, rate-limited, then let it settle
+                if abs(float(last[ss["steer"]][0]) - phi_body) < 0.02 and abs(float(last[ss["steer_omega"]][0])) < 0.05:
+                    break
+                phi_set += float(np.clip(phi_body - phi_set, -APPROACH_STEER_RATE * nc * dt,
+                                         APPROACH_STEER_RATE * nc * dt))
+                _, st, _ = period(phi_set, 0.0, path, flip, 0, False)
+                if st != faults.OK:
+                    return st, travel_pose(False), steps, len(segments)
+            hint, t_seg = 0, 0
+            limit = 3.0 * seg.length / self.speed + 3.0
+            while True:
+                pose = travel_pose(flip)
+                idx, s_now, cr = tracking.project(path, pose[None, :2], hint)
+                s_here = float(s_now[0])
+                phi_t_meas = float(last[ss["steer"]][0]) * (-1.0 if flip else 1.0)
+                cmd = tracker.steer(path, pose, s_here, float(cr[0]), phi_t_meas, a)
+                rem = seg.length - s_here
+                v = min(self.speed, np.sqrt(2.0 * APPROACH_DECEL * max(rem, 0.0)),
+                        np.sqrt(2.0 * APPROACH_DECEL * max(s_here, 0.0)) + APPROACH_MIN_SPEED)
+                v = max(v, APPROACH_MIN_SPEED)
+                t_seg += nc
+                rows, st, hint = period(-cmd if flip else cmd, -v if flip else v, path, flip, int(idx[0]),
+                                        t_seg * dt > limit)
+                with np.errstate(invalid="ignore"):
+                    prog = arc_progress(seg.start[None], np.array([seg.curvature]),
+                                        rows[None, :, ss["pivot"]][..., :2])[0]
+                hit = np.flatnonzero(prog >= seg.length)
+                if hit.size and st == faults.OK:
+                    last_row = rows[hit[0]]
+                    break
+                if st != faults.OK:
+                    return st, travel_pose(False), steps, len(segments)
+        if not segments:
+            return faults.OK, travel_pose(False), steps, 0
+        return faults.OK, self._pose_at(last_row[None])[0], steps, len(segments)
 
     def close(self) -> None:
         """Stop the rollout thread pool."""

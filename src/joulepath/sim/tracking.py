@@ -105,6 +105,111 @@ def reference(poses: np.ndarray, primitives: np.ndarray, lattice: Lattice, befor
     return Reference(np.concatenate(segs_s), np.concatenate(segs_p), float(lattice.length), n, kappa, ff)
 
 
+def arc_reference(start: np.ndarray, curvature: float, length: float, before: float = 0.0, after: float = 0.0,
+                  step: float = REFERENCE_STEP, smoothing: float = 0.3125) -> Reference:
+    """Dense reference of one arc of ``curvature`` [1/m] and ``length`` [m] from pose ``start`` (3,) (a terminal
+    approach segment, `ApproachSegment`, in its travel frame); extended ``before`` / ``after`` [m] as `reference`.
+    """
+    start = np.asarray(start, dtype=np.float64).reshape(1, 3)
+    lo = -int(np.ceil(before / step)) * step if before > 0.0 else 0.0
+    n = int(np.ceil((length + after - lo) / step)) + 1
+    s = lo + np.arange(n) * step
+    kappa = np.full(n, float(curvature))
+    ff = smooth_curvature(kappa, step, smoothing) if smoothing > 0.0 else kappa
+    return Reference(s, arc_poses(start, np.array([float(curvature)]), s)[0], float(length), 1, kappa, ff)
+
+
+@dataclass(frozen=True)
+class ApproachSegment:
+    """One arc of a terminal approach (`terminal_approach`), described in its *travel* frame.
+
+    Attributes
+    ----------
+    start : (3,) float
+        Pivot pose (x, y, travel heading) [m, m, rad] where the segment starts; the body heading is the travel
+        heading for ``direction = 1`` and the travel heading − π when reversing.
+    curvature : float
+        Signed curvature [1/m] of the pivot's path in the travel frame (> 0 turns left as seen driving it).
+    length : float
+        Arc length [m] (> 0).
+    direction : int
+        +1 forwards, −1 backwards.
+    """
+
+    start: np.ndarray
+    curvature: float
+    length: float
+    direction: int
+
+    @property
+    def end(self) -> np.ndarray:
+        """(3,) pivot pose in the travel frame at the segment's end."""
+        return arc_poses(self.start[None], np.array([self.curvature]), np.array([self.length]))[0, 0]
+
+
+def _arc_end(x: np.ndarray, y: np.ndarray, th: np.ndarray, k: np.ndarray, s: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """End (x, y, yaw) of arcs of curvature ``k`` and signed length ``s`` from (x, y, th) (broadcast arrays)."""
+    ks = k * s
+    small = np.abs(k) < 1e-9
+    kk = np.where(small, 1.0, k)
+    sx = np.where(small, s, np.sin(ks) / kk)
+    cy = np.where(small, 0.0, (1.0 - np.cos(ks)) / kk)
+    c, sn = np.cos(th), np.sin(th)
+    return x + c * sx - sn * cy, y + sn * sx + c * cy, th + ks
+
+
+def terminal_approach(pose: np.ndarray, goal: np.ndarray, max_curvature: float = 1.0, max_length: float = 1.5,
+                      tolerance: float = 0.05, step: float = 0.05, n_curvatures: int = 21
+                      ) -> list[ApproachSegment]:
+    """The shortest short manoeuvre that brings the pivot from ``pose`` (3,) to within ``tolerance`` [m] of
+    ``goal`` (2,): one forward arc, or one backward arc then one forward arc (a cusp, as a real rover backs up
+    to reach a point beside or behind it, which no short forward path with |κ| ≤ ``max_curvature`` reaches).
+
+    Searched on a grid: curvatures ``n_curvatures`` values in [−max_curvature, max_curvature] [1/m], lengths
+    every ``step`` [m], total length ≤ ``max_length`` [m]. Among the manoeuvres that end within ``tolerance``
+    the shortest wins (a forward arc before any cusp); when none does, the one ending nearest the goal. Returns
+    [] when no manoeuvre ends nearer the goal than ``pose`` already is by more than ``tolerance``.
+    """
+    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    gx, gy = (float(v) for v in np.asarray(goal, dtype=np.float64).reshape(-1)[:2])
+    here = float(np.hypot(gx - pose[0], gy - pose[1]))
+    ks = np.linspace(-max_curvature, max_curvature, n_curvatures)
+    ls = np.arange(1, int(np.floor(max_length / step + 1e-9)) + 1) * step
+    # One forward arc: (k, l).
+    x1, y1, _ = _arc_end(pose[0], pose[1], pose[2], ks[:, None], ls[None, :])
+    d1 = np.hypot(x1 - gx, y1 - gy)
+    len1 = np.broadcast_to(ls[None, :], d1.shape)
+    # Backwards (body curvature kb, length l1), then forwards (k2, l2): (kb, l1, k2, l2).
+    xb, yb, tb = _arc_end(pose[0], pose[1], pose[2], ks[:, None], -ls[None, :])
+    x2, y2, _ = _arc_end(xb[:, :, None, None], yb[:, :, None, None], tb[:, :, None, None], ks[None, None, :, None],
+                         ls[None, None, None, :])
+    d2 = np.hypot(x2 - gx, y2 - gy)
+    len2 = ls[None, :, None, None] + ls[None, None, None, :]
+    d2 = np.where(len2 <= max_length + 1e-9, d2, np.inf)
+    good1, good2 = d1 <= tolerance, d2 <= tolerance
+    if good1.any():
+        i = np.unravel_index(np.argmin(np.where(good1, len1 + 1e-3 * d1, np.inf)), d1.shape)
+        plan = ("fwd", i, float(d1[i]))
+    elif good2.any():
+        i = np.unravel_index(np.argmin(np.where(good2, len2 + 1e-3 * d2, np.inf)), d2.shape)
+        plan = ("rev", i, float(d2[i]))
+    else:
+        i1 = np.unravel_index(np.argmin(d1), d1.shape)
+        i2 = np.unravel_index(np.argmin(d2), d2.shape)
+        plan = ("fwd", i1, float(d1[i1])) if d1[i1] <= d2[i2] else ("rev", i2, float(d2[i2]))
+    kind, i, miss = plan
+    if miss >= here - tolerance:
+        return []
+    if kind == "fwd":
+        return [ApproachSegment(pose.copy(), float(ks[i[0]]), float(ls[i[1]]), 1)]
+    kb, l1, k2, l2 = float(ks[i[0]]), float(ls[i[1]]), float(ks[i[2]]), float(ls[i[3]])
+    back = ApproachSegment(np.array([pose[0], pose[1], float(wrap_angle(pose[2] + np.pi))]), -kb, l1, -1)
+    cusp = back.end
+    fwd = ApproachSegment(np.array([cusp[0], cusp[1], float(wrap_angle(cusp[2] - np.pi))]), k2, l2, 1)
+    return [back, fwd]
+
+
 def project(ref: Reference, xy: np.ndarray, hint: int, window: int = 400) -> tuple[np.ndarray, np.ndarray,
                                                                                      np.ndarray]:
     """Nearest reference samples of points ``xy`` (b, 2) within ``window`` samples after ``hint`` (20 before).
