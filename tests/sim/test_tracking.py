@@ -107,3 +107,16 @@ def arc_end(start, k, s):
     th = start[2] + k * s
     return np.array([start[0] + (np.sin(th) - np.sin(start[2])) / k, start[1] - (np.cos(th) - np.cos(start[2])) / k,
                      th])
+
+
+def test_swing_at_rest_shifts_the_pivot_the_way_mujoco_does():
+    # Measured in MuJoCo on flat ground (0 → 0.6 rad at 0.25 rad/s, no-skid wheel speeds at rest): −95.19 mm.
+    assert tracking.swing_shift(0.0, 0.6, A) == pytest.approx(-0.09519, abs=2e-4)
+    assert tracking.swing_shift(0.6, 0.0, A) == pytest.approx(0.09519, abs=2e-4)
+    # The planned manoeuvre accounts for it: every arc starts where its swing leaves the pivot.
+    pose, goal = np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.45])
+    segs = tracking.terminal_approach(pose, goal, articulation=0.3, half_wheelbase=A)
+    phi_back = 2 * np.arcsin(A * -segs[0].curvature)  # body articulation of the backward arc
+    shift = tracking.swing_shift(0.3, phi_back, A)
+    np.testing.assert_allclose(segs[0].start[:2], [0.0, shift], atol=1e-12)
+    assert np.hypot(*(segs[-1].end[:2] - goal)) <= 0.05

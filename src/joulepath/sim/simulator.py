@@ -42,6 +42,9 @@ CONTROL_PERIOD = 0.02
 APPROACH_STEER_RATE = 0.25
 """Rate [rad/s] the approach swings the articulation at rest (a full 1.1 rad swing in ≈ 4 s): at 1 rad/s a
 swing cost ≈ 3 × as much (wheel scrub and steering copper loss, measured on flat ground, docs/sim.md)."""
+APPROACH_CUSP_MARGIN = 0.3
+"""Curvature [1/m] kept in hand on the forward arc after a cusp (`tracking.terminal_approach`), for its
+re-planning from the pose the backward arc really reached."""
 APPROACH_TOLERANCE = 0.1
 """A drive that ends farther than this [m] from its goal point (and within `APPROACH_RADIUS`) makes a terminal
 approach (`Simulator.drive_path`)."""
@@ -797,22 +800,43 @@ class Simulator:
             _, st, hint = period(phi, v, ref, False, int(idx[0]), False)
             if st != faults.OK:
                 return st, travel_pose(False), steps, 0
-        segments = tracking.terminal_approach(travel_pose(False), goal_xy)
-        for seg in segments:
-            flip = seg.direction < 0
-            path = tracking.arc_reference(seg.start, seg.curvature, seg.length, before=0.3, after=0.5, smoothing=a)
-            phi_t = float(2.0 * np.arcsin(np.clip(a * seg.curvature, -1.0, 1.0)))
-            phi_body = -phi_t if flip else phi_t
+        def swing(phi_body: float, path: tracking.Reference, flip: bool) -> str:
+            """Swing the articulation at rest to ``phi_body`` [rad], rate-limited, and let it settle."""
             phi_set = float(last[ss["steer"]][0])
             n_swing = int(np.ceil((abs(phi_body - phi_set) / APPROACH_STEER_RATE + 1.0) / (nc * dt)))
-            for _ in range(n_swing):  # swing the articulation at rest, rate-limited, then let it settle
-                if abs(float(last[ss["steer"]][0]) - phi_body) < 0.02 and abs(float(last[ss["steer_omega"]][0])) < 0.05:
+            for _ in range(n_swing):
+                if (abs(float(last[ss["steer"]][0]) - phi_body) < 0.02
+                        and abs(float(last[ss["steer_omega"]][0])) < 0.05):
                     break
                 phi_set += float(np.clip(phi_body - phi_set, -APPROACH_STEER_RATE * nc * dt,
                                          APPROACH_STEER_RATE * nc * dt))
-                _, st, _ = period(phi_set, 0.0, path, flip, 0, False)
+                st = period(phi_set, 0.0, path, flip, 0, False)[1]
                 if st != faults.OK:
-                    return st, travel_pose(False), steps, len(segments)
+                    return st
+            return faults.OK
+
+        n_segments = 0
+        end_pose = travel_pose(False)
+        while n_segments < 2:  # re-planned at the cusp, from the pose reached: at most back, then forwards
+            # A swing at rest shifts the pivot sideways (`tracking.swing_shift`): planned for, then the arc is
+            # driven from where the swing really left the pivot.
+            phi_meas = float(last[ss["steer"]][0])
+            plan = tracking.terminal_approach(travel_pose(False), goal_xy, reverse=n_segments == 0,
+                                              cusp_margin=APPROACH_CUSP_MARGIN, articulation=phi_meas,
+                                              half_wheelbase=a)
+            if not plan:
+                break
+            seg = plan[0]
+            flip = seg.direction < 0
+            phi_t = float(2.0 * np.arcsin(np.clip(a * seg.curvature, -1.0, 1.0)))
+            phi_body = -phi_t if flip else phi_t
+            path = tracking.arc_reference(seg.start, seg.curvature, seg.length, before=0.3, after=0.5, smoothing=a)
+            st = swing(phi_body, path, flip)
+            if st != faults.OK:
+                return st, travel_pose(False), steps, n_segments
+            seg = tracking.ApproachSegment(travel_pose(flip), seg.curvature, seg.length, seg.direction)
+            path = tracking.arc_reference(seg.start, seg.curvature, seg.length, before=0.3, after=0.5, smoothing=a)
+            n_segments += 1
             hint, t_seg = 0, 0
             limit = 3.0 * seg.length / self.speed + 3.0
             while True:
@@ -833,13 +857,13 @@ class Simulator:
                                         rows[None, :, ss["pivot"]][..., :2])[0]
                 hit = np.flatnonzero(prog >= seg.length)
                 if hit.size and st == faults.OK:
-                    last_row = rows[hit[0]]
+                    end_pose = self._pose_at(rows[hit[0]:hit[0] + 1])[0]
                     break
                 if st != faults.OK:
-                    return st, travel_pose(False), steps, len(segments)
-        if not segments:
-            return faults.OK, travel_pose(False), steps, 0
-        return faults.OK, self._pose_at(last_row[None])[0], steps, len(segments)
+                    return st, travel_pose(False), steps, n_segments
+            if seg.direction > 0:
+                break
+        return faults.OK, end_pose, steps, n_segments
 
     def close(self) -> None:
         """Stop the rollout thread pool."""

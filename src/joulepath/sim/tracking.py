@@ -159,55 +159,76 @@ def _arc_end(x: np.ndarray, y: np.ndarray, th: np.ndarray, k: np.ndarray, s: np.
     return x + c * sx - sn * cy, y + sn * sx + c * cy, th + ks
 
 
-def terminal_approach(pose: np.ndarray, goal: np.ndarray, max_curvature: float = 1.0, max_length: float = 1.5,
-                      tolerance: float = 0.05, step: float = 0.05, n_curvatures: int = 21
-                      ) -> list[ApproachSegment]:
-    """The shortest short manoeuvre that brings the pivot from ``pose`` (3,) to within ``tolerance`` [m] of
-    ``goal`` (2,): one forward arc, or one backward arc then one forward arc (a cusp, as a real rover backs up
-    to reach a point beside or behind it, which no short forward path with |κ| ≤ ``max_curvature`` reaches).
+def swing_shift(phi_from: np.ndarray, phi_to: np.ndarray, half_wheelbase: float) -> np.ndarray:
+    """Sideways shift [m] of the pivot (> 0 to the left of its heading) when the articulation swings from
+    ``phi_from`` to ``phi_to`` [rad] at rest with no-skid wheel speeds (`articulating_wheel_speeds` at speed 0):
+    y' = −a·φ'/(2 cos(φ/2)) integrates to −a·(asinh tan(φ_to/2) − asinh tan(φ_from/2)); the heading is kept."""
+    a = half_wheelbase
+    return -a * (np.arcsinh(np.tan(0.5 * np.asarray(phi_to))) - np.arcsinh(np.tan(0.5 * np.asarray(phi_from))))
 
-    Searched on a grid: curvatures ``n_curvatures`` values in [−max_curvature, max_curvature] [1/m], lengths
-    every ``step`` [m], total length ≤ ``max_length`` [m]. Among the manoeuvres that end within ``tolerance``
-    the shortest wins (a forward arc before any cusp); when none does, the one ending nearest the goal. Returns
-    [] when no manoeuvre ends nearer the goal than ``pose`` already is by more than ``tolerance``.
+
+def terminal_approach(pose: np.ndarray, goal: np.ndarray, max_curvature: float = 1.0, max_length: float = 1.5,
+                      tolerance: float = 0.05, step: float = 0.05, n_curvatures: int = 21, reverse: bool = True,
+                      cusp_margin: float = 0.0, articulation: float = 0.0, half_wheelbase: float = 0.0
+                      ) -> list[ApproachSegment]:
+    """The shortest short manoeuvre that brings the pivot from body pose ``pose`` (3,) to within ``tolerance``
+    [m] of ``goal`` (2,): one forward arc, or one backward arc then one forward arc (a cusp, as a real rover backs
+    up to reach a point beside or behind it, which no short forward path with |κ| ≤ ``max_curvature`` reaches).
+
+    Each arc starts with the articulation swung at rest to the arc's (from ``articulation`` [rad] for the first),
+    which moves the pivot sideways (`swing_shift`, with ``half_wheelbase`` a [m]; 0 ignores it); the returned
+    segments start where the swings leave the pivot. Searched on a grid: curvatures ``n_curvatures`` values in
+    [−max_curvature, max_curvature] [1/m], lengths every ``step`` [m], total length ≤ ``max_length`` [m]. Among the
+    manoeuvres that end within ``tolerance`` the shortest wins (a forward arc before any cusp); when none does, the
+    one ending nearest the goal. Returns [] when no manoeuvre ends nearer the goal than ``pose`` already is by more
+    than ``tolerance``. ``reverse=False`` searches forward arcs only (the second half, re-planned at the cusp).
+    The forward arc after a cusp keeps |κ| ≤ ``max_curvature − cusp_margin``, so its re-planning has curvature to
+    spare.
     """
     pose = np.asarray(pose, dtype=np.float64).reshape(3)
     gx, gy = (float(v) for v in np.asarray(goal, dtype=np.float64).reshape(-1)[:2])
     here = float(np.hypot(gx - pose[0], gy - pose[1]))
+    a = float(half_wheelbase)
     ks = np.linspace(-max_curvature, max_curvature, n_curvatures)
+    phis = 2.0 * np.arcsin(np.clip(a * ks, -1.0, 1.0))  # body articulation of each curvature (either direction)
     ls = np.arange(1, int(np.floor(max_length / step + 1e-9)) + 1) * step
+    lat = np.array([-np.sin(pose[2]), np.cos(pose[2])])
+    sh = swing_shift(articulation, phis, a) if a > 0.0 else np.zeros_like(ks)
+    x0, y0 = pose[0] + sh * lat[0], pose[1] + sh * lat[1]  # (nk,) start of the first arc, per curvature
     # One forward arc: (k, l).
-    x1, y1, _ = _arc_end(pose[0], pose[1], pose[2], ks[:, None], ls[None, :])
+    x1, y1, _ = _arc_end(x0[:, None], y0[:, None], pose[2], ks[:, None], ls[None, :])
     d1 = np.hypot(x1 - gx, y1 - gy)
     len1 = np.broadcast_to(ls[None, :], d1.shape)
     # Backwards (body curvature kb, length l1), then forwards (k2, l2): (kb, l1, k2, l2).
-    xb, yb, tb = _arc_end(pose[0], pose[1], pose[2], ks[:, None], -ls[None, :])
-    x2, y2, _ = _arc_end(xb[:, :, None, None], yb[:, :, None, None], tb[:, :, None, None], ks[None, None, :, None],
+    xb, yb, tb = _arc_end(x0[:, None], y0[:, None], pose[2], ks[:, None], -ls[None, :])
+    sh2 = swing_shift(phis[:, None], phis[None, :], a) if a > 0.0 else np.zeros((ks.size, ks.size))
+    xc = xb[:, :, None] - sh2[:, None, :] * np.sin(tb)[:, :, None]  # (kb, l1, k2): after the swing at the cusp
+    yc = yb[:, :, None] + sh2[:, None, :] * np.cos(tb)[:, :, None]
+    x2, y2, _ = _arc_end(xc[..., None], yc[..., None], tb[:, :, None, None], ks[None, None, :, None],
                          ls[None, None, None, :])
     d2 = np.hypot(x2 - gx, y2 - gy)
     len2 = ls[None, :, None, None] + ls[None, None, None, :]
-    d2 = np.where(len2 <= max_length + 1e-9, d2, np.inf)
+    spare = np.abs(ks)[None, None, :, None] <= max_curvature - cusp_margin + 1e-12
+    d2 = np.where((len2 <= max_length + 1e-9) & spare & reverse, d2, np.inf)
     good1, good2 = d1 <= tolerance, d2 <= tolerance
     if good1.any():
         i = np.unravel_index(np.argmin(np.where(good1, len1 + 1e-3 * d1, np.inf)), d1.shape)
-        plan = ("fwd", i, float(d1[i]))
+        kind, miss = "fwd", float(d1[i])
     elif good2.any():
         i = np.unravel_index(np.argmin(np.where(good2, len2 + 1e-3 * d2, np.inf)), d2.shape)
-        plan = ("rev", i, float(d2[i]))
+        kind, miss = "rev", float(d2[i])
     else:
         i1 = np.unravel_index(np.argmin(d1), d1.shape)
         i2 = np.unravel_index(np.argmin(d2), d2.shape)
-        plan = ("fwd", i1, float(d1[i1])) if d1[i1] <= d2[i2] else ("rev", i2, float(d2[i2]))
-    kind, i, miss = plan
+        kind, i, miss = ("fwd", i1, float(d1[i1])) if d1[i1] <= d2[i2] else ("rev", i2, float(d2[i2]))
     if miss >= here - tolerance:
         return []
     if kind == "fwd":
-        return [ApproachSegment(pose.copy(), float(ks[i[0]]), float(ls[i[1]]), 1)]
+        return [ApproachSegment(np.array([x0[i[0]], y0[i[0]], pose[2]]), float(ks[i[0]]), float(ls[i[1]]), 1)]
     kb, l1, k2, l2 = float(ks[i[0]]), float(ls[i[1]]), float(ks[i[2]]), float(ls[i[3]])
-    back = ApproachSegment(np.array([pose[0], pose[1], float(wrap_angle(pose[2] + np.pi))]), -kb, l1, -1)
-    cusp = back.end
-    fwd = ApproachSegment(np.array([cusp[0], cusp[1], float(wrap_angle(cusp[2] - np.pi))]), k2, l2, 1)
-    return [back, fwd]
+    back = ApproachSegment(np.array([x0[i[0]], y0[i[0]], float(wrap_angle(pose[2] + np.pi))]), -kb, l1, -1)
+    cusp = np.array([xc[i[0], i[1], i[2]], yc[i[0], i[1], i[2]], float(wrap_angle(tb[i[0], i[1]]))])
+    return [back, ApproachSegment(cusp, k2, l2, 1)]
 
 
 def project(ref: Reference, xy: np.ndarray, hint: int, window: int = 400) -> tuple[np.ndarray, np.ndarray,
