@@ -61,7 +61,7 @@ def drive_one(planner: Planner, sim: Simulator, start: np.ndarray, goal: np.ndar
         status=r.status, complete=r.complete, edges_completed=r.edges_completed,
         cross_track_rms_m=r.cross_track_rms_m, cross_track_max_m=r.cross_track_max_m,
         plan_end_miss_m=float(np.hypot(*(plan.poses[-1, :2] - goal))),
-        drive_end_miss_m=float(np.hypot(*(last[:2] - goal))) if np.isfinite(last).all() else float("nan"),
+        drive_end_miss_m=float(np.hypot(*(last[:2] - goal))) if np.isfinite(last).all() else None,
         goal_miss_m=r.goal_miss_m, approach_segments=r.approach_segments, approach_energy=r.approach_energy,
         approach_duration_s=r.approach_duration_s, energy=r.energy, steering_energy=r.steering_energy,
         predicted_energy=float(np.sum(plan.energy_net)), duration_s=r.duration_s,

@@ -134,7 +134,9 @@ def test_planned_met_paths_meet_the_tracking_target(prims):
         single = sim.drive(poses[:-1], prims)
     assert r.complete and (single.status == "ok").all()
     assert r.cross_track_rms_m <= 0.05 and r.cross_track_max_m <= 0.15
-    assert np.hypot(*(r.end_pose[:2] - poses[-1, :2])) < 0.05
+    assert np.hypot(*(r.edge_end_poses[-1, :2] - poses[-1, :2])) < 0.05
+    # The plan stops inside the 0.5 m goal radius; the terminal approach ends within 0.3 m of the goal point.
+    assert r.goal_miss_m <= 0.3 and r.goal_miss_m == pytest.approx(np.hypot(*(r.end_pose[:2] - [12.0, 10.0])))
     # Curvature changes and the steering motor are paid for in the drive, never in per-edge drives.
     assert r.energy > single.energy_net.sum()
     assert r.steering_energy > 0.0

@@ -9,6 +9,12 @@
   `joulepath.sim.simulator.PathDriveResult.to_json` record, plan.json's ``"driven"``. A faulted drive keeps its
   status and its energy up to the fault; `PlanVerification.driven_energy` is NaN for it, so it is never totalled
   as a path's energy.
+
+A plan stops anywhere inside the planner's goal radius (0.5 m by default); the drive then ends the way a rover
+ends a mission, with a terminal approach to the goal point (brake, back up if the point is beside or behind,
+drive to it: `Simulator.drive_path`), so ``goal_miss_m`` is where the rover really stopped. Its energy is
+``"approach_energy"``, apart from ``"energy"`` (the planned edges, what a prediction is compared with): what the
+battery paid for the whole drive is their sum.
 """
 
 from __future__ import annotations
@@ -73,6 +79,7 @@ def verify_plan(result: PlanResult, terrain: Terrain, simulator: Any = None, *, 
 
 def drive_plan(result: PlanResult, simulator: Any) -> Any:
     """``simulator.drive_path(poses (k+1, 3), primitives (k,), goal=result.goal)``: one closed-loop drive of the
-    found plan -> `joulepath.sim.simulator.PathDriveResult` (``goal_miss_m`` measured to the requested goal)."""
+    found plan -> `joulepath.sim.simulator.PathDriveResult` (``goal_miss_m`` measured to the requested goal, after
+    the terminal approach to it)."""
     goal = np.asarray(result.goal, dtype=np.float64)
     return simulator.drive_path(result.poses, result.primitives, goal=goal if np.all(np.isfinite(goal)) else None)
