@@ -749,7 +749,7 @@ class Simulator:
         steps : int
             Physics steps simulated.
         segments : int
-            Arcs planned.
+            Arcs begun (0, 1 or 2).
         """
         m, spec, dt, ss = self.model, self.spec, self.timestep, self._sens
         a = 0.5 * spec.geometry.wheelbase
@@ -800,6 +800,7 @@ class Simulator:
             _, st, hint = period(phi, v, ref, False, int(idx[0]), False)
             if st != faults.OK:
                 return st, travel_pose(False), steps, 0
+
         def swing(phi_body: float, path: tracking.Reference, flip: bool) -> str:
             """Swing the articulation at rest to ``phi_body`` [rad], rate-limited, and let it settle."""
             phi_set = float(last[ss["steer"]][0])
