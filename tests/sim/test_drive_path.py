@@ -174,3 +174,22 @@ def test_no_approach_far_from_the_goal(flat6):
     r = flat6.drive_path(poses, prims, goal=np.array([3.0, 0.0]))
     assert r.complete and r.approach_segments == 0 and r.approach_energy == 0.0
     assert r.goal_miss_m == pytest.approx(3.0 - (-3.0 + LAT.length), abs=0.01)
+
+
+def test_a_fault_in_the_approach_is_the_drives_status():
+    """The planned edge is driven, then the approach runs off the map: the drive faulted, so it is not complete
+    (never totalled), its planned edge keeps its energy and the approach its energy up to the fault."""
+    poses = chain([-0.6, 0.0, 0.0], [4])
+    goal = np.array([1.275, 0.0])  # the map ends at x = 1.2: the front wheels leave it on the way to the goal
+    with Simulator(plane_heightmap(0.0, half=1.2)) as sim:
+        plain = sim.drive_path(poses, np.array([4]), goal=goal, approach=False)
+        r = sim.drive_path(poses, np.array([4]), goal=goal)
+    assert plain.complete and r.status == "off_map" and not r.complete
+    assert r.edges_completed == 1 and r.approach_segments == 1
+    np.testing.assert_allclose(r.per_edge, plain.per_edge, rtol=1e-12)
+    assert 0.0 < r.approach_energy < 5.0
+    assert r.goal_miss_m == pytest.approx(np.hypot(*(r.end_pose[:2] - goal)), rel=1e-12)
+    assert r.goal_miss_m < plain.goal_miss_m  # stopped at the fault, on the way to the goal
+    record = r.to_json()
+    assert record["status"] == "off_map" and all(np.isfinite(v) for k, v in record.items()
+                                                  if k not in ("status", "per_edge"))
