@@ -119,9 +119,12 @@ def test_adapt_to_a_heavier_rover_says_so_and_learns_from_the_first_edges(files,
     later = edges[2]
     plain_ratio = np.mean([e["predicted_energy"] / e["measured_energy"] for e in first])
     assert later["predicted_energy"] / later["measured_energy"] > plain_ratio
-    # the battery state: 0.2 Wh less what was measured and 2 W of hotel load over 6.875 s per edge
+    # the battery state: 0.2 Wh less what was measured and 2 W of hotel load over 6.875 s per edge, then the
+    # terminal approach at the goal (its energy and its hotel load)
     bat = doc["battery"]
-    used = sum(e["measured_energy"] + 2.0 * 6.875 for e in edges)
+    assert doc["approach_energy"] > 0.0 and doc["goal_miss_m"] <= 0.3
+    used = sum(e["measured_energy"] + 2.0 * 6.875 for e in edges) + doc["approach_energy"]
+    used += 2.0 * doc["approach_duration_s"]
     assert bat["start_wh"] == pytest.approx(0.2) and bat["end_wh"] == pytest.approx(0.2 - used / 3600.0)
     # every edge's σ was recorded before driving (ramp's shipped spread, then the posterior), and it shrinks
     assert all(e["predicted_std"] > 0 for e in edges) and edges[-1]["predicted_std"] < edges[0]["predicted_std"]

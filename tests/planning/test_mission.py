@@ -240,3 +240,32 @@ def test_report_shows_intervals_and_battery(flat, tmp_path):
     assert page.count("data:image/png;base64,") == 2 and "battery left [Wh]" in page
     rows = dict(mission_summary(m))
     assert rows["battery [Wh]"].startswith("0.1 → ")
+
+
+class ApproachingSimulator(DriftingSimulator):
+    """`DriftingSimulator` whose drive, when given the goal, ends with a terminal approach that puts the pivot on
+    the goal point for 12 J (4 J recovered), as `Simulator.drive_path` does."""
+
+    def drive_path(self, poses, prims, goal=None):
+        d = super().drive_path(poses, prims, goal)
+        self.goals = [*getattr(self, "goals", []), goal]
+        if goal is None or d.status != "ok":
+            return d
+        end = np.array([goal[0], goal[1], d.end_pose[2]])
+        return PathDriveResult(d.status, d.wheel_consumed, d.wheel_recovered, d.steering_consumed,
+                               d.steering_recovered, 0.0, d.cross_track_rms_m, d.cross_track_max_m, d.duration_s,
+                               d.edges_completed, d.edge_end_poses, end, approach_consumed=12.0,
+                               approach_recovered=4.0, approach_segments=2)
+
+
+def test_only_the_last_stretch_ends_with_the_terminal_approach_and_its_energy_is_reported_apart(flat):
+    sim = ApproachingSimulator(per_edge=15.0, drift=0.05)
+    m = run_mission(ConstantModel(10.0), flat, [2.0, 7.0, 0.0], [10.0, 7.0], sim, replan_every=2,
+                    planner_options=OPTS, battery_j=3600.0)
+    assert m.reached and len(sim.goals) >= 3
+    assert all(g is None for g in sim.goals[:-1]) and sim.goals[-1] is not None
+    assert m.approach_energy == pytest.approx(8.0) and m.goal_miss_m == pytest.approx(0.0, abs=1e-12)
+    assert m.total_measured_energy == pytest.approx(15.0 * len(m.edges))  # the edges alone, like the prediction
+    doc = m.to_json()
+    assert doc["approach_energy"] == pytest.approx(8.0) and doc["goal_miss_m"] == pytest.approx(0.0, abs=1e-12)
+    assert doc["battery"]["end_wh"] == pytest.approx(1.0 - (15.0 * len(m.edges) + 8.0) / 3600.0)

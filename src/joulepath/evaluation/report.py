@@ -44,7 +44,7 @@ from joulepath.evaluation.figures import (
 )
 from joulepath.fileio import check_writable_dir, write_text
 from joulepath.lattice import Lattice
-from joulepath.planning.result import PlanResult
+from joulepath.planning.result import DRIVEN_KEYS, PlanResult
 from joulepath.terrain.bundle import Terrain
 from joulepath.terrain.heightmap import HeightMap
 
@@ -54,9 +54,6 @@ def as_plan(plan: PlanResult | Mapping[str, Any]) -> PlanResult:
     return plan if isinstance(plan, PlanResult) else PlanResult.from_json(plan)
 
 
-DRIVEN_KEYS = ("status", "energy", "energy_consumed", "energy_recovered", "per_edge", "goal_miss_m",
-               "cross_track_rms_m", "cross_track_max_m", "duration_s")
-"""Keys of a plan's ``"driven"`` record (`PathDriveResult.to_json`)."""
 
 
 def driven_record(plan: PlanResult) -> dict[str, Any] | None:

@@ -141,6 +141,14 @@ class Mission:
         Starting charge [J] of `battery_wh` (None: no battery state).
     adaptation : dict or None
         The adaptive model's posterior at the end (`AdaptiveEnergyModel.state`) and the rovers, with ``adapt``.
+    approach_energy : float
+        Net energy [J] of the terminal approach that ends the last drive at the goal point (`Simulator.drive_path`;
+        0 when there was none). Not part of ``total_measured_energy``, which stays comparable with the predicted
+        total edge for edge; the battery pays both.
+    approach_duration_s : float
+        Time [s] of that approach (the hotel load runs during it too).
+    final_pose : (3,) float64 or None
+        Pivot pose after the last drive, its terminal approach included (None until a last stretch is driven).
     overhead : DriveOverhead
         What an edge costs inside one drive on top of its predictive distribution (`energy_band`):
         `DRIVE_OVERHEAD` for a model of edges driven alone; `NO_OVERHEAD` with ``adapt``, whose posterior learns
@@ -163,6 +171,9 @@ class Mission:
     battery_j: float | None = None
     adaptation: dict[str, Any] | None = None
     overhead: DriveOverhead = DRIVE_OVERHEAD
+    approach_energy: float = 0.0
+    approach_duration_s: float = 0.0
+    final_pose: np.ndarray | None = None
 
     @property
     def replans(self) -> int:
@@ -192,8 +203,9 @@ class Mission:
 
     @property
     def goal_miss_m(self) -> float:
-        """Horizontal distance [m] from the last pose reached to the goal."""
-        return float(np.hypot(*(self.driven_path[-1, :2] - self.goal)))
+        """Horizontal distance [m] from the last pose reached (after the terminal approach) to the goal."""
+        last = self.driven_path[-1] if self.final_pose is None else self.final_pose
+        return float(np.hypot(*(last[:2] - self.goal)))
 
     @property
     def has_distribution(self) -> bool:
@@ -237,7 +249,8 @@ class Mission:
     def to_json(self) -> dict[str, Any]:
         """mission.json: ``{"reached", "reason", "edges", "total_predicted_energy", "total_measured_energy",
         "replans", "driven_path"}`` then ``fault``, ``message``, ``start``, ``goal``, ``tolerance``, ``model``,
-        ``goal_miss_m`` and ``plans`` (per plan: ``at_edge``, the mission edge it starts at, ``reason``,
+        ``goal_miss_m`` (after the terminal approach), ``approach_energy``, ``approach_duration_s`` and
+        ``plans`` (per plan: ``at_edge``, the mission edge it starts at, ``reason``,
         ``poses``, ``primitives``, ``predicted_energy``). Strict JSON: no NaN."""
         at = 0
         plans = []
@@ -261,6 +274,8 @@ class Mission:
             "tolerance": float(self.tolerance),
             "model": self.model,
             "goal_miss_m": self.goal_miss_m,
+            "approach_energy": float(self.approach_energy),
+            "approach_duration_s": float(self.approach_duration_s),
             "plans": plans,
             **self._battery_json(),
         }
@@ -277,8 +292,9 @@ class Mission:
                                      "drive_overhead": dataclasses.asdict(self.overhead)}
         if self.battery_j is not None:
             left = self.battery_wh()
+            approach_wh = (self.approach_energy + self.hotel_w * self.approach_duration_s) / WH
             out["battery"] = {"start_wh": self.battery_j / WH, "hotel_w": self.hotel_w,
-                              "remaining_wh": _list(left), "end_wh": float(left[-1])}
+                              "remaining_wh": _list(left), "end_wh": float(left[-1] - approach_wh)}
         if self.adaptation is not None:
             out["adaptation"] = self.adaptation
         return out
@@ -422,7 +438,8 @@ def _drive(mission: Mission, planner: Planner, simulator: Any, replan_every: int
         n = min(replan_every, len(plan.primitives), max_edges - len(mission.edges))
         mean, std = _predictive(dist, planner, plan, n)  # before the drive (and before any update from it)
         curv = planner.lattice.curvature(plan.primitives[:n])
-        drive = simulator.drive_path(plan.poses[: n + 1], plan.primitives[:n], goal=goal)
+        final = n == len(plan.primitives)  # the plan's last stretch: the drive ends with the terminal approach
+        drive = simulator.drive_path(plan.poses[: n + 1], plan.primitives[:n], goal=goal if final else None)
         index = len(mission.plans) - 1
         for j in range(n):
             done = j < drive.edges_completed
@@ -440,6 +457,10 @@ def _drive(mission: Mission, planner: Planner, simulator: Any, replan_every: int
             break
         _adapt(planner, plan, drive, n)
         pose = np.asarray(drive.end_pose, dtype=np.float64).reshape(3)
+        if final:
+            mission.approach_energy += float(getattr(drive, "approach_energy", 0.0))
+            mission.approach_duration_s += float(getattr(drive, "approach_duration_s", 0.0))
+            mission.final_pose = pose.copy()
 
 
 def _predictive(dist: Any, planner: Planner, plan: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
