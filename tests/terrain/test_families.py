@@ -137,3 +137,65 @@ def test_bad_family_parameters_are_one_line_errors_never_other_exceptions(family
             else:
                 assert np.isfinite(hm.z).all(), (name, value)
     assert tried >= 30
+
+
+# ---------------------------------------------------------------- the broad mixture's families (issue 12)
+def test_smooth_with_everything_off_is_flat_and_default_is_gentle():
+    flat = generate("smooth", size=10.0, seed=0, tilt=(0.0, 0.0), slope_rms=0.0, texture=0.0)
+    assert np.all(flat.z == 0.0)
+    st = family_stats(generate("smooth", size=20.0, seed=3))
+    assert st["slope_p99_deg"] < 12.0 and st["roughness_mean"] < 0.002  # gentle: nowhere near the 20° roll limit
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_slopes_tilt_is_the_requested_regional_slope(seed):
+    tilt = np.radians(18.0)
+    hm = generate("slopes", size=20.0, seed=seed, tilt=(tilt, tilt), slope_rms=0.0, texture=0.0, rock_density=0.0)
+    assert _plane_residual(hm.z, hm.resolution) < 1e-9
+    gy, gx = np.gradient(hm.z, hm.resolution)
+    assert np.degrees(np.arctan(np.hypot(gx, gy))).mean() == pytest.approx(18.0, abs=1e-6)
+    # the default reaches the 25° pitch limit of the rover on some seeds and never exceeds it by much
+    means = [family_stats(generate("slopes", size=20.0, seed=s))["slope_mean_deg"] for s in range(6)]
+    assert max(means) > 20.0 and max(means) < 27.0
+
+
+def test_gravel_stones_lie_at_and_below_the_cell_size():
+    from scipy import ndimage
+
+    res = 0.03125
+    z = generate("gravel", size=6.0, resolution=res, seed=1).z
+    stones = z - generate("gravel", size=6.0, resolution=res, seed=1, rock_density=0.0).z
+    labels, n = ndimage.label(stones > 1e-9)
+    assert n > 0.4 * 12.0 * 36.0
+    extent = np.sqrt(np.bincount(labels.ravel())[1:]) * res  # side of a square of the stone's area [m]
+    assert np.median(extent) <= 0.0625 and stones.max() <= 0.04 + 1e-12
+
+
+def test_steps_are_the_requested_heights():
+    kw = {"slope_rms": 0.0, "texture": 0.0, "bank_width": (0.0, 0.0), "step_height": (0.03, 0.08)}
+    z = generate("steps", size=20.0, seed=5, **kw).z
+    levels = np.unique(np.round(z, 9))
+    jumps = np.abs(np.diff(levels))  # piecewise constant; adjacent levels differ by sums of step heights
+    assert levels.size >= 4 and jumps.min() > 0.0 and np.abs(np.diff(z, axis=1)).max() <= 0.08 + 1e-9
+    with pytest.raises(JoulepathError, match="spacing"):
+        generate("steps", size=4.0, seed=0, spacing=(0.01, 0.02))
+
+
+def test_survey_window_is_the_real_survey_scaled():
+    from joulepath.terrain import io
+
+    src = io.read(families.real_data_dir() / families.SURVEYS[0]).z
+    hm = generate("survey", size=16.0, resolution=0.25, seed=2, relief_scale=0.5, texture=0.0, rock_density=0.0)
+    nodes = hm.z[::4, ::4]  # every 4th cell is a survey cell centre (1 m): the cubic spline passes through them
+    k = nodes.shape[0]
+    found = [
+        (i, j) for i in range(src.shape[0] - k + 1) for j in range(src.shape[1] - k + 1)
+        if np.allclose(np.diff(0.5 * src[i : i + k, j : j + k], axis=0), np.diff(nodes, axis=0), atol=1e-6)
+    ]
+    assert len(found) == 1
+    pozo = generate("survey", size=20.0, seed=0, source=1)  # the lidar model: a window inside the catchment
+    assert np.isfinite(pozo.z).all() and 3.0 < family_stats(pozo)["slope_mean_deg"] < 24.0
+    with pytest.raises(JoulepathError, match="source"):
+        generate("survey", size=4.0, source=7)
+    with pytest.raises(JoulepathError, match="too small"):
+        generate("survey", size=200.0, resolution=0.5, source=0)

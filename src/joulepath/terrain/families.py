@@ -16,6 +16,12 @@ Ingredients, all vectorised:
   0.1 m wheel); overlapping rocks merge by their maximum, then sit on the ground;
 * **mounds / craters / piles / ridges / terraces**: closed-form shapes stamped over their footprint only.
 
+Families: the paper's ``ramps`` and ``met``, the test kinds ``utias``, ``seeker``, ``quarry``, ``gravelpit``, and the
+broad training mixture's ``smooth`` (gentle ground), ``slopes`` (long slopes up to the safety limits), ``gravel``
+(textures at and below the 6.25 cm cell), ``steps`` (steps and low terraces) and ``survey`` (windows of the real
+surveys in ``shared/data/real`` with seeded micro-roughness). Held-out terrains, built without any of this module's
+code, are in `joulepath.terrain.heldout`.
+
 Documented statistic ranges (`RANGES`) hold for ``size`` ≥ 20 m at the default 6.25 cm resolution over seeds;
 tests check them. Slope is arctan |∇z| per cell [rad], roughness the RMS residual of a local plane over 0.5 m
 (`HeightMap.stats`).
@@ -23,7 +29,10 @@ tests check them. Slope is arctan |∇z| per cell [rad], roughness the RMS resid
 
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -166,6 +175,101 @@ class GravelpitParams:
     rock_alpha: float = 2.0
 
 
+@dataclass(frozen=True)
+class SmoothParams:
+    """``smooth``: smooth, gentle ground (lawns, graded yards, flat floors): where a model must be right first.
+
+    A regional tilt of ``tilt`` (min, max) rad in a random direction plus a smooth field of RMS slope ``slope_rms``
+    over ``wavelength`` m (spectral exponent ``beta``) and ``texture`` m of fine texture at 0.1–1 m; no rocks.
+    ``slope_rms = 0``, ``tilt = (0, 0)``, ``texture = 0`` is a flat plane at z = 0.
+    """
+
+    tilt: tuple[float, float] = (0.0, 3.0 * _DEG)
+    slope_rms: float = 3.0 * _DEG
+    wavelength: tuple[float, float] = (4.0, 30.0)
+    beta: float = 3.5
+    texture: float = 0.001
+
+
+@dataclass(frozen=True)
+class SlopesParams:
+    """``slopes``: long planar-ish slopes up to the safety limits (hillsides, embankments).
+
+    A regional tilt of ``tilt`` (min, max) rad (default 5–25°: up to the rover's 25° pitch limit; driven across,
+    the roll limit of 20° prunes part of it) in a random direction, gentle undulation of RMS slope ``slope_rms``
+    over ``wavelength`` m, ``texture`` m fine texture and sparse small rocks (as in `MetParams`).
+    """
+
+    tilt: tuple[float, float] = (5.0 * _DEG, 25.0 * _DEG)
+    slope_rms: float = 2.0 * _DEG
+    wavelength: tuple[float, float] = (10.0, 60.0)
+    beta: float = 3.5
+    texture: float = 0.002
+    rock_density: float = 0.05
+    rock_min: float = 0.02
+    rock_max: float = 0.08
+    rock_alpha: float = 2.0
+
+
+@dataclass(frozen=True)
+class GravelParams:
+    """``gravel``: gravel and stone textures at and below the wheel-trace cell size (6.25 cm).
+
+    Gentle ground of RMS slope ``slope_rms`` (2–12 m wavelengths) under a grain texture of RMS height ``grain`` m
+    at wavelengths ``grain_wavelength`` m (clipped to 2 cells: generate at 3.125 cm to put grains below the
+    6.25 cm cell), and dense small stones, ``rock_density`` per m², heights ``rock_min``–``rock_max`` m
+    (horizontal size 2.4–4.4 × the height: 2–18 cm across with the defaults, mostly below a cell).
+    """
+
+    slope_rms: float = 3.0 * _DEG
+    grain: float = 0.004
+    grain_wavelength: tuple[float, float] = (0.0625, 0.25)
+    rock_density: float = 12.0
+    rock_min: float = 0.008
+    rock_max: float = 0.04
+    rock_alpha: float = 2.0
+
+
+@dataclass(frozen=True)
+class StepsParams:
+    """``steps``: steps and low terraces the rover can climb: kerbs, ledges, stepped paving, shallow terraces.
+
+    Step edges cross the map perpendicular to a random direction, bent by a smooth warp of ``warp`` m; the gap
+    between edges is uniform in ``spacing`` m; each edge goes up or down (``down_fraction`` of them down) by a
+    height uniform in ``step_height`` m, over a bank of horizontal width uniform in ``bank_width`` m (0 = a sharp
+    step). Between edges: ground of RMS slope ``slope_rms`` (2–12 m) and ``texture`` m fine texture.
+    """
+
+    spacing: tuple[float, float] = (1.5, 5.0)
+    step_height: tuple[float, float] = (0.02, 0.12)
+    bank_width: tuple[float, float] = (0.0, 0.3)
+    down_fraction: float = 0.5
+    warp: float = 0.5
+    slope_rms: float = 2.0 * _DEG
+    texture: float = 0.002
+
+
+@dataclass(frozen=True)
+class SurveyParams:
+    """``survey``: a window of a real elevation survey (``shared/data/real``) with seeded micro-roughness added.
+
+    ``source`` 0 = the HiRISE Mars crater wall (120 × 70 m at 1 m), 1 = the Pozo (Santa Cruz Island) lidar terrain
+    model (654 × 590 m at 1 m, nodata outside the catchment). A window of the map's size is cut at a random
+    position holding data only (a map larger than the survey is refused), its relief scaled by ``relief_scale``
+    (the surveys' mean slope is ~22°; the default halves it), interpolated to the resolution by cubic splines and
+    roughened with ``texture`` m of fine texture (0.1–1 m) and rocks as in `MetParams`. The files are read from
+    ``$JOULEPATH_REAL_DATA`` or the first ``shared/data/real`` above this package; nothing is downloaded.
+    """
+
+    source: int = 0
+    relief_scale: float = 0.5
+    texture: float = 0.004
+    rock_density: float = 0.2
+    rock_min: float = 0.02
+    rock_max: float = 0.12
+    rock_alpha: float = 1.5
+
+
 PARAMS = {
     "ramps": RampsParams,
     "met": MetParams,
@@ -173,6 +277,11 @@ PARAMS = {
     "seeker": SeekerParams,
     "quarry": QuarryParams,
     "gravelpit": GravelpitParams,
+    "smooth": SmoothParams,
+    "slopes": SlopesParams,
+    "gravel": GravelParams,
+    "steps": StepsParams,
+    "survey": SurveyParams,
 }
 FAMILIES = tuple(PARAMS)
 
@@ -192,6 +301,17 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
                "roughness_mean": (0.006, 0.018)},
     "gravelpit": {"slope_mean_deg": (5.0, 13.0), "slope_p95_deg": (12.0, 30.0), "slope_p99_deg": (20.0, 36.0),
                   "roughness_mean": (0.006, 0.011)},
+    # The broad-mixture families (issue 12), measured the same way.
+    "smooth": {"slope_mean_deg": (2.0, 5.5), "slope_p95_deg": (4.0, 10.0), "slope_p99_deg": (5.0, 12.0),
+               "roughness_mean": (0.0008, 0.0016)},
+    "slopes": {"slope_mean_deg": (4.0, 27.0), "slope_p95_deg": (6.0, 30.0), "slope_p99_deg": (6.0, 32.0),
+               "roughness_mean": (0.0015, 0.0026)},
+    "gravel": {"slope_mean_deg": (3.5, 6.0), "slope_p95_deg": (7.0, 12.0), "slope_p99_deg": (10.0, 16.0),
+               "roughness_mean": (0.0035, 0.006)},
+    "steps": {"slope_mean_deg": (2.0, 5.0), "slope_p95_deg": (4.0, 16.0), "slope_p99_deg": (8.0, 50.0),
+              "roughness_mean": (0.002, 0.007)},
+    "survey": {"slope_mean_deg": (3.0, 24.0), "slope_p95_deg": (7.0, 40.0), "slope_p99_deg": (10.0, 50.0),
+               "roughness_mean": (0.003, 0.008)},
 }
 
 
@@ -261,10 +381,14 @@ def make_params(family: str, **params):
 
 
 SIGNED_PARAMS = frozenset({"pitch", "roll"})
-POSITIVE_PARAMS = frozenset({"bench", "bank_slope"})
-"""Parameters that must be > 0 (besides the power-law exponents ``*alpha``): the quarry's terrace length [m] and
-bank slope [rad]."""
 """Parameters that may be negative (a plane's pitch and roll [rad]); every other parameter is ≥ 0."""
+POSITIVE_PARAMS = frozenset({"bench", "bank_slope", "spacing"})
+"""Parameters that must be > 0 (besides the power-law exponents ``*alpha``): the quarry's terrace length [m] and
+bank slope [rad], the steps' spacing [m]."""
+FRACTION_PARAMS = frozenset({"down_fraction"})
+"""Parameters that are fractions, in [0, 1]."""
+SURVEYS = ("hirise_mars_crater_wall_1m.npy", "Pozo_USGS_UTM11_NAD83_cat17_clg_cl2_1m.tif")
+"""The real surveys of ``shared/data/real`` the ``survey`` family cuts windows from, by ``source`` index."""
 MAX_DENSITY = 100.0
 """Largest accepted ``*_density`` [features per m²] (the defaults are 0.01–10)."""
 MAX_VALUE = 200.0
@@ -275,10 +399,15 @@ a 200 m wavelength already synthesises a 3,200² field at 6.25 cm."""
 def _check_param(family: str, name: str, value: Any) -> None:
     """One-line `JoulepathError` unless ``value`` is a finite number (or a (lo, hi) pair with lo ≤ hi) in range:
     ≥ 0 unless signed, angles (``*slope*``, ``pitch``, ``roll``, ``max_*``) below 90°, densities ≤ `MAX_DENSITY`,
-    everything else ≤ `MAX_VALUE`, power-law exponents > 0."""
+    everything else ≤ `MAX_VALUE`, power-law exponents > 0, fractions ≤ 1, ``source`` an index into `SURVEYS`."""
     where = f"family {family!r} parameter {name}"
     values = value if isinstance(value, tuple | list) else (value,)
     if value is None and name in SIGNED_PARAMS:
+        return
+    if name == "source":
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= value < len(SURVEYS):
+            raise JoulepathError(f"{where}: {value!r} must be an integer 0 … {len(SURVEYS) - 1} "
+                                 f"({', '.join(f'{i} = {n}' for i, n in enumerate(SURVEYS))})")
         return
     try:
         nums = [float(v) for v in values]
@@ -290,7 +419,7 @@ def _check_param(family: str, name: str, value: Any) -> None:
         raise JoulepathError(f"{where}: {value!r} must be ≥ 0")
     if len(nums) == 2 and nums[0] > nums[1]:
         raise JoulepathError(f"{where}: ({nums[0]:g}, {nums[1]:g}) must be (low, high)")
-    angle = "slope" in name or name in SIGNED_PARAMS or name.startswith("max_")
+    angle = "slope" in name or name in SIGNED_PARAMS or name.startswith("max_") or name == "tilt"
     if angle and max(abs(v) for v in nums) >= 90.0 * _DEG:
         raise JoulepathError(f"{where}: {value!r} rad must be below 90° ({np.pi / 2:.4f} rad)")
     if "density" in name and max(nums) > MAX_DENSITY:
@@ -299,6 +428,8 @@ def _check_param(family: str, name: str, value: Any) -> None:
         raise JoulepathError(f"{where}: {value!r} must be ≤ {MAX_VALUE:g}")
     if ("alpha" in name or name in POSITIVE_PARAMS) and min(nums) <= 0:
         raise JoulepathError(f"{where}: {value!r}  must be > 0")
+    if name in FRACTION_PARAMS and max(nums) > 1.0:
+        raise JoulepathError(f"{where}: {value!r} must be a fraction in [0, 1]")
 
 
 def describe(family: str) -> dict:
@@ -387,7 +518,8 @@ def _rocks(n: int, res: float, rng: np.random.Generator, density: float, lo: flo
         x, y = x[keep], y[keep]
         k = x.size
     h = _power_law(rng, k, lo, hi, alpha)
-    a = h * rng.uniform(1.2, 2.2, k)  # horizontal semi-axes: rocks 2.4–4.4 × wider than high
+    h = np.where(h > 0, h, 0.0)  # rock_min = 0 (or NaN from 0/0): such rocks are flat, drawn but not stamped
+    a = np.maximum(h * rng.uniform(1.2, 2.2, k), 1e-12)  # horizontal semi-axes: rocks 2.4–4.4 × wider than high
     b = a * rng.uniform(0.6, 1.0, k)
     th = rng.uniform(0, np.pi, k)
     c, s = np.cos(th), np.sin(th)
@@ -572,6 +704,108 @@ def _gravelpit(p: GravelpitParams, n: int, res: float, rng: np.random.Generator)
     return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
 
 
+def _tilted(n: int, res: float, rng: np.random.Generator, tilt: tuple[float, float]) -> np.ndarray:
+    """(n, n) plane through z = 0 at the map centre, slope uniform in ``tilt`` [rad], random downhill direction."""
+    xx, yy = _coords(n, res)
+    size = (n - 1) * res
+    g = np.tan(rng.uniform(*tilt))
+    az = rng.uniform(0, 2 * np.pi)
+    return g * (np.cos(az) * (xx - size / 2) + np.sin(az) * (yy - size / 2))
+
+
+def _smooth(p: SmoothParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_tilt, r_ground, r_tex = rng.spawn(3)
+    z = _tilted(n, res, r_tilt, p.tilt)
+    z += np.tan(p.slope_rms) * _field(n, res, r_ground, p.wavelength, p.beta)
+    return z + _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+
+
+def _slopes(p: SlopesParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_tilt, r_ground, r_tex, r_rock = rng.spawn(4)
+    z = _tilted(n, res, r_tilt, p.tilt)
+    z += np.tan(p.slope_rms) * _field(n, res, r_ground, p.wavelength, p.beta)
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
+def _gravel(p: GravelParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_ground, r_grain, r_rock = rng.spawn(3)
+    z = np.tan(p.slope_rms) * _field(n, res, r_ground, (2.0, 12.0), 3.0)
+    z += _texture(n, res, r_grain, p.grain, p.grain_wavelength)
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
+def _steps(p: StepsParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    r_dir, r_warp, r_edge, r_ground, r_tex = rng.spawn(5)
+    xx, yy = _coords(n, res)
+    size = (n - 1) * res
+    if p.spacing[0] < 2.0 * res:
+        raise JoulepathError(f"family 'steps' parameter spacing: {p.spacing[0]:g} m must be ≥ 2 cells ({2 * res:g} m)")
+    az = r_dir.uniform(0, 2 * np.pi)
+    warp = _field(n, res, r_warp, (10.0, 40.0), 3.0)
+    u = np.cos(az) * (xx - size / 2) + np.sin(az) * (yy - size / 2) + p.warp * warp / max(np.std(warp), 1e-300)
+    lo, hi = float(u.min()), float(u.max())
+    k = int(np.ceil((hi - lo) / p.spacing[0])) + 1  # enough gaps to cross the map at the shortest spacing
+    edges = lo + np.cumsum(r_edge.uniform(*p.spacing, k))
+    sign = np.where(r_edge.uniform(size=k) < p.down_fraction, -1.0, 1.0)
+    height = sign * r_edge.uniform(*p.step_height, k)
+    width = r_edge.uniform(*p.bank_width, k)
+    z = np.zeros((n, n))
+    for e, h, w in zip(edges[edges < hi], height, width, strict=False):
+        z += h * (np.clip((u - e) / w, 0.0, 1.0) if w > 0 else (u >= e))
+    z += np.tan(p.slope_rms) * _field(n, res, r_ground, (2.0, 12.0), 3.0)
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    return z - z.mean()
+
+
+def real_data_dir() -> Path:
+    """Directory of the real surveys: ``$JOULEPATH_REAL_DATA``, else the first ``shared/data/real`` found in a
+    directory above this package (JoulepathError if neither exists)."""
+    env = os.environ.get("JOULEPATH_REAL_DATA")
+    if env:
+        return Path(env)
+    for parent in Path(__file__).resolve().parents:
+        if (parent / "shared" / "data" / "real").is_dir():
+            return parent / "shared" / "data" / "real"
+    raise JoulepathError("family 'survey': no shared/data/real above the package; set JOULEPATH_REAL_DATA")
+
+
+@lru_cache(maxsize=4)
+def _survey_map(source: int) -> HeightMap:
+    from joulepath.terrain import io  # function-level: io imports the formats, which the families do not need
+
+    return io.read(real_data_dir() / SURVEYS[source])
+
+
+def _survey(p: SurveyParams, n: int, res: float, rng: np.random.Generator) -> np.ndarray:
+    from scipy import ndimage
+
+    r_win, r_tex, r_rock = rng.spawn(3)
+    src = _survey_map(p.source)
+    z_src = src.z
+    size = (n - 1) * res
+    k = int(np.ceil(size / src.resolution)) + 1  # survey cells under the window (+ one for interpolation)
+    rows, cols = z_src.shape
+    if k > min(rows, cols):
+        raise JoulepathError(f"family 'survey' parameter source: {SURVEYS[p.source]} is {cols} × {rows} cells of "
+                             f"{src.resolution:g} m, too small for a {size:g} m map")
+    # Windows holding data only: the top-left corners whose k × k block has no NaN (summed-area table).
+    bad = np.pad(np.cumsum(np.cumsum(~np.isfinite(z_src), 0), 1), ((1, 0), (1, 0)))
+    nan_count = bad[k:, k:] - bad[:-k, k:] - bad[k:, :-k] + bad[:-k, :-k]
+    corners = np.argwhere(nan_count == 0)
+    if corners.size == 0:
+        raise JoulepathError(f"family 'survey' parameter source: {SURVEYS[p.source]} has no {size:g} m window "
+                             "without nodata")
+    i0, j0 = corners[r_win.integers(corners.shape[0])]
+    block = z_src[i0 : i0 + k, j0 : j0 + k].astype(np.float64)
+    block = p.relief_scale * (block - block.mean())
+    t = np.arange(n) * res / src.resolution  # window cell centres in survey cells
+    ii, jj = np.meshgrid(t, t, indexing="ij")
+    z = ndimage.map_coordinates(block, [ii, jj], order=3, mode="nearest")
+    z += _texture(n, res, r_tex, p.texture, (0.1, 1.0))
+    return z + _rocks(n, res, r_rock, p.rock_density, p.rock_min, p.rock_max, p.rock_alpha)
+
+
 _BUILDERS = {
     "ramps": _ramps,
     "met": _met,
@@ -579,4 +813,9 @@ _BUILDERS = {
     "seeker": _seeker,
     "quarry": _quarry,
     "gravelpit": _gravelpit,
+    "smooth": _smooth,
+    "slopes": _slopes,
+    "gravel": _gravel,
+    "steps": _steps,
+    "survey": _survey,
 }
