@@ -37,7 +37,7 @@ def collect(
         Path | None, typer.Option("--terrain", "-t", help="Terrain file (any format joulepath reads).")
     ] = None,
     trajectories: Annotated[
-        int | None, typer.Option("--trajectories", "-n", help="Number of samples to collect.")
+        int | None, typer.Option("--trajectories", "-n", "--samples", help="Number of samples to collect.")
     ] = None,
     seed: Annotated[
         int | None, typer.Option("--seed", "-s", help="Seed the poses and primitives are drawn from.")
@@ -64,10 +64,19 @@ def collect(
         str | None, typer.Option("--ray-address", help="Ray cluster to join (default: $RAY_ADDRESS, else local).")
     ] = None,
     topic: Annotated[str | None, typer.Option("--topic", help="PointCloud2 topic of a ROS bag terrain.")] = None,
+    mixture: Annotated[
+        str | None,
+        typer.Option("--mixture", help="A training mixture (generalist): one dataset per terrain under --out, "
+                     "--samples in all (default: the paper's scale); resumes by itself."),
+    ] = None,
 ) -> None:
     """Drive random primitives over a terrain in the simulator and write them as a Parquet dataset."""
     from joulepath.sim.collection import collect as run_collect
     from joulepath.terrain.formats.rosbag import as_cloud_file
+
+    if mixture is not None:
+        _collect_mixture(mixture, out, trajectories, terrain, seed, workers, timestep)
+        return
 
     columns = (
         TextColumn("[bold]collect"),
@@ -126,3 +135,24 @@ def collect(
         f"simulated {summary.samples_run} samples ({summary.shards_run} shards, {summary.shards_kept} kept from "
         f"before) in {summary.elapsed_s:.1f} s: {rate}"
     )
+
+
+def _collect_mixture(name: str, out: Path, samples: int | None, terrain: Path | None, seed: int | None,
+                     workers: int | None, timestep: float | None) -> None:
+    """`joulepath collect --mixture NAME --samples N --out DIR`: the terrains and seeds come from the mixture."""
+    from joulepath.errors import DatasetError
+    from joulepath.sim.collection.mixture import GENERALIST_SAMPLES, collect_mixture, get_mixture
+
+    if terrain is not None or seed is not None:
+        raise DatasetError("--mixture draws its own terrains and seeds: drop --terrain and --seed")
+    mix = get_mixture(name)
+    with Progress(TextColumn("[bold]collect"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
+                  TextColumn("ETA"), TimeRemainingColumn(), console=console, speed_estimate_period=60.0) as bar:
+        task = bar.add_task("mixture", total=None)
+        summary = collect_mixture(mix, out, GENERALIST_SAMPLES if samples is None else samples, workers=workers,
+                                  timestep=timestep, progress=lambda d, t: bar.update(task, completed=d, total=t))
+    ok = summary.status_counts.get("ok", 0)
+    console.print(f"[bold]{summary.out}[/]: mixture {name}, {summary.n_trajectories} samples on {summary.terrains} "
+                  f"terrains ({summary.terrains_kept} complete before); {ok} ok")
+    rate = f"{summary.samples_per_s:.2f} samples/s" if summary.samples_run else "nothing left to simulate"
+    console.print(f"simulated {summary.samples_run} samples in {summary.elapsed_s:.1f} s: {rate}")
