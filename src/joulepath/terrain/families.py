@@ -405,7 +405,9 @@ def _check_param(family: str, name: str, value: Any) -> None:
     if value is None and name in SIGNED_PARAMS:
         return
     if name == "source":
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= value < len(SURVEYS):
+        integral = isinstance(value, int | np.integer | float) and not isinstance(value, bool) and float(
+            value).is_integer()  # `terrain generate --param source=1` passes 1.0
+        if not integral or not 0 <= value < len(SURVEYS):
             raise JoulepathError(f"{where}: {value!r} must be an integer 0 … {len(SURVEYS) - 1} "
                                  f"({', '.join(f'{i} = {n}' for i, n in enumerate(SURVEYS))})")
         return
@@ -781,20 +783,20 @@ def _survey(p: SurveyParams, n: int, res: float, rng: np.random.Generator) -> np
     from scipy import ndimage
 
     r_win, r_tex, r_rock = rng.spawn(3)
-    src = _survey_map(p.source)
+    src = _survey_map(int(p.source))
     z_src = src.z
     size = (n - 1) * res
     k = int(np.ceil(size / src.resolution)) + 1  # survey cells under the window (+ one for interpolation)
     rows, cols = z_src.shape
     if k > min(rows, cols):
-        raise JoulepathError(f"family 'survey' parameter source: {SURVEYS[p.source]} is {cols} × {rows} cells of "
+        raise JoulepathError(f"family 'survey' parameter source: {SURVEYS[int(p.source)]} is {cols} × {rows} cells of "
                              f"{src.resolution:g} m, too small for a {size:g} m map")
     # Windows holding data only: the top-left corners whose k × k block has no NaN (summed-area table).
     bad = np.pad(np.cumsum(np.cumsum(~np.isfinite(z_src), 0), 1), ((1, 0), (1, 0)))
     nan_count = bad[k:, k:] - bad[:-k, k:] - bad[k:, :-k] + bad[:-k, :-k]
     corners = np.argwhere(nan_count == 0)
     if corners.size == 0:
-        raise JoulepathError(f"family 'survey' parameter source: {SURVEYS[p.source]} has no {size:g} m window "
+        raise JoulepathError(f"family 'survey' parameter source: {SURVEYS[int(p.source)]} has no {size:g} m window "
                              "without nodata")
     i0, j0 = corners[r_win.integers(corners.shape[0])]
     block = z_src[i0 : i0 + k, j0 : j0 + k].astype(np.float64)
