@@ -6,7 +6,8 @@ drives each from ``--perturbations`` starts perturbed by N(0, 3 mm) in x and y a
 (`joulepath.evaluation.ceiling`). Reports per terrain and target (E_c, E_r, net) the ceiling R² = 1 − σ²_within /
 σ²_total, the within-edge and total standard deviations and the MAE floor, and writes JSON (atomically). Each
 terrain's result is written as it finishes, and a rerun skips the terrains already in the file with the same
-settings (resumable).
+settings (resumable); ``--merge`` adds the terrains of other runs' files (each row keeps its own settings), so
+terrains can run in parallel processes or with fewer edges where time is short.
 
     nice -n 19 python benchmarks/ceiling.py --edges 100 --perturbations 5 --out benchmarks/results/ceiling.json
 """
@@ -44,12 +45,29 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=SEED)
     ap.add_argument("--terrains", nargs="*", default=list(TERRAINS))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/ceiling.json"))
+    ap.add_argument("--table", action="store_true", help="print the Markdown table of --out and exit (no drives)")
+    ap.add_argument("--merge", type=Path, nargs="*", default=[],
+                    help="add the terrains of these result files to --out (a later file wins) and exit")
     args = ap.parse_args()
+    if args.table:
+        print(markdown_table(json.loads(args.out.read_text())))
+        return
+    if args.merge:
+        doc = json.loads(args.out.read_text()) if args.out.is_file() else {"terrains": {}}
+        for part in args.merge:
+            other = json.loads(part.read_text())
+            for name, row in other["terrains"].items():
+                row.setdefault("settings", other.get("settings"))
+                doc["terrains"][name] = row
+        write_json(args.out, doc)
+        return
     pert = Perturbation()
     settings = {"edges": args.edges, "perturbations": args.perturbations, "size": args.size, "seed": args.seed,
                 "position_sigma_m": pert.position_sigma, "yaw_sigma_rad": pert.yaw_sigma, "resolution": 0.0625}
     old = json.loads(args.out.read_text()) if args.out.is_file() else {}
     results = old.get("terrains", {}) if old.get("settings") == settings else {}
+    for row in results.values():
+        row.setdefault("settings", settings)
     doc = {"settings": settings, "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                                             "load_average_start": os.getloadavg()[0]}, "terrains": results}
     t_all = time.perf_counter()
@@ -57,14 +75,17 @@ def main() -> None:
         if name in results:
             print(f"{name}: kept from {args.out}")
             continue
-        hm = terrain(name, args.size, args.seed + i)
+        k = TERRAINS.index(name) if name in TERRAINS else i  # a terrain's seed does not depend on --terrains
+        hm = terrain(name, args.size, args.seed + k)
         t0 = time.perf_counter()
         cpu0 = time.process_time()
-        res = measure_ceiling(hm, name, args.edges, args.perturbations, seed=args.seed + i, perturbation=pert)
+        res = measure_ceiling(hm, name, args.edges, args.perturbations, seed=args.seed + k, perturbation=pert)
         row = res.to_json()
         row["wall_seconds"] = time.perf_counter() - t0
         row["cpu_seconds"] = time.process_time() - cpu0
         row["load_average_end"] = os.getloadavg()[0]
+        row["terrain_seed"] = args.seed + k
+        row["settings"] = settings  # per terrain: a merged file may hold terrains run with fewer edges
         results[name] = row
         write_json(args.out, doc)
         f = row["targets"]
@@ -73,6 +94,23 @@ def main() -> None:
                           f"sd_tot {f[t]['sd_total']:.2f} J" for t in f), flush=True)
     doc["wall_seconds_this_run"] = time.perf_counter() - t_all
     write_json(args.out, doc)
+
+
+def markdown_table(doc: dict) -> str:
+    """docs/models.md's Ceiling table from a results document."""
+    lines = ["| terrain | edges × drives | ok drives | R²_ceil E_c | R²_ceil E_r | R²_ceil net | σ_within net [J] | "
+             "σ_total net [J] | MAE floor net [J] | mean net [J] | CPU s |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for name, row in doc["terrains"].items():
+        f = row["targets"]
+        n_drives = row["edges_requested_driven"] * row["perturbations"]
+        ok = row["status_counts"].get("ok", 0)
+        lines.append(
+            f"| {name} | {row['edges']} × {row['perturbations']} | {ok}/{n_drives} | "
+            f"{f['consumption']['r2_ceiling']:.4f} | {f['recovery']['r2_ceiling']:.4f} | "
+            f"{f['total']['r2_ceiling']:.4f} | {f['total']['sd_within']:.2f} | {f['total']['sd_total']:.2f} | "
+            f"{f['total']['mae_floor']:.2f} | {f['total']['mean']:.2f} | {row['cpu_seconds']:.0f} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
