@@ -46,14 +46,18 @@ def main() -> None:
     ap.add_argument("--terrains", nargs="*", default=list(TERRAINS))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/ceiling.json"))
     ap.add_argument("--table", action="store_true", help="print the Markdown table of --out and exit (no drives)")
-    ap.add_argument("--merge", type=Path, nargs="*", default=[],
+    ap.add_argument("--merge", type=Path, nargs="*", default=None,
                     help="add the terrains of these result files to --out (a later file wins) and exit")
     args = ap.parse_args()
     if args.table:
         print(markdown_table(json.loads(args.out.read_text())))
         return
-    if args.merge:
+    if args.merge is not None:
         doc = json.loads(args.out.read_text()) if args.out.is_file() else {"terrains": {}}
+        for name, row in doc["terrains"].items():  # rows of a single run: give them their run's settings
+            row.setdefault("settings", doc.get("settings"))
+            if name in TERRAINS and row["settings"]:
+                row.setdefault("terrain_seed", row["settings"]["seed"] + TERRAINS.index(name))
         for part in args.merge:
             other = json.loads(part.read_text())
             for name, row in other["terrains"].items():
