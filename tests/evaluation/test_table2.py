@@ -143,3 +143,25 @@ def test_run_table2_is_quiet_reports_progress_and_resumes(ramp_bench, tmp_path, 
     again = run_table2([terrain], {"a": model, "b": model}, tmp_path, resume=True, **kw)
     assert calls == [(4, 4, "")] and again == t
     assert json.loads((tmp_path / "table2.json").read_text()) == t.to_json()
+
+
+def test_run_table2_with_transitions_prices_curvature_changes_and_records_the_setting(ramp_bench, tmp_path):
+    """``transitions=True`` (benchmark-planner's default) plans with `TransitionModel`: each path's predicted
+    energy is the bare model's edges plus its transition energy (≥ 0), the setting is in settings.json, and a resume
+    without it is refused, naming it."""
+    from joulepath.errors import JoulepathError
+    from joulepath.evaluation.table2 import run_table2
+
+    terrain, model, constants = ramp_bench
+    kw = {"problems": 2, "seed": 3, "min_distance": 3.0, "max_distance": 4.0, "heuristic_constants": constants,
+          "verify": False}
+    run_table2([terrain], {"a": model}, tmp_path, transitions=True, **kw)
+    assert json.loads((tmp_path / "settings.json").read_text())["transitions"] is True
+    plans = [PlanResult.from_json(json.loads(f.read_text())) for f in sorted((tmp_path / "results").glob("*.json"))]
+    assert len(plans) == 2 and all(p.found and p.stats["transition_aware"] for p in plans)
+    for p in plans:
+        assert p.stats["transition_energy_j"] >= 0.0
+        edges = sum(e["energy_consumed"] - e["energy_recovered"] for e in p.to_json()["edges"])
+        assert p.predicted_energy == pytest.approx(edges)
+    with pytest.raises(JoulepathError, match="transitions"):
+        run_table2([terrain], {"a": model}, tmp_path, resume=True, **kw)

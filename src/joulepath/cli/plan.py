@@ -248,6 +248,9 @@ def benchmark_planner(
     min_distance: Annotated[float, typer.Option("--min-distance", help="Shortest start–goal distance [m].")] = 3.0,
     max_distance: Annotated[float, typer.Option("--max-distance", help="Longest start–goal distance [m].")] = 15.0,
     verify: Annotated[bool, typer.Option("--verify/--no-verify", help="Simulate chosen paths (real energy).")] = True,
+    per_edge: Annotated[bool, typer.Option(
+        "--per-edge", help="Price every edge from a settled start (the paper's protocol), not the curvature "
+        "changes too (plan's default; docs/planning.md, Transitions).")] = False,
 ) -> None:
     """Table II: the same seeded problems for every model, resumable; plan's default search unless told otherwise
     (docs/reproduce.md gives the paper's settings)."""
@@ -278,7 +281,8 @@ def benchmark_planner(
                            resume=resume, sim_subset=sim_subset, sim_max_nodes=sim_max_nodes, heuristic=heuristic,
                            heuristic_constants=heuristic_constants, max_nodes=max_nodes, mode=mode, weight=weight,
                            max_reopen=reopen, grid=grid,
-                           min_distance=min_distance, max_distance=max_distance, verify=verify, progress=show)
+                           min_distance=min_distance, max_distance=max_distance, verify=verify,
+                           transitions=not per_edge, progress=show)
     console.print(table.rich_table())
     wrote = ", ".join(str(table.files[k]) for k in ("markdown", "json", "fig6") if k in table.files)
     console.print(f"wrote {wrote} ({time.perf_counter() - t_start:.0f} s)")

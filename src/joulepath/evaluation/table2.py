@@ -556,6 +556,7 @@ def run_table2(
     min_distance: float = 3.0,
     max_distance: float = 15.0,
     verify: bool = True,
+    transitions: bool = False,
     progress: Progress | None = None,
 ) -> Table2:
     """Run (or resume) the Table II benchmark into ``out`` and return the table (also written there).
@@ -589,9 +590,14 @@ def run_table2(
         `Planner` settings (``max_reopen`` None: unlimited; ``grid`` None: `TABLE2_GRID`).
     verify : bool
         Simulate every chosen path (per edge and continuous, `verify_plan`).
+    transitions : bool
+        Plan every learned model wrapped in `joulepath.models.transition.TransitionModel` (curvature changes
+        priced, `plan`'s default); False: every edge from a settled start, the paper's protocol. DynSim (``sim``)
+        is never wrapped.
     progress : callable(done, total, what), optional
         See `Progress`.
     """
+    from joulepath.models.transition import TransitionModel
     from joulepath.planning import Planner
     from joulepath.planning.verify import make_simulator, verify_plan
     from joulepath.terrain import load_terrain
@@ -609,6 +615,8 @@ def run_table2(
     settings = {"heuristic": heuristic, "max_nodes": max_nodes, "sim_max_nodes": sim_max_nodes, "mode": mode,
                 "weight": weight, "max_reopen": -1 if max_reopen is None else max_reopen, "cell": grid.cell,
                 "heading_bins": grid.heading_bins, "verify": verify}
+    if transitions:  # recorded only when set, so runs made before the option resume as they were
+        settings["transitions"] = True
     full = run_settings(terrain_paths, problems=problems, seed=seed, min_distance=min_distance,
                         max_distance=max_distance, **settings, heuristic_constants=heuristic_constants,
                         tolerance=TOLERANCE)
@@ -650,7 +658,8 @@ def run_table2(
             say(i, len(jobs), f"{p.id} {name}")
             terr = terrs[p.terrain]
             budget = sim_max_nodes if name == "sim" and sim_max_nodes is not None else max_nodes
-            planner = Planner(loaded[name], terr, heuristic=heuristic, heuristic_constants=heuristic_constants,
+            model = TransitionModel(loaded[name]) if transitions and name != "sim" else loaded[name]
+            planner = Planner(model, terr, heuristic=heuristic, heuristic_constants=heuristic_constants,
                               max_nodes=budget, mode=mode, tolerance=TOLERANCE, weight=weight,
                               max_reopen=max_reopen, grid=grid)
             try:
