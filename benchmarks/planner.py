@@ -36,6 +36,15 @@ first-half path (what a mission does after driving an edge or two) on the warm c
 Every cached run must give the uncached run's
 paths and costs exactly (checked). Writes benchmarks/results/planner_cache.json.
 
+``--batching`` measures cross-node batching (`Planner.batch_nodes`, docs/planning.md "Batching") in one run: the
+14 m problem of issue 9 (met, 30 m, seed 5, (6, 6, 0) → (18, 14)) and a 47 m utias problem (44 m map, seed 1,
+(5, 5, 0) → (38, 38)), generated as ``joulepath terrain generate`` does, with conv1d at K = ``--batch-k``
+(default 1,2,4,8): expansions, wall time, features + safety / model / rest ms per node, node time, cost, ε and gap;
+then each K on the same problems with ε = 1 and a budget of ``--flood-nodes`` (default 3000; 0 skips): a search
+that floods, so the per-node split is a steady-state figure over thousands of nodes, not the default search's
+few dozen.
+Writes benchmarks/results/planner_batching.json.
+
 ``--density`` compares the raster and exact features paths against cloud density (the planner's
 `RASTER_MIN_DENSITY` rule); writes benchmarks/results/planner_density.json.
 """
@@ -347,6 +356,48 @@ def density_sweep(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+BATCHING_PROBLEMS = {
+    "met_14m": {"family": "met", "size": 30.0, "seed": 5, "start": (6.0, 6.0, 0.0), "goal": (18.0, 14.0)},
+    "utias_47m": {"family": "utias", "size": 44.0, "seed": 1, "start": (5.0, 5.0, 0.0), "goal": (38.0, 38.0)},
+}
+"""The issue-9 time targets: the 14 m problem (≤ 10 s through the CLI) and a 47 m one (≤ 40 s)."""
+
+
+def batching_benchmark(args: argparse.Namespace) -> None:
+    """Cross-node batching at several K on `BATCHING_PROBLEMS` (module docstring); JSON to planner_batching.json."""
+    import tempfile  # noqa: PLC0415
+
+    from joulepath.terrain import io  # noqa: PLC0415
+
+    ks = [int(k) for k in args.batch_k.split(",")]
+    model = models()["conv1d"][0]
+    load0 = os.getloadavg()[0]
+    rows = []
+    for label, pb in BATCHING_PROBLEMS.items():
+        with tempfile.TemporaryDirectory() as tmp:  # written and read back as `terrain generate` + `plan` do
+            io.write(generate(pb["family"], size=pb["size"], resolution=0.0625, seed=pb["seed"]), Path(tmp) / "t.npz")
+            terrain = io.load_terrain(Path(tmp) / "t.npz")
+        start, goal = np.array(pb["start"]), np.array(pb["goal"])
+        one(Planner(model, terrain, max_nodes=50), start, goal)  # warm-up: raster table, sessions
+        runs = [("default", k, {}) for k in ks] + [("flood", k, {"weight": 1.0, "max_nodes": args.flood_nodes})
+                                                    for k in ks if args.flood_nodes > 0]
+        for search, k, kw in runs:
+            r = one(Planner(model, terrain, batch_nodes=k, **kw), start, goal)
+            r.update(problem=label, search=search, batch_nodes=k)
+            rows.append(r)
+            print(f"{label:10s} {search:7s} K={k}: {r['reason']} {r['nodes_expanded']} nodes {r['wall_s']:.2f} s; "
+                  f"per node features+safety {r['safety_ms_per_node']:.3f} ms, model {r['model_ms_per_node']:.3f} ms, "
+                  f"rest {r['search_ms_per_node']:.3f} ms, node {r['node_time_ms']:.3f} ms; cost {r['cost_j']} J "
+                  f"ε {r['suboptimality_bound']} gap {r['gap_j']} J", flush=True)
+    doc = {"benchmark": "planner_batching", "problems": BATCHING_PROBLEMS, "model": "conv1d",
+           "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg_1min_start": load0,
+                       "load_avg_1min_end": os.getloadavg()[0]}, "rows": rows}
+    out = Path(__file__).parent / "results" / "planner_batching.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {out}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer problems and nodes")
@@ -355,6 +406,9 @@ def main() -> None:
     ap.add_argument("--baseline-nodes", type=int, default=5000, help="--range: the baseline's expansion budget")
     ap.add_argument("--exact-nodes", type=int, default=20000, help="--range: the exact search's budget")
     ap.add_argument("--models", default="conv1d,ramp", help="--range: models, comma-separated")
+    ap.add_argument("--batching", action="store_true", help="cross-node batching at several K (issue 9)")
+    ap.add_argument("--batch-k", default="1,2,4,8", help="--batching: K values, comma-separated")
+    ap.add_argument("--flood-nodes", type=int, default=3000, help="--batching: budget of the ε = 1 runs")
     ap.add_argument("--density", action="store_true", help="raster vs exact features against cloud density")
     ap.add_argument("--cache", action="store_true", help="the on-disk edge-cost cache: cold vs warm, Table II style")
     ap.add_argument("--feature-path", default=None, help="node-time run: exact or raster (default: the planner's)")
@@ -366,6 +420,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.range:
         range_benchmark(args)
+        return
+    if args.batching:
+        batching_benchmark(args)
         return
     if args.density:
         density_sweep(args)

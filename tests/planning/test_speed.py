@@ -139,7 +139,8 @@ def test_golden_raster_search_lattice_mode():
     # search order or the discretisation change on purpose. The exact path finds the same path here.
     hm = smooth_random_map(seed=7)
     terrain = Terrain.from_heightmap(hm, density=256.0, seed=0)
-    res = Planner(RoughnessModel(), terrain).plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
+    # one node per search step (batch_nodes=1): the expansion count is that of the unbatched search order
+    res = Planner(RoughnessModel(), terrain, batch_nodes=1).plan([1.0, 1.0, np.pi / 4], [10.0, 9.0])
     assert res.found and res.stats["feature_path"] == "raster"
     assert res.nodes_expanded == 24
     assert res.primitives.tolist() == [4, 4, 4, 4, 3, 6, 1, 7, 1]

@@ -52,6 +52,11 @@ DEFAULT_WEIGHT = 12.0
 the 15–25 J/m the learned model predicts on rough ground (below that the search floods: docs/planning.md). The
 plan reports the ε it certifies (this one, or the tighter one its lower bound proves) and its gap in joules."""
 
+DEFAULT_BATCH_NODES = 4
+"""Default nodes per search step in lattice mode (`Planner.batch_nodes`): the K least-P live non-goal nodes are
+expanded with one features + safety + model call, which keeps the raster table and the model in cache between
+calls (docs/planning.md, "Batching"); the reported ε and gap stay certified."""
+
 DEFAULT_TOLERANCE = 0.5
 """Goal radius [m]: the goal is reached when the pivot is within this horizontal distance of the goal (x, y)."""
 
@@ -132,6 +137,10 @@ class Planner:
     edge_cache : bool, path or None
         The on-disk, cross-process edge-cost cache (`joulepath.planning.edge_cache`; lattice mode only): True for
         the user's cache directory (`edge_cache.cache_dir`), a path for that directory, None/False (default) off.
+    batch_nodes : int
+        Lattice mode: nodes popped from OPEN per search step, whose successors get features, safety check and
+        model cost in one batched call (`expand_batch`; docs/planning.md, "Batching"); default
+        `DEFAULT_BATCH_NODES`. 1 is one node per step. Hybrid mode always expands one node per step.
     """
 
     def __init__(
@@ -155,6 +164,7 @@ class Planner:
         anytime_s: float | None = None,
         feature_path: str | None = None,
         edge_cache: bool | str | Path | None = None,
+        batch_nodes: int = DEFAULT_BATCH_NODES,
     ) -> None:
         if mode not in ("lattice", "hybrid"):
             raise ValueError(f"mode must be 'lattice' or 'hybrid', got {mode!r}")
@@ -170,6 +180,9 @@ class Planner:
         self.max_reopen = max_reopen
         self.safety: SafetyCheck = safety if safety is not None else FeatureSafetyCheck()
         self.batched = batched
+        if int(batch_nodes) < 1:
+            raise ValueError(f"batch_nodes must be >= 1, got {batch_nodes}")
+        self.batch_nodes = int(batch_nodes)
         # the most an edge moves the pivot towards the goal: the arc (chord ≤ arc) plus the snapping offset
         step = self.lattice.length + (self.grid.cell / np.sqrt(2.0) if mode == "lattice" else 0.0)
         goal_grid = self.grid if mode == "lattice" else None  # lattice goal states: cell × bin centres in the disc
@@ -240,13 +253,8 @@ class Planner:
         prediction is not finite.
         """
         key = self._cache_key(pose, key)
-        hit = self._cache.get(key)
+        hit = self._cached_energies(pose, key)
         if hit is not None:
-            self.counters["cache_hits"] += 1
-            return hit
-        if self._disk is not None and (hit := self._disk.get(key, pose)) is not None:
-            self._cache[key] = hit  # served only for the pose it was computed for
-            self.counters["disk_hits"] += 1
             return hit
         n = self.lattice.n
         ec, er = np.zeros(n), np.zeros(n)
@@ -266,6 +274,58 @@ class Planner:
         if self._disk is not None:
             self._disk.put(key, pose, out)
         return out
+
+    def _cached_energies(self, pose: np.ndarray, ckey: Hashable) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The cached (E_c, E_r, valid) for cache key ``ckey`` (memory, then disk; counted), or None."""
+        hit = self._cache.get(ckey)
+        if hit is not None:
+            self.counters["cache_hits"] += 1
+            return hit
+        if self._disk is not None and (hit := self._disk.get(ckey, pose)) is not None:
+            self._cache[ckey] = hit  # served only for the pose it was computed for
+            self.counters["disk_hits"] += 1
+            return hit
+        return None
+
+    def expand_batch(self, poses: list[np.ndarray], keys: list[Hashable]) -> list[Successors]:
+        """`expand` of several states (poses: list of (3,), keys: their states) with one safety check and one
+        ``predict`` for all their uncached in-bounds primitives (docs/planning.md, "Batching").
+
+        Costs, pruning, clamping, caches and counters are those of `expand` state by state; only the number of
+        feature/safety/model calls differs (one per batch instead of one per state). Falls back to `expand` per
+        state when ``batched`` is False.
+        """
+        if not self.batched:
+            return [self.expand(p, k) for p, k in zip(poses, keys, strict=True)]
+        n = self.lattice.n
+        todo: dict[Hashable, tuple[np.ndarray, np.ndarray]] = {}  # cache key -> (pose (3,), in-bounds prims)
+        for p, k in zip(poses, keys, strict=True):
+            if self.mode == "lattice" and k in self._succ_cache:
+                continue
+            ck = self._cache_key(p, k)
+            if ck in todo or self._cached_energies(p, ck) is not None:
+                continue
+            idx = np.flatnonzero(self.bounds(p))
+            self.counters["pruned_off_map"] += n - idx.size
+            todo[ck] = (p, idx)
+        if todo:
+            sizes = [idx.size for _, idx in todo.values()]
+            all_poses = np.concatenate([np.repeat(p.reshape(1, 3), idx.size, axis=0) for p, idx in todo.values()])
+            all_prims = np.concatenate([idx for _, idx in todo.values()])
+            c, r, ok = (np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
+            if all_prims.size:
+                c, r, ok = self._evaluate(all_poses.reshape(-1, 3), all_prims.astype(np.int64))
+            split = np.cumsum(sizes)[:-1]
+            for (ck, (p, idx)), ci, ri, oki in zip(todo.items(), np.split(c, split), np.split(r, split),
+                                                   np.split(ok, split), strict=True):
+                ec, er = np.zeros(n), np.zeros(n)
+                valid = np.zeros(n, dtype=bool)
+                ec[idx], er[idx], valid[idx] = ci, ri, oki
+                self._cache[ck] = (ec, er, valid)
+                if self._disk is not None:
+                    self._disk.put(ck, p, (ec, er, valid))
+        done = {ck: self._cache[ck] for ck in todo}
+        return [self.expand(p, k, done.get(self._cache_key(p, k))) for p, k in zip(poses, keys, strict=True)]
 
     def _evaluate(self, poses: np.ndarray, prims: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Safety check then one ``predict`` for the edges that pass; (E_c, E_r, ok) each (m,)."""
@@ -294,8 +354,10 @@ class Planner:
             ec[where], er[where], ok[where] = np.where(finite, c, 0.0), np.where(finite, r, 0.0), finite
         return ec, er, ok
 
-    def expand(self, pose: np.ndarray, key: Hashable) -> Successors:
+    def expand(self, pose: np.ndarray, key: Hashable, energies: tuple | None = None) -> Successors:
         """Successors of a state (the valid primitives from ``pose``) with their net-energy costs [J].
+
+        ``energies``: the state's (E_c, E_r, valid) just computed by `expand_batch` (None: `edge_energies`).
 
         With ``clamp`` the cost is max(net, bound), the bound taken between ``pose`` and the successor pose the
         search sees (snapped in lattice mode), so the reduced costs of the searched graph are non-negative.
@@ -305,7 +367,7 @@ class Planner:
             if hit is not None:
                 self.counters["cache_hits"] += 1
                 return hit
-        ec, er, valid = self.edge_energies(pose, key)
+        ec, er, valid = energies if energies is not None else self.edge_energies(pose, key)
         idx = np.flatnonzero(valid)
         ends = self._ends(pose, idx)
         keys_arr = self.grid.key(ends)
@@ -425,6 +487,7 @@ class Planner:
                 start, START_KEY, self.expand, self._priority_heuristic(start, goal, w), is_goal,
                 max_nodes=self.max_nodes, max_reopen=self.max_reopen, lower_bound=lower,
                 deadline=deadline if i else None,
+                batch=self.batch_nodes if self.mode == "lattice" else 1, expand_many=self.expand_batch,
             )
             passes.append({"weight": w, "reason": run.reason, "nodes_expanded": run.nodes_expanded,
                            "cost_j": float(run.cost) if run.reason == "found" else None})

@@ -90,6 +90,8 @@ def astar(
     max_reopen: int | None = 2,
     lower_bound: Callable[[np.ndarray], np.ndarray] | None = None,
     deadline: float | None = None,
+    batch: int = 1,
+    expand_many: Callable[[list[np.ndarray], list[Hashable]], list[Successors]] | None = None,
 ) -> SearchOutcome:
     """Best-first search on P = g + H from ``start_pose`` until a goal state is *popped*.
 
@@ -111,6 +113,14 @@ def astar(
         ``lower_bound`` is certified for any ``heuristic`` (the search order does not matter).
     deadline : float, optional
         ``time.perf_counter()`` value after which the search stops with reason "budget_exhausted".
+    batch : int
+        Most nodes expanded per step (≥ 1). The step pops the least-P live node as today (a goal state or
+        terminal entry there ends or continues the search exactly as with 1), then up to ``batch − 1`` further
+        live non-goal nodes in P order (it stops at the first goal state or terminal entry, which stays on OPEN,
+        and at the budget), closes them all, expands them in one ``expand_many`` call and pushes the successors
+        node by node in pop order. 1 (default) is plain one-node-per-step A*, expansion for expansion.
+    expand_many : callable(poses list of (3,), keys list) -> list of Successors, optional
+        Batched ``expand`` (one result per node, in order); None: ``expand`` node by node.
 
     Returns
     -------
@@ -136,6 +146,8 @@ def astar(
     reopened = skipped = 0
     dropped: list[tuple[float, np.ndarray]] = []  # (g, pose) of improvements dropped by the re-open cap
     goal_nid = -1
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
     while heap:
         _, _, terminal, nid = heapq.heappop(heap)
         if terminal:
@@ -156,9 +168,30 @@ def astar(
         closed[nid] = True
         expanded += 1
         expansions[key] = expansions.get(key, 0) + 1
-        succ = expand(poses[nid], key)
-        m = len(succ.keys)
-        if m:
+        step = [nid]
+        while len(step) < batch and heap and expanded < max_nodes:
+            _, _, terminal, nb = heap[0]
+            if terminal:
+                break  # a terminal entry ends the search only as the least entry of a step
+            kb = node_key[nb]
+            if best[kb] != nb or closed[nb]:
+                heapq.heappop(heap)  # stale
+                continue
+            if is_goal(poses[nb]):
+                break  # a goal state is tested only as the least entry of a step; it stays on OPEN
+            heapq.heappop(heap)
+            closed[nb] = True
+            expanded += 1
+            expansions[kb] = expansions.get(kb, 0) + 1
+            step.append(nb)
+        if len(step) == 1 or expand_many is None:
+            results = [expand(poses[nb], node_key[nb]) for nb in step]
+        else:
+            results = expand_many([poses[nb] for nb in step], [node_key[nb] for nb in step])
+        for nid, succ in zip(step, results, strict=True):
+            m = len(succ.keys)
+            if not m:
+                continue
             hs = np.asarray(heuristic(succ.poses), dtype=np.float64)
             g_new = g[nid] + np.asarray(succ.costs, dtype=np.float64)
             for j in range(m):
