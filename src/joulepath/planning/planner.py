@@ -524,7 +524,9 @@ class Planner:
         # the guarantee (docs/planning.md): exact on the fixed lattice graph for costs ≥ the bound
         certified = found and self.mode == "lattice" and (self.clamp or self.counters["edges_below_bound"] == 0)
         gap = max(out.cost - out.lower_bound, 0.0) if certified else float("nan")
-        eps = self._epsilon(start, goal, out.cost, out.lower_bound, best_w) if certified else float("nan")
+        # a priori ε (the weight) with K > 1 nodes per step only when no improvement was dropped (docs "Batching")
+        prior_w = best_w if self.batch_nodes == 1 or self.mode != "lattice" or out.reopen_skipped == 0 else np.inf
+        eps = self._epsilon(start, goal, out.cost, out.lower_bound, prior_w) if certified else float("nan")
         stats = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.counters.items()}
         stats.update(
             mode=self.mode,

@@ -13,7 +13,8 @@ search terminates on a finite state space even when a learned model predicts neg
 Goal states may have a *negative* heuristic (`BoundHeuristic` where the goal region's height varies: a goal state
 above its lowest may still descend and recover energy): popping such a goal state v then pushes a terminal entry
 of priority g(v) (a virtual edge v → T of cost 0), and the search ends when a terminal entry is popped, on the
-goal's g. With an optional admissible
+goal's g. With ``batch`` = K > 1 a step expands up to K nodes with one ``expand_many`` call (goal tests only on the
+least entry of a step; docs/planning.md, "Batching"). With an optional admissible
 ``lower_bound`` heuristic the search also certifies a lower bound on the optimum (`SearchOutcome.lower_bound`).
 """
 
