@@ -102,3 +102,21 @@ def test_batch_nodes_must_be_positive():
     hm = smooth_random_map(seed=10, size=7.0, amp=0.8)
     with pytest.raises(ValueError, match="batch_nodes"):
         _planner(hm, batch_nodes=0)
+
+
+def test_batched_search_with_dropped_improvements_reports_the_a_posteriori_epsilon():
+    # With the re-open cap at 0, the batched search drops an improvement (reopen_skipped > 0) on this instance;
+    # its reported ε must then be the a posteriori (C + Δ)/(L + Δ), L = C − gap, and still bound the optimum's.
+    hm = smooth_random_map(seed=11, size=7.0, amp=0.8)
+    ref = _planner(hm)
+    ref.validate(START, GOAL)
+    opt = _bellman_ford(ref, START, GOAL, ref.tolerance)
+    res = _planner(hm, batch_nodes=4, weight=2.0, max_reopen=0).plan(START, GOAL)
+    assert res.found and res.reopen_skipped > 0
+    lb = ref.lower_bound
+    delta = float(lb.potential(START.reshape(1, 3))[0]) - lb.potential_factor * lb.bound.weight * lb.goal_height(
+        GOAL, ref.tolerance)
+    post = (res.search_cost + delta) / (res.search_cost - res.gap_j + delta)
+    assert res.suboptimality_bound == pytest.approx(max(post, 1.0), rel=1e-12)
+    assert res.search_cost - res.gap_j <= opt + 1e-6
+    assert res.search_cost + delta <= res.suboptimality_bound * (opt + delta) + 1e-6
