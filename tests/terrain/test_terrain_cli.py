@@ -134,3 +134,11 @@ def test_info_real_laz_text(capsys):
     assert cli_run(["terrain", "info", str(REAL_LAZ)]) == 0
     out = capsys.readouterr().out
     assert "574,092" in out and "EPSG:26911" in out
+
+
+def test_generate_help_names_every_family(capsys):
+    from joulepath.terrain.families import FAMILIES
+
+    assert cli_run(["terrain", "generate", "--help"]) == 0
+    said = " ".join(capsys.readouterr().out.split())
+    assert [f for f in FAMILIES if f not in said] == []

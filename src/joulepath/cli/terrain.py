@@ -51,7 +51,9 @@ def _load_map(path: Path, topic: str | None = None):
 
 @terrain_app.command()
 def generate(
-    family: Annotated[str, typer.Option("--family", "-f", help="ramps, met, utias, seeker, quarry or gravelpit.")],
+    family: Annotated[str, typer.Option("--family", "-f", help=(
+        "ramps, met, utias, seeker, quarry, gravelpit (the paper's and its test sets), smooth, slopes, gravel, steps "
+        "or survey (the training mixture's; docs/terrain.md)."))],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output file; format from the extension "
                                       "(.npz .tif .ply .las .laz .xyz .csv .txt .pcd .npy).")],
     size: Annotated[float, typer.Option(help="Side of the square map [m].")] = 40.0,
