@@ -102,7 +102,7 @@ def test_collect_mixture_resumes_grows_and_restores_terrains(tmp_path):
     again = collect_mixture(TINY, out, 6)
     assert again.terrains_kept == 4 and again.samples_run == 0
     # a fresh checkout has the shards and manifests but no terrain copies (.gitignore'd): they regenerate exactly
-    assert "*.npz" in (out / ".gitignore").read_text()
+    assert "*.npz" in (out / ".gitignore").read_text() and ".joulepath.lock" in (out / ".gitignore").read_text()
     copies = sorted(out.glob("*/*.npz"))
     before = {p: p.read_bytes() for p in copies}
     for p in copies:

@@ -293,7 +293,7 @@ def collect_mixture(
     counts: dict[str, int] = {}
     with DirectoryLock(out):
         write_text(out / ".gitignore", "# terrains regenerate from their seeds (restore_terrains)\n*.npz\n"
-                   f"{TERRAIN_CACHE}/\n")
+                   f"{TERRAIN_CACHE}/\n.joulepath.lock\n")
         for t in plan:
             d = out / t.name
             is_done = _complete(d, t.n_trajectories)
