@@ -269,3 +269,40 @@ def test_only_the_last_stretch_ends_with_the_terminal_approach_and_its_energy_is
     doc = m.to_json()
     assert doc["approach_energy"] == pytest.approx(8.0) and doc["goal_miss_m"] == pytest.approx(0.0, abs=1e-12)
     assert doc["battery"]["end_wh"] == pytest.approx(1.0 - (15.0 * len(m.edges) + 8.0) / 3600.0)
+
+
+def test_transition_aware_missions_price_curvature_changes_and_adapt_on_the_rest(flat):
+    """``transitions=True``: each edge's predicted energy is the model's plus its transition term (0 for the first
+    edge of each plan: every drive starts from rest), and an adaptive model learns from the measured energy less
+    that term, so it is not counted twice."""
+    from joulepath.models.adaptive import AdaptiveEnergyModel
+    from joulepath.models.transition import TransitionParams
+
+    params = TransitionParams.load()
+    base = ConstantModel(10.0)
+    m = run_mission(base, flat, [2.0, 7.0, 0.3], [10.0, 5.0], DriftingSimulator(per_edge=15.0, drift=0.0),
+                    replan_every=3, planner_options=OPTS, transitions=True)
+    assert m.reached and all(p.stats["transition_aware"] for p in m.plans)
+    per_edge = base.per_metre * LAT.length
+    priced = []
+    for i in range(len(m.plans)):
+        mine = [e for e in m.edges if e.plan == i]
+        k = LAT.curvature(np.array([e.primitive for e in mine]))
+        t = np.concatenate([[0.0], params.energy(k[:-1], k[1:])])
+        np.testing.assert_allclose([e.predicted_energy for e in mine], per_edge + t, rtol=1e-9)
+        priced.extend(t)
+    assert max(priced) > 0.0  # the route turns: some curvature change was priced
+
+    seen = []
+
+    class Spy(AdaptiveEnergyModel):
+        def update(self, edges, measured_net):
+            seen.append((np.asarray(edges.primitives).copy(), np.asarray(measured_net).copy()))
+            return super().update(edges, measured_net)
+
+    a = run_mission(base, flat, [2.0, 7.0, 0.3], [10.0, 5.0], DriftingSimulator(per_edge=15.0, drift=0.0),
+                    replan_every=3, planner_options=OPTS, transitions=True, adapt=Spy(base))
+    assert seen and a.adaptation is not None
+    for prims, measured in seen:
+        k = LAT.curvature(prims)
+        np.testing.assert_allclose(measured, 15.0 - np.concatenate([[0.0], params.energy(k[:-1], k[1:])]))

@@ -68,6 +68,9 @@ def drive(
         "--battery-wh", help="Starting charge [Wh]: the report shows the charge left along the route.")] = None,
     hotel_power: Annotated[float, typer.Option(
         "--hotel-power", help="Avionics load [W] paid over the driving time (battery state, predicted band).")] = 0.0,
+    per_edge: Annotated[bool, typer.Option(
+        "--per-edge", help="Price every edge from a settled start (the paper's protocol), not the curvature "
+        "changes too (plan's default; docs/planning.md, Transitions).")] = False,
 ) -> None:
     """Drive to a goal in the simulator: plan, drive N edges closed-loop, re-plan from the pose reached."""
     from joulepath.evaluation.mission_report import mission_summary, write_mission_report
@@ -95,7 +98,8 @@ def drive(
     mission = run_mission(energy_model, terr, start_pose, goal_xy, rover=truth, replan_every=replan_every,
                           max_edges=max_edges, tolerance=tolerance, planner_options={"max_nodes": max_nodes},
                           progress=lambda ev, m: _show(ev, m, max_edges), adapt=adapt, spread=find_spread(model),
-                          battery_j=None if battery_wh is None else battery_wh * WH, hotel_w=hotel_power)
+                          battery_j=None if battery_wh is None else battery_wh * WH, hotel_w=hotel_power,
+                          transitions=not per_edge)
     write_json(out, mission.to_json())
     files = write_mission_report(mission, terr.heightmap, out,
                                  title=f"{terrain.name}: {start} → {goal} ({model}, {truth.name})")

@@ -317,6 +317,7 @@ def run_mission(
     spread: ResidualSpread | None = None,
     battery_j: float | None = None,
     hotel_w: float = 0.0,
+    transitions: bool = False,
 ) -> Mission:
     """Drive from ``start`` to ``goal`` in the simulator, re-planning every ``replan_every`` edges.
 
@@ -360,6 +361,10 @@ def run_mission(
         Starting charge [J] for `Mission.battery_wh`.
     hotel_w : float
         Avionics load [W] (≥ 0) paid over the driving time, in the battery state and the predicted band.
+    transitions : bool
+        Plan with the model wrapped in `joulepath.models.transition.TransitionModel` (curvature changes priced,
+        `plan`'s default; outside the adaptive model, which then learns from each edge's measured energy less
+        its transition term). False: every edge priced from a settled start.
 
     Raises
     ------
@@ -378,6 +383,11 @@ def run_mission(
         model = adapt
     elif adapt:
         model = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j)
+    adaptive = model if isinstance(model, AdaptiveEnergyModel) else None
+    if transitions:
+        from joulepath.models.transition import TransitionModel
+
+        model = TransitionModel(model)
     planner = Planner(model, terrain, **opts)
     say = progress or (lambda _e, _m: None)
     sp = spread if spread is not None else getattr(model, "spread", None)
@@ -385,7 +395,7 @@ def run_mission(
                       edge_correlation=float(getattr(sp, "edge_correlation", 0.0) or 0.0),
                       edge_time_s=float(planner.lattice.length) / float(planner.spec.control.speed),
                       hotel_w=float(hotel_w), battery_j=None if battery_j is None else float(battery_j),
-                      overhead=NO_OVERHEAD if isinstance(model, AdaptiveEnergyModel) else DRIVE_OVERHEAD)
+                      overhead=NO_OVERHEAD if adaptive is not None else DRIVE_OVERHEAD)
     dist = _distribution_model(planner.model, spread)
     own = simulator is None
     if own:
@@ -397,8 +407,8 @@ def run_mission(
     finally:
         if own:
             simulator.close()
-    if isinstance(planner.model, AdaptiveEnergyModel):
-        mission.adaptation = {"posterior": planner.model.state(), "model_rover": planner.spec.name,
+    if adaptive is not None:
+        mission.adaptation = {"posterior": adaptive.state(), "model_rover": planner.spec.name,
                               "model_rover_hash": planner.spec.hash}
     return mission
 
@@ -475,7 +485,8 @@ def _predictive(dist: Any, planner: Planner, plan: Any, n: int) -> tuple[np.ndar
 
 
 def _adapt(planner: Planner, plan: Any, drive: Any, n: int) -> None:
-    """Feed the ``n`` edges just driven (their measured energies [J]) to an adaptive model, then forget the
+    """Feed the ``n`` edges just driven (their measured energies [J], less the transition term the planner
+    priced on top of the adaptive model, `Planner.path_transitions`) to an adaptive model, then forget the
     planner's cached costs, which the update made stale. No-op for other models."""
     update = getattr(planner.model, "update", None)
     if update is None or n == 0:
@@ -483,7 +494,8 @@ def _adapt(planner: Planner, plan: Any, drive: Any, n: int) -> None:
     from joulepath.features.edges import EdgeBatch
 
     edges = EdgeBatch(plan.poses[:n], plan.primitives[:n], planner.terrain, planner.lattice, planner.spec)
-    update(edges, np.asarray(drive.per_edge[:n], dtype=np.float64))
+    transitions = np.asarray(planner.path_transitions(np.asarray(plan.primitives)), dtype=np.float64)[:n]
+    update(edges, np.asarray(drive.per_edge[:n], dtype=np.float64) - transitions)
     planner.clear_cache()
 
 
