@@ -80,7 +80,8 @@ def test_demo_cli_end_to_end(tmp_path, model_files, capsys):
         # per-edge energies sum to it (wheels and steering motor)
         d = p["driven"]
         assert set(d) == {"status", "energy", "energy_consumed", "energy_recovered", "per_edge", "goal_miss_m",
-                          "cross_track_rms_m", "cross_track_max_m", "duration_s"}
+                          "cross_track_rms_m", "cross_track_max_m", "duration_s", "approach_energy"}
+        assert np.isfinite(d["approach_energy"]) and d["goal_miss_m"] <= 0.3  # the terminal approach, apart
         assert d["status"] == "ok" and p["problem"] == "P1"
         assert d["energy"] == pytest.approx(d["energy_consumed"] - d["energy_recovered"])
         assert sum(d["per_edge"]) == pytest.approx(d["energy"], rel=1e-9, abs=1e-9)
