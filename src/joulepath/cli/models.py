@@ -48,11 +48,17 @@ def train(
         "--family-weight", help="Loss share of each --data's family (repeat, in --data order).")] = None,
     members: Annotated[int, typer.Option(
         "--members", help="Train a deep ensemble of this many members (1: one model).")] = 1,
+    head: Annotated[str, typer.Option(
+        "--head", help="mean (paper: E_c, E_r) or gaussian (means + log-variances, NLL).")] = "mean",
+    warmup: Annotated[int | None, typer.Option(
+        "--warmup", help="--head gaussian: mean-only (MSE) epochs before the NLL (default 10).")] = None,
 ) -> None:
     """Train a Conv1D energy model on collected datasets (MSE, RMSprop, random 80/20 split).
 
     --members K (≥ 2) trains a deep ensemble (OUT.member<k>.ckpt each, resumable, then OUT with the calibrated
-    per-edge standard deviations). --family-weight W (once per --data) gives each dataset's family that share of
+    per-edge standard deviations). --head gaussian trains one heteroscedastic Conv1D instead (per-edge standard
+    deviations from its own variance head, recalibrated on the validation split), resumable the same way.
+    --family-weight W (once per --data) gives each dataset's family that share of
     the loss whatever its size (a training mixture); without it every row weighs the same, as in the paper.
 
     Every finished epoch is saved to OUT.resume (removed once OUT is written), so a killed or interrupted run
@@ -65,10 +71,13 @@ def train(
                "learning_rate": learning_rate, "threads": threads}
     check_model_out(out, ".ckpt")
     with output_lock(out):  # first: a run in progress is reported as such, not as its resume file
-        check_train_options(variant=variant, fraction=fraction, out=out, resume=resume, **options)
+        given = {} if warmup is None and head != "gaussian" else {"warmup": 10 if warmup is None else warmup}
+        check_train_options(variant=variant, fraction=fraction, out=out, resume=resume, head=head, members=members,
+                            **options, **given)
         joined = join_datasets(_load(data))
         rpath = resume_path(out)
-        console.print(f"training {variant} on {fraction:.0%} of the 80 % training split of {len(joined)} samples, "
+        what = f"{variant} with a gaussian head" if head == "gaussian" else variant
+        console.print(f"training {what} on {fraction:.0%} of the 80 % training split of {len(joined)} samples, "
                       f"{epochs} epochs, seed {seed}")
         with Progress(TextColumn("[cyan]train[/]"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("train loss [bold]{task.fields[train]}[/]  val loss [bold]{task.fields[val]}[/]"),
@@ -92,6 +101,13 @@ def train(
                     ens = train_ensemble(joined, out, members=members, variant=variant, fraction=fraction,
                                          resume=resume, callback=cb_all, family_weights=family_weight or None,
                                          **options)
+                elif head == "gaussian":
+                    from joulepath.models.training import train_gaussian_head
+
+                    options.pop("patience")
+                    model = train_gaussian_head(joined, out, variant=variant, resume=resume, callback=cb,
+                                                warmup=given["warmup"],
+                                                family_weights=family_weight or None, **options)
                 else:
                     model = train_conv1d(joined, out, variant=variant, fraction=fraction, resume=resume,
                                          callback=cb, family_weights=family_weight or None, **options)
@@ -117,6 +133,9 @@ def train(
     console.print(f"wrote {out}: validation R² consumption {m['consumption']['r2']:.3f}, "
                   f"recovery {m['recovery']['r2']:.3f}, total {m['total']['r2']:.3f} "
                   f"({secs:.0f} s, {secs / max(len(model.history_), 1):.2f} s/epoch)")
+    if head == "gaussian":
+        cal = model.calibration_["net"]
+        console.print(f"net σ = sqrt(({cal.a:.2f}·head σ)² + ({cal.b:.2f} J)²) on the validation split")
 
 
 @app.command("fit-ramp")

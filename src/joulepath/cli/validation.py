@@ -105,6 +105,7 @@ RANGES: dict[str, Range] = {
     "learning_rate": Range(0.0, 1.0, lo_open=True),
     "family_weight": Range(0.0, 1e6),  # train: loss share of a dataset's family in a mixture
     "members": Range(1, 64),  # train: deep-ensemble members (1: one model)
+    "warmup": NON_NEGATIVE,  # train --head gaussian: mean-only epochs before the NLL
 }
 """Option name → allowed range. The per-command table `COMMAND_RANGES` overrides it."""
 

@@ -28,6 +28,21 @@ def _calibration_lines(model: Any) -> list[str]:
             "likelihood: " + "; ".join(parts)]
 
 
+def _weights_text(meta: dict[str, Any]) -> str:
+    """`` (family weights a 1, b 3)`` when the training mixture was weighted, else ``""``."""
+    w = (meta.get("settings") or {}).get("family_weights")
+    return f" (family weights {', '.join(f'{k} {v:g}' for k, v in w.items())})" if w else ""
+
+
+def _origin_text(meta: dict[str, Any]) -> str:
+    """`` (`joulepath train --head gaussian`, …)`` for a head that command trained (its metadata has settings)."""
+    if not meta.get("settings"):
+        return ""
+    after = meta.get("resumed_after_epoch")
+    return (" (`joulepath train --head gaussian`, resumable per epoch"
+            f"{f'; resumed after epoch {after}' if after else ''})")
+
+
 def model_card(model: Conv1DEnergyModel | RampModel | Any, title: str | None = None) -> str:
     """Markdown card of a fitted or loaded model (Conv1D, Conv1D ensemble or heteroscedastic head, RampModel):
     what it is, what it was trained on, how well it did, and how its uncertainty is calibrated."""
@@ -55,10 +70,14 @@ def model_card(model: Conv1DEnergyModel | RampModel | Any, title: str | None = N
             f"- architecture: paper Conv1D (widths {'-'.join(map(str, model.widths))}, FC {model.fc_units}) with a "
             "Gaussian head: means of E_c, E_r and log-variances of E_c, E_r, net (NLL after "
             f"{model.warmup} MSE epochs)",
-            f"- training: {meta.get('n_samples', '?')} samples, {model.epochs} epochs, lr {model.learning_rate}, "
-            f"seed {model.seed}",
+            f"- training: {meta.get('n_samples', '?')} samples from {', '.join(meta.get('datasets', [])) or '?'}"
+            f"{_weights_text(meta)}, {meta.get('epochs_run', model.epochs)} epochs, batch {model.batch_size}, "
+            f"lr {model.learning_rate}, seed {model.seed}, {meta.get('train_seconds', '?')} s, "
+            f"{meta.get('date', '?')}{_origin_text(meta)}",
             f"- rover spec: {getattr(model, 'spec_hash_', '?')}",
         ] + _calibration_lines(model)
+        if meta.get("metrics"):
+            lines += ["- validation split metrics (the means):", ""] + _metrics_lines(meta["metrics"])
         return "\n".join(lines) + "\n"
     if isinstance(model, Conv1DEnergyModel):
         model._check_fitted()

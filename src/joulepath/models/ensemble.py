@@ -19,8 +19,10 @@ model-agnostic `joulepath.models.uncertainty.ResidualSpread`.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,12 +30,21 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from joulepath.features.grid import GRID_COLS
+from joulepath.metrics import energy_metrics
 from joulepath.models.base import EnergyPrediction, bounded
-from joulepath.models.conv1d import Conv1DEnergyModel, Normalisation, _check_grids, _safe_std, _torch_threads
+from joulepath.models.conv1d import (
+    Conv1DEnergyModel,
+    Normalisation,
+    ProgressCallback,
+    _check_grids,
+    _safe_std,
+    _torch_threads,
+)
 from joulepath.models.nets import build_net
 
 if TYPE_CHECKING:
     from joulepath.features.edges import EdgeBatch
+    from joulepath.models.resume import TrainingState
 
 
 @dataclass(frozen=True)
@@ -307,16 +318,44 @@ class HeteroscedasticConv1D:
 
     def fit(self, grids: np.ndarray, energy_consumed: np.ndarray, energy_recovered: np.ndarray, *,
             curvature: np.ndarray | None = None, speed: np.ndarray | None = None,
-            sample_weight: np.ndarray | None = None) -> HeteroscedasticConv1D:
-        """Train on n edges (same split rule as `Conv1DEnergyModel`), then recalibrate on the validation split."""
+            sample_weight: np.ndarray | None = None, callback: ProgressCallback | None = None,
+            state: TrainingState | None = None,
+            on_epoch: Callable[[TrainingState], None] | None = None) -> HeteroscedasticConv1D:
+        """Train on n edges (same split rule as `Conv1DEnergyModel`), then recalibrate on the validation split.
+
+        Parameters
+        ----------
+        grids : (n, 32, 8) float
+            Wheel-trace grids [m].
+        energy_consumed, energy_recovered : (n,) float
+            Targets E_c, E_r [J].
+        curvature, speed : (n,) float, optional
+            Extra inputs of ``conv1d+`` [1/m], [m/s].
+        sample_weight : (n,) float ≥ 0, optional
+            Per-row weight of the training loss (a mixture's family weights); validation stays unweighted.
+        callback : callable, optional
+            ``callback(epoch, train_loss, val_loss)`` after each epoch (the epoch's loss: MSE during the warm-up,
+            then the Gaussian NLL, both on standardised targets).
+        state : TrainingState, optional
+            Continue after ``state.epoch`` from a state ``on_epoch`` gave a fit with the same hyperparameters on
+            the same data: the result is bit-identical to an uninterrupted fit (ResumeError if it does not fit).
+        on_epoch : callable, optional
+            ``on_epoch(state)`` after each epoch (after ``callback``), with everything needed to resume.
+        """
         import torch
+
+        from joulepath.models.resume import ResumeError, TrainingState
 
         helper = Conv1DEnergyModel(variant=self.variant)
         x = _check_grids(grids)
         n = x.shape[0]
         y = np.stack([np.asarray(energy_consumed, np.float64), np.asarray(energy_recovered, np.float64)], axis=1)
+        if y.shape != (n, 2) or not np.isfinite(y).all():
+            raise ValueError(f"need {n} finite energy_consumed and energy_recovered values")
         e = helper._extra(n, curvature, speed)
         w = np.ones(n) if sample_weight is None else np.asarray(sample_weight, dtype=np.float64).reshape(-1)
+        if w.shape != (n,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+            raise ValueError(f"sample_weight must be {n} finite values ≥ 0, not all 0")
         perm = np.random.default_rng(self.seed).permutation(n)
         n_val = int(round(self.val_fraction * n))
         if n_val < 1 or n - n_val < 1:
@@ -340,10 +379,10 @@ class HeteroscedasticConv1D:
         ys = torch.tensor(norm.y_std, dtype=torch.float32) / self.net_scale_[1]
         ym = (torch.tensor(norm.y_mean, dtype=torch.float32)[0] - norm.y_mean[1] - self.net_scale_[0]) / \
             self.net_scale_[1]
-        tr = torch.from_numpy(train_idx)
+        tr, va = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
         t0 = time.perf_counter()
 
-        def loss_of(out: torch.Tensor, b: torch.Tensor, nll: bool) -> torch.Tensor:
+        def loss_of(out: torch.Tensor, b: torch.Tensor, nll: bool, weighted: bool = True) -> torch.Tensor:
             mu = out[:, :2]
             mu_net = mu[:, 0] * ys[0] - mu[:, 1] * ys[1] + ym  # net mean in the net's own standard units
             if not nll:
@@ -352,28 +391,63 @@ class HeteroscedasticConv1D:
                 lv = out[:, 2:].clamp(-12.0, 8.0)
                 res2 = torch.cat([(mu - Y[b]) ** 2, ((mu_net - N[b]) ** 2)[:, None]], dim=1)
                 per = (0.5 * (lv + res2 * torch.exp(-lv))).mean(dim=1)
+            if not weighted:
+                return per.mean()
             wb = Wt[b]
             return (wb * per).sum() / wb.sum().clamp_min(1e-12)
 
+        history: list[dict[str, float]] = []
+        first, spent = 1, 0.0
         with _torch_threads(self.num_threads), torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             net = build_net(tuple(int(v) for v in self.widths), int(self.fc_units), self.n_extra,  # type: ignore[arg-type]
                             GRID_COLS, n_out=5)
             opt = torch.optim.RMSprop(net.parameters(), lr=self.learning_rate)
             gen = torch.Generator().manual_seed(self.seed)
-            for epoch in range(1, int(self.epochs) + 1):
+            if state is not None:
+                if not 0 <= state.epoch <= int(self.epochs):
+                    raise ValueError(f"cannot resume after epoch {state.epoch} of {self.epochs}")
+                try:
+                    net.load_state_dict(state.net)
+                    opt.load_state_dict(copy.deepcopy(state.optimizer))
+                    torch.set_rng_state(state.torch_rng)
+                    gen.set_state(state.shuffle_rng)
+                except (RuntimeError, KeyError, TypeError, ValueError) as exc:
+                    raise ResumeError(f"the saved training state does not fit this model ({type(exc).__name__}: "
+                                      f"{' '.join(str(exc).split())[:160]})") from None
+                history = [dict(h) for h in state.history]
+                first, spent = state.epoch + 1, state.seconds
+            for epoch in range(first, int(self.epochs) + 1):
+                nll = epoch > int(self.warmup)
                 net.train()
                 order = tr[torch.randperm(tr.numel(), generator=gen)]
+                total = 0.0
                 for i in range(0, order.numel(), int(self.batch_size)):
                     b = order[i:i + int(self.batch_size)]
                     opt.zero_grad(set_to_none=True)
-                    loss = loss_of(net(X[b], E[b]), b, epoch > int(self.warmup))
+                    loss = loss_of(net(X[b], E[b]), b, nll)
                     loss.backward()
                     opt.step()
+                    total += float(loss.detach()) * b.numel()
+                net.eval()
+                with torch.inference_mode():
+                    val_loss = sum(float(loss_of(net(X[b], E[b]), b, nll, weighted=False)) * b.numel()
+                                   for b in va.split(4096)) / va.numel()
+                history.append({"epoch": epoch, "train_loss": total / tr.numel(), "val_loss": val_loss})
+                if callback is not None:
+                    callback(epoch, total / tr.numel(), val_loss)
+                if on_epoch is not None:
+                    on_epoch(TrainingState(
+                        epoch=epoch, net=copy.deepcopy(net.state_dict()), optimizer=copy.deepcopy(opt.state_dict()),
+                        best_loss=math.inf, best_epoch=epoch, best_net={}, history=[dict(h) for h in history],
+                        torch_rng=torch.get_rng_state(), shuffle_rng=gen.get_state(),
+                        seconds=spent + time.perf_counter() - t0))
         net.eval()
         self.net_ = net
         self.normalisation_ = norm
-        self.train_seconds_ = time.perf_counter() - t0
+        self.history_ = history
+        self.train_seconds_ = spent + time.perf_counter() - t0
+        self.n_train_, self.n_val_ = int(train_idx.size), int(val_idx.size)
         self.val_index_ = val_idx
         self._stacked: StackedConv1D | None = None
         self.calibration_ = {key: AffineVariance() for key in ("consumed", "recovered", "net")}
@@ -384,6 +458,7 @@ class HeteroscedasticConv1D:
         means = {"consumed": raw.energy_consumed, "recovered": raw.energy_recovered, "net": raw.net}
         spreads = {"consumed": raw.std_consumed, "recovered": raw.std_recovered, "net": raw.std_net}
         self.calibration_ = {key: AffineVariance.fit(truth[key] - means[key], spreads[key]) for key in truth}
+        self.val_metrics_ = energy_metrics(y[v, 0], y[v, 1], raw.energy_consumed, raw.energy_recovered)
         return self
 
     @property
@@ -424,7 +499,8 @@ ENSEMBLE_FORMAT = "joulepath.conv1d-uncertain"
 """Checkpoint format of `Conv1DEnsemble` and `HeteroscedasticConv1D` (``torch.save`` of plain dicts, weights_only):
 ``{"format", "version": 1, "kind": "ensemble" | "hetero", "params", "members": [{"hyperparameters",
 "state_dict", "normalisation"}], "calibration": {"consumed" | "recovered" | "net": [a, b]}, "net_scale",
-"spec_hash", "metadata"}``."""
+"spec_hash", "metadata"}``. ``metadata["val_split"]`` (dataset label → validation sample ids), when
+`joulepath.models.training` wrote it, becomes the loaded model's ``val_split_`` (``evaluate --val-split-of``)."""
 
 
 def save_uncertain(model: Conv1DEnsemble | HeteroscedasticConv1D, path: str | Path,
@@ -509,4 +585,6 @@ def load_checkpoint_model(path: str | Path, spec: Any = None) -> Any:
     model._stacked = None
     model.metadata_ = blob.get("metadata", {})
     model.spec_hash_ = blob["spec_hash"]
+    model.val_split_ = {str(k): np.asarray(v, dtype=np.int64)
+                        for k, v in (model.metadata_.get("val_split") or {}).items()}
     return model

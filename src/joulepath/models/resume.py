@@ -1,6 +1,7 @@
 """Resumable training: the per-epoch resume file beside a checkpoint, the settings it must be resumed with, the lock.
 
-``train --out OUT.ckpt`` writes ``OUT.ckpt.resume`` (`resume_path`) atomically after every finished epoch: a
+``train --out OUT.ckpt`` (the mean head, each ensemble member, and ``--head gaussian`` alike) writes
+``OUT.ckpt.resume`` (`resume_path`) atomically after every finished epoch: a
 ``torch.save`` of a plain dict (loads with ``weights_only=True``)::
 
     {"format": "joulepath.conv1d-resume", "version": 1,
@@ -46,9 +47,13 @@ OPTION_NAMES = {
     "data": "--data", "data_sha256": "--data (content)", "n_samples": "--data (samples)", "variant": "--variant",
     "fraction": "--fraction", "epochs": "--epochs", "seed": "--seed", "patience": "--patience",
     "batch_size": "--batch-size", "learning_rate": "--lr", "threads": "--threads", "spec_hash": "rover spec",
-    "widths": "widths", "fc_units": "fc_units", "val_fraction": "val_fraction",
+    "widths": "widths", "fc_units": "fc_units", "val_fraction": "val_fraction", "head": "--head",
+    "warmup": "--warmup", "family_weights": "--family-weight",
 }
 """Setting key → the option a user changes it with (for the refusal message)."""
+
+DEFAULTS = {"head": "mean"}
+"""Settings a run records only when they differ from these (the mean head's runs predate ``--head``)."""
 
 
 class ResumeError(JoulepathError):
@@ -157,6 +162,7 @@ def read_resume(path: str | Path) -> tuple[dict[str, Any], TrainingState]:
 
 def settings_diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     """``"--seed 0 then, 1 now"`` for each key of ``new`` whose value differs in ``old`` (in ``new``'s order)."""
+    old, new = {**DEFAULTS, **old}, {**DEFAULTS, **new}
     out = []
     for k, v in new.items():
         if k in ("data_sha256",) and old.get(k) != v:

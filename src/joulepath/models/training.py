@@ -1,9 +1,11 @@
 """Training orchestration behind ``joulepath train``, ``fit-ramp`` and ``evaluate --val-split-of``.
 
 `train_conv1d` joins datasets, fits a `Conv1DEnergyModel`, records which rows it validated on (per dataset, by
-``sample_id``) and writes the checkpoint with its metadata; `fit_ramp` fits and writes a `RampModel`;
-`validation_rows` keeps only the rows a checkpoint was validated on. Nothing here prints: progress goes to the
-callbacks, and the returned models carry what a caller shows (``val_metrics_``, ``metadata_``, ``history_``).
+``sample_id``) and writes the checkpoint with its metadata; `train_ensemble` and `train_gaussian_head` do the same,
+resumably too, for a deep ensemble and the heteroscedastic head (``train --members K`` / ``--head gaussian``);
+`fit_ramp` fits and writes a `RampModel`; `validation_rows` keeps only the rows a checkpoint was validated on.
+Nothing here prints: progress goes to the callbacks, and the returned models carry what a caller shows
+(``val_metrics_``, ``metadata_``, ``history_``).
 """
 
 from __future__ import annotations
@@ -125,19 +127,39 @@ def family_sample_weight(data: TrainingSet, weights: Mapping[str, float] | Seque
     return per_row[data.owner]
 
 
+HEADS = ("mean", "gaussian")
+"""Output heads of ``train --head``: ``mean`` (the paper's E_c, E_r; MSE; ``--members K`` makes an ensemble of it)
+and ``gaussian`` (`HeteroscedasticConv1D`: means and log-variances, Gaussian NLL, `train_gaussian_head`)."""
+
+
 def check_train_options(*, variant: str, fraction: float, out: str | Path, resume: bool | str = False,
-                        **settings: Any) -> None:
+                        head: str = "mean", members: int = 1, **settings: Any) -> None:
     """Refuse bad `train_conv1d` options before any data is read (JoulepathError / ModelFileError / ResumeError).
 
-    An existing resume file of ``out`` is refused without ``resume``; with it, the ``settings`` given here (any of
-    `training_settings`' keys but the data's) must match the resume file's.
+    ``head`` must be one of `HEADS`; the gaussian head trains one model at the full training split without early
+    stopping, so it refuses ``members`` > 1, ``fraction`` < 1 and a ``patience``. An existing resume file of
+    ``out`` is refused without ``resume``; with it, the ``settings`` given here (any of `training_settings`' keys
+    but the data's, plus ``warmup`` for the gaussian head) must match the resume file's.
     """
     if variant not in VARIANTS:
         raise JoulepathError(f"--variant must be conv1d or conv1d+, got {variant!r}")
     if not 0.0 < fraction <= 1.0:
         raise JoulepathError(f"--fraction must be in (0, 1], got {fraction}")
+    if head not in HEADS:
+        raise JoulepathError(f"--head must be {' or '.join(HEADS)}, got {head!r}")
+    if head == "gaussian":
+        if int(members) > 1:
+            raise JoulepathError(f"--head gaussian trains one model with its own variances; --members {members} "
+                                 "is for an ensemble of the mean head (drop one of them)")
+        if fraction != 1.0:
+            raise JoulepathError(f"--head gaussian trains on the whole training split; --fraction {fraction} is "
+                                 "for the mean head")
+        if settings.get("patience") is not None:
+            raise JoulepathError("--head gaussian has no early stopping; drop --patience")
+    elif "warmup" in settings:
+        raise JoulepathError("--warmup is for --head gaussian (the mean-only epochs before its NLL)")
     check_model_out(out, ".ckpt")
-    check_resume(out, resume=resume, settings={"variant": variant, "fraction": fraction, **settings})
+    check_resume(out, resume=resume, settings={"variant": variant, "fraction": fraction, "head": head, **settings})
 
 
 def training_settings(data: TrainingSet, *, variant: str, fraction: float, epochs: int, seed: int,
@@ -160,13 +182,17 @@ def training_settings(data: TrainingSet, *, variant: str, fraction: float, epoch
             "val_fraction": float(model.val_fraction)}
 
 
-def _finished(out: Path, settings: dict[str, Any]) -> Conv1DEnergyModel | None:
-    """The checkpoint at ``out`` when it is readable and was trained with exactly ``settings``, else None."""
+def _finished(out: Path, settings: dict[str, Any], kind: type = Conv1DEnergyModel) -> Any:
+    """The ``kind`` checkpoint at ``out`` when it is readable and was trained with exactly ``settings``, else None."""
+    from joulepath.models.ensemble import load_checkpoint_model
+
     if not out.is_file():
         return None
     try:
-        model = Conv1DEnergyModel.load(out)
+        model = Conv1DEnergyModel.load(out) if kind is Conv1DEnergyModel else load_checkpoint_model(out)
     except ModelFileError:
+        return None
+    if not isinstance(model, kind):
         return None
     return model if (model.metadata_ or {}).get("settings") == jsonable(settings) else None
 
@@ -308,10 +334,88 @@ def train_ensemble(data: TrainingSet | Sequence[DatasetArrays | str | Path], out
                                       curvature=data.curvature, speed=data.speed, seed=int(seed))
     meta = {**{k: v for k, v in fitted[0].metadata_.items() if k not in ("metrics", "settings")},
             "members": [str(member_path(out, k)) for k in range(int(members))],
-            "calibration": {k: [c.a, c.b] for k, c in ens.calibration_.items()}}
+            "calibration": {k: [c.a, c.b] for k, c in ens.calibration_.items()},
+            "val_split": {k: [int(i) for i in v] for k, v in split.items()}}
     save_uncertain(ens, out, metadata=meta, spec_hash=spec.hash)
     ens.metadata_ = meta
     return ens
+
+
+def train_gaussian_head(data: TrainingSet | Sequence[DatasetArrays | str | Path], out: str | Path, *,
+                        variant: str = "conv1d", epochs: int = 100, seed: int = 0, batch_size: int = 64,
+                        learning_rate: float = 1e-4, threads: int | None = 1, warmup: int = 10,
+                        spec: RoverSpec | None = None, resume: bool | str = False,
+                        callback: ProgressCallback | None = None,
+                        family_weights: Mapping[str, float] | Sequence[float] | None = None) -> Any:
+    """Train a `HeteroscedasticConv1D` (``train --head gaussian``) and write it to ``out`` (``.ckpt``).
+
+    The same machinery as `train_conv1d`: ``data`` (datasets joined in order), ``family_weights`` (a mixture's
+    per-family loss shares), the ``output_lock``, and every finished epoch saved atomically to ``OUT.resume``, so
+    a killed run continued with ``resume`` ends bit-identical to an uninterrupted one (``resume`` as in
+    `train_conv1d`: True refuses a resume file of other settings, "matching" replaces it; a finished checkpoint of
+    these settings is returned as it is, ``resumed_ = "finished"``). ``warmup`` is the model's mean-only epochs.
+    The checkpoint (`save_uncertain`, atomic) holds the settings, validation metrics and per-dataset validation
+    sample ids (for ``evaluate --val-split-of``) in its metadata; `load_model` reads it.
+
+    Returns
+    -------
+    HeteroscedasticConv1D
+        Fitted, with ``metadata_``, ``val_split_``, ``spec_hash_`` and ``resumed_`` (None, the epoch it resumed
+        after, or "finished").
+    """
+    from joulepath.models.ensemble import HeteroscedasticConv1D, save_uncertain
+
+    check_model_out(out, ".ckpt")
+    out = Path(out)
+    with output_lock(out):
+        check_train_options(variant=variant, fraction=1.0, out=out, resume=resume, head="gaussian",
+                            warmup=int(warmup))
+        spec = spec or default_spec()
+        if not isinstance(data, TrainingSet):
+            data = join_datasets([d if isinstance(d, DatasetArrays) else load_datasets([d], spec=spec)[0]
+                                  for d in data])
+        settings = training_settings(data, variant=variant, fraction=1.0, epochs=epochs, seed=seed, patience=None,
+                                     batch_size=batch_size, learning_rate=learning_rate, threads=threads,
+                                     spec_hash=spec.hash)
+        settings.update(head="gaussian", warmup=int(warmup))
+        row_weight = family_sample_weight(data, family_weights)
+        if row_weight is not None:
+            given = (family_weights if isinstance(family_weights, Mapping)
+                     else dict(zip(data.names, family_weights, strict=True)))  # type: ignore[arg-type]
+            settings["family_weights"] = {name: float(given.get(name, 1.0)) for name in data.names}
+        state = check_resume(out, resume=resume, settings=settings)
+        if resume and state is None:
+            done = _finished(out, settings, HeteroscedasticConv1D)
+            if done is not None:
+                done.resumed_ = "finished"
+                return done
+        rpath = resume_path(out)
+        model = HeteroscedasticConv1D(variant=variant, epochs=epochs, batch_size=batch_size,
+                                      learning_rate=learning_rate, seed=seed, num_threads=threads, warmup=warmup)
+        try:
+            model.fit(data.grids, data.energy_consumed, data.energy_recovered, curvature=data.curvature,
+                      speed=data.speed, sample_weight=row_weight, callback=callback, state=state,
+                      on_epoch=lambda s: write_resume(rpath, settings, s))
+        except ResumeError as exc:
+            raise ResumeError(f"{rpath}: {exc}; remove it to start over") from None
+        split = data.split_ids(model.val_index_)
+        meta: dict[str, Any] = {
+            "data": list(data.paths), "datasets": list(data.names), "n_samples": len(data), "n_available": len(data),
+            "head": "gaussian", "epochs": epochs, "epochs_run": len(model.history_), "warmup": int(warmup),
+            "seed": seed, "metrics": model.val_metrics_, "n_train": model.n_train_, "n_val": model.n_val_,
+            "train_seconds": round(model.train_seconds_, 2),
+            "resumed_after_epoch": None if state is None else state.epoch,
+            "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"), "settings": settings,
+            "calibration": {k: [c.a, c.b] for k, c in model.calibration_.items()},
+            "history": model.history_, "val_split": {k: [int(i) for i in v] for k, v in split.items()},
+        }
+        save_uncertain(model, out, metadata=meta, spec_hash=spec.hash)
+        rpath.unlink(missing_ok=True)
+    model.metadata_ = jsonable(meta)
+    model.val_split_ = split
+    model.spec_hash_ = spec.hash
+    model.resumed_ = None if state is None else state.epoch
+    return model
 
 
 def fit_ramp(data: DatasetArrays | str | Path, out: str | Path) -> RampModel:
@@ -335,10 +439,12 @@ def fit_ramp(data: DatasetArrays | str | Path, out: str | Path) -> RampModel:
     return model
 
 
-def validation_rows(sets: Sequence[DatasetArrays], checkpoint: str | Path | Conv1DEnergyModel) -> list[DatasetArrays]:
+def validation_rows(sets: Sequence[DatasetArrays], checkpoint: str | Path | Any) -> list[DatasetArrays]:
     """``sets`` with every dataset the checkpoint trained on cut to its validation rows, renamed ``"<name> (val)"``.
 
-    Datasets are matched by name (``DatasetArrays.name``, as `train_conv1d` recorded them); others pass unchanged.
+    ``checkpoint`` is any joulepath ``.ckpt`` (a Conv1D, an ensemble of `train_ensemble`, a gaussian head of
+    `train_gaussian_head`) or a loaded model with ``val_split_``. Datasets are matched by name
+    (``DatasetArrays.name``, as the training recorded them); others pass unchanged.
 
     Raises
     ------
@@ -347,7 +453,9 @@ def validation_rows(sets: Sequence[DatasetArrays], checkpoint: str | Path | Conv
     ModelFileError
         The checkpoint is missing, corrupt or for another rover spec.
     """
-    model = checkpoint if isinstance(checkpoint, Conv1DEnergyModel) else Conv1DEnergyModel.load(checkpoint)
+    from joulepath.models.ensemble import load_checkpoint_model
+
+    model = checkpoint if hasattr(checkpoint, "predict") else load_checkpoint_model(checkpoint)
     split = getattr(model, "val_split_", {}) or {}
     out = []
     for d in sets:
