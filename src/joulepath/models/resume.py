@@ -11,10 +11,12 @@
 
 ``state`` is a `TrainingState`: everything the training loop carries from one epoch to the next — weights, the
 RMSprop state, the early-stopping best (loss, epoch, weights), the loss history, the torch RNG state and the
-batch-order generator's state. The other random draws (the numpy generators of the validation split and of
-``--fraction``'s subset) happen once before epoch 1 and depend only on the seed and the data, which the settings
-pin, so a resumed fit redraws them identically; Python's ``random`` is not used. A resumed run therefore ends
-bit-identical to an uninterrupted one (weights, history), `tests/models/test_resume.py` checks it after SIGKILLs.
+batch-order generator's state (the gaussian head of ``--head gaussian`` has no early stopping: its best loss is
+inf, its best epoch the last, its best weights empty). The other random draws (the numpy generators of the
+validation split and of ``--fraction``'s subset) happen once before epoch 1 and depend only on the seed and the
+data, which the settings pin, so a resumed fit redraws them identically; Python's ``random`` is not used. A
+resumed run therefore ends bit-identical to an uninterrupted one (weights, history), `tests/models/test_resume.py`
+checks it after SIGKILLs (`tests/models/test_train_head.py` for the gaussian head).
 
 Rules (`check_resume`): without ``--resume`` an existing resume file is refused (it holds unfinished work); with
 ``--resume`` its settings must equal the new run's, else one line names each difference. The resume file is
