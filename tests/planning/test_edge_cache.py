@@ -4,7 +4,6 @@ processes, robust to damaged files and unwritable directories, bounded, invalida
 from __future__ import annotations
 
 import json
-import os
 import warnings
 
 import numpy as np
@@ -116,17 +115,24 @@ def test_an_unwritable_cache_directory_degrades_to_no_cache(tmp_path):
     assert res.found and res.search_cost == cold.search_cost and res.primitives.tolist() == cold.primitives.tolist()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
-def test_a_read_only_cache_directory_degrades_to_no_cache(tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        with pytest.warns(EdgeCacheWarning, match="cannot be written"):
-            res = _planner(ro).plan(START, GOAL)
-        assert res.found
-    finally:
-        ro.chmod(0o700)
+def test_a_cache_write_refused_by_the_file_system_degrades_to_no_cache(tmp_path, monkeypatch):
+    """A read-only cache directory, injected at the write itself (root ignores chmod, so the test makes the
+    atomic write raise what the file system would): the plan is the cold plan, with one warning."""
+    from contextlib import contextmanager
+
+    from joulepath.planning import edge_cache
+
+    @contextmanager
+    def read_only(path, *a, **k):
+        raise PermissionError(13, "Permission denied", str(path))
+        yield  # pragma: no cover
+
+    monkeypatch.setattr(edge_cache, "atomic_path", read_only)
+    cold = _planner(None).plan(START, GOAL)
+    with pytest.warns(EdgeCacheWarning, match="cannot be written"):
+        res = _planner(tmp_path / "ro").plan(START, GOAL)
+    assert res.found and res.search_cost == cold.search_cost and res.primitives.tolist() == cold.primitives.tolist()
+    assert not list((tmp_path / "ro").rglob("*.npz"))  # nothing half-written is left behind
 
 
 def test_two_writers_merge_and_a_held_lock_only_defers_the_write(tmp_path, monkeypatch):
