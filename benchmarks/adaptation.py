@@ -46,7 +46,7 @@ from scipy.stats import norm
 
 from joulepath.fileio import write_json
 from joulepath.models import load_model
-from joulepath.models.adaptive import AdaptiveEnergyModel
+from joulepath.models.adaptive import AdaptiveEnergyModel, consumption_basis
 from joulepath.models.uncertainty import ResidualSpread, spread_path
 from joulepath.planning.budget import DRIVE_OVERHEAD
 from joulepath.planning.mission import Mission, run_mission
@@ -169,9 +169,11 @@ def run_missions(args: argparse.Namespace, doc: dict[str, Any]) -> None:
         campaign: AdaptiveEnergyModel | None = None
         offset = 0
         for i in range(n):
-            seed = sit["seed0"] + i
+            seed = sit["seed0"] + args.seed_offset + i
             terrain = None
             for variant in sit["variants"]:
+                if args.variants and variant not in args.variants:
+                    continue
                 key = f"{sname}/{seed}/{variant}"
                 if variant == "campaign" and campaign is None:
                     campaign = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j)
@@ -305,11 +307,12 @@ def refit(doc: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def replay(doc: dict[str, Any], prior_stds: dict[str, list[float]]) -> dict[str, Any]:
+def replay(doc: dict[str, Any], adaptations: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """Adaptation on the *same* edges as the baseline: each ``plain`` mission's edges in order, the measured energies
     of the first 2j edges (its re-plan cadence) updating a fresh `AdaptiveEnergyModel` before edges 2j, 2j+1 are
     predicted. The ``adapt`` missions drive other edges than ``plain`` ones (the posterior changes the plans), so
-    this isolates the error of the predictions from the choice of edges. Per situation and prior: second-half MAE."""
+    this isolates the error of the predictions from the choice of edges. ``adaptations``: label → keyword arguments
+    of `AdaptiveEnergyModel` (basis, prior_std, relative_std). Per situation and label: second-half MAE [J]."""
     from joulepath.features.edges import EdgeBatch
 
     model = load_model(MODEL, spec=default_spec())
@@ -325,8 +328,8 @@ def replay(doc: dict[str, Any], prior_stds: dict[str, list[float]]) -> dict[str,
         y = np.array([x["measured"] for x in rows])
         half = len(rows) // 2
         res = {"plain": float(np.mean(np.abs(y[half:] - np.array([x["predicted"] for x in rows])[half:])))}
-        for label, ps in prior_stds.items():
-            ad = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j, prior_std=np.array(ps))
+        for label, kw in adaptations.items():
+            ad = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j, **kw)
             pred = np.zeros(len(rows))
             for j in range(0, len(rows), every):
                 idx = np.arange(j, min(j + every, len(rows)))
@@ -338,6 +341,16 @@ def replay(doc: dict[str, Any], prior_stds: dict[str, list[float]]) -> dict[str,
         labels = next(iter(per.values())).keys()
         per["mean"] = {k: float(np.mean([v[k] for s, v in per.items() if s != "mean"])) for k in labels}
     return out
+
+
+REPLAY_ADAPTATIONS: dict[str, dict[str, Any]] = {
+    "default": {},  # default_basis [1, net/10 J], prior (6 J, 2), relative noise 0.3·|net|
+    "net_scale_no_relative_noise": {"relative_std": 0.0},
+    "prior_10_5_5": {"basis": consumption_basis, "prior_std": [10.0, 5.0, 5.0], "relative_std": 0.0},
+    "prior_10_1_1": {"basis": consumption_basis, "prior_std": [10.0, 1.0, 1.0], "relative_std": 0.0},
+}
+"""The adaptations `replay` compares: the current default, and the previous defaults ([1, E_c/10, E_r/10] with the
+prior (10, 5, 5) until this benchmark's second round, (10, 1, 1) before it), which had no relative noise."""
 
 
 def _lag1(seqs: list[np.ndarray]) -> tuple[float | None, int]:
@@ -483,6 +496,9 @@ def main() -> None:
                     help="Missions (seeds) per default-rover situation (nominal, gravelpit, utias).")
     ap.add_argument("--adapt-seeds", type=int, default=3,
                     help="Of the default-rover situations' missions, the first N are also driven with adaptation.")
+    ap.add_argument("--seed-offset", type=int, default=0,
+                    help="Mission i of a situation uses terrain seed seed0 + offset + i (fresh seeds: e.g. 5).")
+    ap.add_argument("--variants", nargs="+", choices=VARIANTS, help="Drive only these variants (default: all).")
     ap.add_argument("--replan-every", type=int, default=2)
     ap.add_argument("--max-edges", type=int, default=20)
     ap.add_argument("--size", type=float, default=16.0)
@@ -506,7 +522,7 @@ def main() -> None:
     doc["summary"] = summary(doc)
     doc["calibration"] = calibration(doc, {"met": ["nominal"], "gravelpit": ["gravelpit"], "utias": ["utias"],
                                            "all": ["nominal", "gravelpit", "utias"]})
-    doc["replay"] = replay(doc, {"prior_10_5_5": [10.0, 5.0, 5.0], "prior_10_1_1": [10.0, 1.0, 1.0]})
+    doc["replay"] = replay(doc, REPLAY_ADAPTATIONS)
     if not args.skip_per_edge:
         doc["refit"] = refit(doc)
     doc["wall_s_last_run"] = time.perf_counter() - t0

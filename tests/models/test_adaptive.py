@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from joulepath.features.edges import EdgeBatch
-from joulepath.models.adaptive import AdaptiveEnergyModel, default_basis
+from joulepath.models.adaptive import AdaptiveEnergyModel, consumption_basis, default_basis
 from joulepath.models.base import EnergyPrediction
 
 
@@ -42,11 +42,12 @@ def test_update_matches_closed_form_posterior_on_linear_gaussian_toy():
     s_n = np.linalg.inv(s0_inv + phi.T @ phi / sigma**2)
     m_n = s_n @ (phi.T @ (y - base.predict(edges).net) / sigma**2)
 
-    batch = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis).update(edges, y)
+    batch = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis,
+                                relative_std=0.0).update(edges, y)
     np.testing.assert_allclose(batch.mean_, m_n, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(batch.cov_, s_n, rtol=1e-9, atol=1e-14)
     # edge by edge (in two uneven chunks and singly) is the same posterior
-    seq = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis)
+    seq = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis, relative_std=0.0)
     for i in range(40):
         seq.update(edges.subset(np.array([i])), y[i : i + 1])
     np.testing.assert_allclose(seq.mean_, m_n, rtol=1e-8, atol=1e-10)
@@ -62,8 +63,37 @@ def test_update_matches_closed_form_posterior_on_linear_gaussian_toy():
     many = _edges(rng, 4000)
     pm = _pose_basis(many, base.predict(many))
     ym = base.predict(many).net + pm @ w_true + sigma * rng.standard_normal(4000)
-    big = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis).update(many, ym)
+    big = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis,
+                              relative_std=0.0).update(many, ym)
     np.testing.assert_allclose(big.mean_, w_true, atol=0.15)
+
+
+@pytest.mark.parametrize("basis", [default_basis, consumption_basis, _pose_basis])
+def test_update_with_relative_noise_matches_the_heteroscedastic_closed_form(basis):
+    """With the relative noise κ·|net| the measurement noise is D = diag(σ² + τ² + κ²·net²): the posterior is the
+    weighted closed form, for the default basis, the consumption basis and a custom one."""
+    rng = np.random.default_rng(5)
+    base = PoseModel()
+    edges = _edges(rng, 25)
+    p = base.predict(edges)
+    phi = basis(edges, p)
+    y = 1.3 * p.net + 2.0 + rng.normal(0, 2.0, 25)
+    sigma, tau, kappa = 2.0, 1.5, 0.3
+    prior_std = np.full(phi.shape[1], 4.0)
+    d_inv = 1.0 / (sigma**2 + tau**2 + (kappa * p.net) ** 2)
+    s_n = np.linalg.inv(np.diag(1.0 / prior_std**2) + (phi * d_inv[:, None]).T @ phi)
+    m_n = s_n @ (phi.T @ (d_inv * (y - p.net)))
+    ad = AdaptiveEnergyModel(base, noise_std=sigma, extra_std=tau, relative_std=kappa, prior_std=prior_std,
+                             basis=basis, k=phi.shape[1]).update(edges, y)
+    np.testing.assert_allclose(ad.mean_, m_n, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ad.cov_, s_n, rtol=1e-9, atol=1e-14)
+    new = _edges(rng, 6)
+    pn = base.predict(new)
+    qn = basis(new, pn)
+    mean, var, _ = ad.predict_net(new)
+    np.testing.assert_allclose(mean, pn.net + qn @ m_n, rtol=1e-10)
+    np.testing.assert_allclose(var, sigma**2 + tau**2 + (kappa * pn.net) ** 2
+                               + np.einsum("ij,jk,ik->i", qn, s_n, qn), rtol=1e-10)
 
 
 def test_no_data_is_the_prior_and_reset_returns_to_it():
@@ -76,7 +106,8 @@ def test_no_data_is_the_prior_and_reset_returns_to_it():
     np.testing.assert_array_equal(q.energy_recovered, p.energy_recovered)
     _, var, _ = ad.predict_net(edges)
     phi = default_basis(edges, p)
-    np.testing.assert_allclose(var, 9.0 + 0.25 * np.sum(phi**2, axis=1), rtol=1e-12)
+    assert phi.shape == (12, 2)
+    np.testing.assert_allclose(var, 9.0 + (0.3 * p.net) ** 2 + 0.25 * np.sum(phi**2, axis=1), rtol=1e-12)
     ad.update(edges, p.net + 4.0)
     assert not np.allclose(ad.predict(edges).net, p.net)
     ad.reset()
@@ -85,13 +116,13 @@ def test_no_data_is_the_prior_and_reset_returns_to_it():
 
 
 def test_payload_like_scaling_is_learned_and_energies_stay_non_negative():
-    """A rover 50 % heavier consumes about 1.5× what the prior model predicts: the default basis learns it."""
+    """A 1.5× consumption scaling (E_r unchanged) is learned by `consumption_basis` from 20 edges."""
     rng = np.random.default_rng(2)
     base = PoseModel()
     train = _edges(rng, 20)
     p = base.predict(train)
     measured = 1.5 * p.energy_consumed - p.energy_recovered + rng.normal(0, 1.0, 20)
-    ad = AdaptiveEnergyModel(base, noise_std=1.0).update(train, measured)
+    ad = AdaptiveEnergyModel(base, noise_std=1.0, basis=consumption_basis, relative_std=0.0).update(train, measured)
     test = _edges(rng, 50)
     pt = base.predict(test)
     truth = 1.5 * pt.energy_consumed - pt.energy_recovered
@@ -102,6 +133,20 @@ def test_payload_like_scaling_is_learned_and_energies_stay_non_negative():
     assert np.all(q.energy_consumed >= 0) and np.all(q.energy_recovered >= 0)
     mean, _, _ = ad.predict_net(test)
     np.testing.assert_allclose(q.net, mean, rtol=1e-12)
+
+
+@pytest.mark.parametrize(("scale", "offset"), [(1.48, 0.0), (1.0, 16.0)])
+def test_default_basis_learns_a_payload_scale_and_a_rolling_offset(scale, offset):
+    """A 12 kg payload scales the whole net energy (gravity and rolling work ∝ mass: ×1.48 for 25 → 37 kg); three
+    times the rolling resistance adds 2·Crr·m·g·L/η ≈ 16 J to every 1.375 m edge. The default basis [1, net/10 J]
+    with its prior and relative noise learns either from 20 edges to within a fifth of the unadapted error."""
+    rng = np.random.default_rng(6)
+    base = PoseModel()
+    train, test = _edges(rng, 20), _edges(rng, 50)
+    p, pt = base.predict(train), base.predict(test)
+    ad = AdaptiveEnergyModel(base, noise_std=3.0).update(train, scale * p.net + offset + rng.normal(0, 3.0, 20))
+    truth = scale * pt.net + offset
+    assert np.mean(np.abs(ad.predict(test).net - truth)) < 0.2 * np.mean(np.abs(pt.net - truth))
 
 
 def test_faulted_measurements_are_skipped_and_shapes_checked():
@@ -117,7 +162,8 @@ def test_faulted_measurements_are_skipped_and_shapes_checked():
 
 
 def test_default_prior_with_extra_noise_and_a_stored_posterior_round_trips():
-    """With no data the default model is the wrapped one with variance σ² + τ² + φ S₀ φᵀ (S₀ = diag(10², 5², 5²));
+    """With no data the default model is the wrapped one with variance σ² + τ² + (κ·net)² + φ S₀ φᵀ
+    (S₀ = diag(10², 2²), κ = 0.3);
     `load_state` of `state` continues from the same posterior."""
     from joulepath.models.adaptive import DEFAULT_PRIOR_STD
 
@@ -129,7 +175,7 @@ def test_default_prior_with_extra_noise_and_a_stored_posterior_round_trips():
     np.testing.assert_array_equal(ad.predict(edges).net, p.net)
     _, var, _ = ad.predict_net(edges)
     phi = default_basis(edges, p)
-    np.testing.assert_allclose(var, 25.0 + phi**2 @ DEFAULT_PRIOR_STD**2, rtol=1e-12)
+    np.testing.assert_allclose(var, 25.0 + (0.3 * p.net) ** 2 + phi**2 @ DEFAULT_PRIOR_STD**2, rtol=1e-12)
     ad.update(edges, 1.4 * p.energy_consumed - p.energy_recovered)
     again = AdaptiveEnergyModel(base, noise_std=3.0, extra_std=4.0).load_state(ad.state())
     new = _edges(rng, 4)
