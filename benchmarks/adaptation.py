@@ -46,7 +46,7 @@ from scipy.stats import norm
 
 from joulepath.fileio import write_json
 from joulepath.models import load_model
-from joulepath.models.adaptive import AdaptiveEnergyModel, consumption_basis
+from joulepath.models.adaptive import AdaptiveEnergyModel, net_basis
 from joulepath.models.uncertainty import ResidualSpread, spread_path
 from joulepath.planning.budget import DRIVE_OVERHEAD
 from joulepath.planning.mission import Mission, run_mission
@@ -61,6 +61,13 @@ LEVELS = (0.5, 0.8, 0.9, 0.95)
 WINDOWS = (0, 5, 10, 20)
 WINDOW = 5
 VARIANTS = ("plain", "adapt", "campaign")
+EXTRA_ADAPTATIONS: dict[str, dict[str, Any]] = {
+    "adapt_net": {"basis": net_basis, "prior_std": [10.0, 2.0], "relative_std": 0.3},
+    "adapt_net5": {"basis": net_basis, "prior_std": [10.0, 5.0], "relative_std": 0.0},
+}
+"""Candidate adaptations, driven only when named in ``--variants`` (a fresh posterior per mission, like ``adapt``,
+which is the default `AdaptiveEnergyModel`): label → its keyword arguments."""
+EXTRA_VARIANTS = tuple(EXTRA_ADAPTATIONS)
 
 
 def rovers() -> dict[str, RoverSpec]:
@@ -171,9 +178,7 @@ def run_missions(args: argparse.Namespace, doc: dict[str, Any]) -> None:
         for i in range(n):
             seed = sit["seed0"] + args.seed_offset + i
             terrain = None
-            for variant in sit["variants"]:
-                if args.variants and variant not in args.variants:
-                    continue
+            for variant in args.variants or sit["variants"]:
                 key = f"{sname}/{seed}/{variant}"
                 if variant == "campaign" and campaign is None:
                     campaign = AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j)
@@ -189,7 +194,10 @@ def run_missions(args: argparse.Namespace, doc: dict[str, Any]) -> None:
                     prob = sample_problems([terrain], 1, seed=seed, min_distance=9.5, max_distance=10.5, margin=2.0)[0]
                 sim = Simulator(terrain.heightmap, rover)
                 t0 = time.perf_counter()
-                adapt: bool | AdaptiveEnergyModel = {"plain": False, "adapt": True, "campaign": campaign}[variant]
+                adapt: bool | AdaptiveEnergyModel = (
+                    AdaptiveEnergyModel(model, spread=spread, extra_std=DRIVE_OVERHEAD.std_j,
+                                        **EXTRA_ADAPTATIONS[variant]) if variant in EXTRA_ADAPTATIONS
+                    else {"plain": False, "adapt": True, "campaign": campaign}[variant])
                 try:
                     m = run_mission(model, terrain, np.array(prob.start), np.array(prob.goal), sim,
                                     replan_every=args.replan_every, max_edges=args.max_edges, adapt=adapt,
@@ -344,13 +352,13 @@ def replay(doc: dict[str, Any], adaptations: dict[str, dict[str, Any]]) -> dict[
 
 
 REPLAY_ADAPTATIONS: dict[str, dict[str, Any]] = {
-    "default": {},  # default_basis [1, net/10 J], prior (6 J, 2), relative noise 0.3·|net|
-    "net_scale_no_relative_noise": {"relative_std": 0.0},
-    "prior_10_5_5": {"basis": consumption_basis, "prior_std": [10.0, 5.0, 5.0], "relative_std": 0.0},
-    "prior_10_1_1": {"basis": consumption_basis, "prior_std": [10.0, 1.0, 1.0], "relative_std": 0.0},
+    "prior_10_5_5": {},  # the default: [1, E_c/10 J, E_r/10 J], prior (10, 5, 5)
+    "prior_10_1_1": {"prior_std": [10.0, 1.0, 1.0]},  # the default before the mission benchmark
+    "net_10_2_rel03": EXTRA_ADAPTATIONS["adapt_net"],  # net_basis [1, net/10 J], relative noise 0.3·|net|
+    "net_10_2": {**EXTRA_ADAPTATIONS["adapt_net"], "relative_std": 0.0},
+    "net_10_5": EXTRA_ADAPTATIONS["adapt_net5"],
 }
-"""The adaptations `replay` compares: the current default, and the previous defaults ([1, E_c/10, E_r/10] with the
-prior (10, 5, 5) until this benchmark's second round, (10, 1, 1) before it), which had no relative noise."""
+"""The adaptations `replay` compares (label → `AdaptiveEnergyModel` keyword arguments)."""
 
 
 def _lag1(seqs: list[np.ndarray]) -> tuple[float | None, int]:
@@ -410,8 +418,8 @@ def calibration(doc: dict[str, Any], groups: dict[str, list[str]]) -> dict[str, 
 def summary(doc: dict[str, Any]) -> dict[str, Any]:
     """Per situation and variant: mean over missions of the window errors, second-half error, totals, reached."""
     out: dict[str, Any] = {}
-    for sname, sit in SITUATIONS.items():
-        for variant in sit["variants"]:
+    for sname in SITUATIONS:
+        for variant in VARIANTS + EXTRA_VARIANTS:
             recs = [r for r in doc["missions"].values() if r["situation"] == sname and r["variant"] == variant]
             if not recs:
                 continue
@@ -476,6 +484,21 @@ def markdown(doc: dict[str, Any]) -> str:
                 f"{a['measured_total_j']:.0f} / {a['predicted_total_j']:.0f} | "
                 f"{'yes' if p['reached'] else p['reason']} / {'yes' if a['reached'] else a['reason']}"
                 + (f" / {'yes' if c['reached'] else c['reason']}" if c else "") + " |")
+    prev = sorted((r["situation"], r["seed"]) for r in ms.values() if r["variant"] == "adapt_net")
+    if prev:
+        lines += ["", "| situation | seed | edges plain / adapt / adapt_net "
+                  "| 2nd-half error plain → adapt; adapt_net [J] | ratio adapt; adapt_net "
+                  "| halved adapt; adapt_net | reached |",
+                  "| --- | ---: | --- | --- | --- | --- | --- |"]
+        for sname, seed in prev:
+            p, a, q = (ms.get(f"{sname}/{seed}/{v}") for v in ("plain", "adapt", "adapt_net"))
+            if p is None or a is None or q is None or not p["mae_second_half_j"]:
+                continue
+            ra, rq = a["mae_second_half_j"] / p["mae_second_half_j"], q["mae_second_half_j"] / p["mae_second_half_j"]
+            lines.append(f"| {sname} | {seed} | {p['edges']} / {a['edges']} / {q['edges']} | "
+                         f"{p['mae_second_half_j']:.1f} → {a['mae_second_half_j']:.1f}; {q['mae_second_half_j']:.1f} | "
+                         f"{ra:.2f}; {rq:.2f} | {'yes' if ra <= 0.5 else 'no'}; {'yes' if rq <= 0.5 else 'no'} | "
+                         + " / ".join("yes" if r["reached"] else r["reason"] for r in (p, a, q)) + " |")
     lines += ["", "| situation | variant | missions | error after 0 / 5 / 10 / 20 edges [J] (edges in window) | "
               "2nd-half error [J] | mission measured / predicted [J] |", "| --- | --- | ---: | --- | ---: | --- |"]
     for sname, rows in doc.get("summary", {}).items():
@@ -498,7 +521,8 @@ def main() -> None:
                     help="Of the default-rover situations' missions, the first N are also driven with adaptation.")
     ap.add_argument("--seed-offset", type=int, default=0,
                     help="Mission i of a situation uses terrain seed seed0 + offset + i (fresh seeds: e.g. 5).")
-    ap.add_argument("--variants", nargs="+", choices=VARIANTS, help="Drive only these variants (default: all).")
+    ap.add_argument("--variants", nargs="+", choices=VARIANTS + EXTRA_VARIANTS,
+                    help="Drive these variants (default: the situation's).")
     ap.add_argument("--replan-every", type=int, default=2)
     ap.add_argument("--max-edges", type=int, default=20)
     ap.add_argument("--size", type=float, default=16.0)

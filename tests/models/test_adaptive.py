@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from joulepath.features.edges import EdgeBatch
-from joulepath.models.adaptive import AdaptiveEnergyModel, consumption_basis, default_basis
+from joulepath.models.adaptive import AdaptiveEnergyModel, default_basis, net_basis
 from joulepath.models.base import EnergyPrediction
 
 
@@ -42,12 +42,11 @@ def test_update_matches_closed_form_posterior_on_linear_gaussian_toy():
     s_n = np.linalg.inv(s0_inv + phi.T @ phi / sigma**2)
     m_n = s_n @ (phi.T @ (y - base.predict(edges).net) / sigma**2)
 
-    batch = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis,
-                                relative_std=0.0).update(edges, y)
+    batch = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis).update(edges, y)
     np.testing.assert_allclose(batch.mean_, m_n, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(batch.cov_, s_n, rtol=1e-9, atol=1e-14)
     # edge by edge (in two uneven chunks and singly) is the same posterior
-    seq = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis, relative_std=0.0)
+    seq = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis)
     for i in range(40):
         seq.update(edges.subset(np.array([i])), y[i : i + 1])
     np.testing.assert_allclose(seq.mean_, m_n, rtol=1e-8, atol=1e-10)
@@ -63,15 +62,14 @@ def test_update_matches_closed_form_posterior_on_linear_gaussian_toy():
     many = _edges(rng, 4000)
     pm = _pose_basis(many, base.predict(many))
     ym = base.predict(many).net + pm @ w_true + sigma * rng.standard_normal(4000)
-    big = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis,
-                              relative_std=0.0).update(many, ym)
+    big = AdaptiveEnergyModel(base, noise_std=sigma, prior_std=prior_std, basis=_pose_basis).update(many, ym)
     np.testing.assert_allclose(big.mean_, w_true, atol=0.15)
 
 
-@pytest.mark.parametrize("basis", [default_basis, consumption_basis, _pose_basis])
+@pytest.mark.parametrize("basis", [default_basis, net_basis, _pose_basis])
 def test_update_with_relative_noise_matches_the_heteroscedastic_closed_form(basis):
     """With the relative noise κ·|net| the measurement noise is D = diag(σ² + τ² + κ²·net²): the posterior is the
-    weighted closed form, for the default basis, the consumption basis and a custom one."""
+    weighted closed form, for the default basis, `net_basis` and a custom one."""
     rng = np.random.default_rng(5)
     base = PoseModel()
     edges = _edges(rng, 25)
@@ -94,6 +92,12 @@ def test_update_with_relative_noise_matches_the_heteroscedastic_closed_form(basi
     np.testing.assert_allclose(mean, pn.net + qn @ m_n, rtol=1e-10)
     np.testing.assert_allclose(var, sigma**2 + tau**2 + (kappa * pn.net) ** 2
                                + np.einsum("ij,jk,ik->i", qn, s_n, qn), rtol=1e-10)
+    # and with no data it is the prior, whatever the basis
+    prior = AdaptiveEnergyModel(base, noise_std=sigma, extra_std=tau, relative_std=kappa, prior_std=prior_std,
+                                basis=basis, k=phi.shape[1])
+    np.testing.assert_array_equal(prior.predict(new).net, pn.net)
+    np.testing.assert_allclose(prior.predict_net(new)[1], sigma**2 + tau**2 + (kappa * pn.net) ** 2
+                               + qn**2 @ prior_std**2, rtol=1e-12)
 
 
 def test_no_data_is_the_prior_and_reset_returns_to_it():
@@ -106,8 +110,7 @@ def test_no_data_is_the_prior_and_reset_returns_to_it():
     np.testing.assert_array_equal(q.energy_recovered, p.energy_recovered)
     _, var, _ = ad.predict_net(edges)
     phi = default_basis(edges, p)
-    assert phi.shape == (12, 2)
-    np.testing.assert_allclose(var, 9.0 + (0.3 * p.net) ** 2 + 0.25 * np.sum(phi**2, axis=1), rtol=1e-12)
+    np.testing.assert_allclose(var, 9.0 + 0.25 * np.sum(phi**2, axis=1), rtol=1e-12)
     ad.update(edges, p.net + 4.0)
     assert not np.allclose(ad.predict(edges).net, p.net)
     ad.reset()
@@ -116,13 +119,13 @@ def test_no_data_is_the_prior_and_reset_returns_to_it():
 
 
 def test_payload_like_scaling_is_learned_and_energies_stay_non_negative():
-    """A 1.5× consumption scaling (E_r unchanged) is learned by `consumption_basis` from 20 edges."""
+    """A rover 50 % heavier consumes about 1.5× what the prior model predicts: the default basis learns it."""
     rng = np.random.default_rng(2)
     base = PoseModel()
     train = _edges(rng, 20)
     p = base.predict(train)
     measured = 1.5 * p.energy_consumed - p.energy_recovered + rng.normal(0, 1.0, 20)
-    ad = AdaptiveEnergyModel(base, noise_std=1.0, basis=consumption_basis, relative_std=0.0).update(train, measured)
+    ad = AdaptiveEnergyModel(base, noise_std=1.0).update(train, measured)
     test = _edges(rng, 50)
     pt = base.predict(test)
     truth = 1.5 * pt.energy_consumed - pt.energy_recovered
@@ -136,15 +139,17 @@ def test_payload_like_scaling_is_learned_and_energies_stay_non_negative():
 
 
 @pytest.mark.parametrize(("scale", "offset"), [(1.48, 0.0), (1.0, 16.0)])
-def test_default_basis_learns_a_payload_scale_and_a_rolling_offset(scale, offset):
+def test_net_basis_learns_a_payload_scale_and_a_rolling_offset(scale, offset):
     """A 12 kg payload scales the whole net energy (gravity and rolling work ∝ mass: ×1.48 for 25 → 37 kg); three
-    times the rolling resistance adds 2·Crr·m·g·L/η ≈ 16 J to every 1.375 m edge. The default basis [1, net/10 J]
-    with its prior and relative noise learns either from 20 edges to within a fifth of the unadapted error."""
+    times the rolling resistance adds 2·Crr·m·g·L/η ≈ 16 J to every 1.375 m edge. `net_basis` with its prior
+    (k = 2) learns either from 20 edges to within a fifth of the unadapted error."""
     rng = np.random.default_rng(6)
     base = PoseModel()
     train, test = _edges(rng, 20), _edges(rng, 50)
     p, pt = base.predict(train), base.predict(test)
-    ad = AdaptiveEnergyModel(base, noise_std=3.0).update(train, scale * p.net + offset + rng.normal(0, 3.0, 20))
+    ad = AdaptiveEnergyModel(base, noise_std=3.0, basis=net_basis, relative_std=0.3)
+    assert ad.mean_.shape == (2,)
+    ad.update(train, scale * p.net + offset + rng.normal(0, 3.0, 20))
     truth = scale * pt.net + offset
     assert np.mean(np.abs(ad.predict(test).net - truth)) < 0.2 * np.mean(np.abs(pt.net - truth))
 
@@ -162,8 +167,7 @@ def test_faulted_measurements_are_skipped_and_shapes_checked():
 
 
 def test_default_prior_with_extra_noise_and_a_stored_posterior_round_trips():
-    """With no data the default model is the wrapped one with variance σ² + τ² + (κ·net)² + φ S₀ φᵀ
-    (S₀ = diag(10², 2²), κ = 0.3);
+    """With no data the default model is the wrapped one with variance σ² + τ² + φ S₀ φᵀ (S₀ = diag(10², 5², 5²));
     `load_state` of `state` continues from the same posterior."""
     from joulepath.models.adaptive import DEFAULT_PRIOR_STD
 
@@ -175,7 +179,7 @@ def test_default_prior_with_extra_noise_and_a_stored_posterior_round_trips():
     np.testing.assert_array_equal(ad.predict(edges).net, p.net)
     _, var, _ = ad.predict_net(edges)
     phi = default_basis(edges, p)
-    np.testing.assert_allclose(var, 25.0 + (0.3 * p.net) ** 2 + phi**2 @ DEFAULT_PRIOR_STD**2, rtol=1e-12)
+    np.testing.assert_allclose(var, 25.0 + phi**2 @ DEFAULT_PRIOR_STD**2, rtol=1e-12)
     ad.update(edges, 1.4 * p.energy_consumed - p.energy_recovered)
     again = AdaptiveEnergyModel(base, noise_std=3.0, extra_std=4.0).load_state(ad.state())
     new = _edges(rng, 4)

@@ -4,20 +4,17 @@ The measured net energy y of an edge is modelled as the wrapped model's predicti
 
     y = net(edge) + φ(edge) · w + ε,    ε ~ N(0, σ(edge)²),    w ~ N(m₀, S₀)
 
-with φ = [1, net / 10 J] by default (`default_basis`), the two ways another rover or other ground changes the work
-the wheels do (`joulepath.rover.bounds`: W = m·g·Δz + D, D ≥ Crr·m·g·L): a payload scales the mass, so the gravity
-work *and* the rolling dissipation — the whole net energy, recovery on descents included — by the same factor (a
-12 kg payload on the 25 kg rover: ×1.48); softer ground scales D only, and since every arc of the lattice has the
-same length L, its floor Crr·m·g·L/η_motor is the same on every edge (8.1 J for the default rover): three times the
-rolling resistance is an offset of about +16 J per edge. `consumption_basis` ([1, E_c / 10 J, E_r / 10 J], the
-default until the mission benchmark) scales consumption and recovery apart; any ``basis(edges, prediction) -> (n, k)``
-works — the network's penultimate features for a Bayesian last layer.
+with φ = [1, E_c / 10 J, E_r / 10 J] by default (`default_basis`): an offset per edge (rolling resistance, hotel
+losses in the drivetrain) and scale factors on the predicted consumption and recovery (a heavier rover, softer
+ground: energy roughly proportional to mass and resistance), or any ``basis(edges, prediction) -> (n, k)`` — the
+network's penultimate features for a Bayesian last layer. `net_basis` ([1, net / 10 J]) is the physically reduced
+form (`joulepath.rover.bounds`: W = m·g·Δz + D with D ≥ Crr·m·g·L; a payload scales the whole net by the mass
+ratio, and since every lattice arc has the same length L, softer ground adds a constant per edge); measured on
+fresh missions it is no better than the default (docs/battery.md), so it is an option, not the default.
 
-σ(edge) is the model's `ResidualSpread` when it has one, else ``noise_std``, with ``extra_std`` and a *relative*
-part ``relative_std``·|net| added in quadrature: off the ground the spread was fitted on, and for another rover,
-the wrapped model's errors grow with the energy it predicts (an edge measured 174 J against 67 J predicted), and
-without that term the first large edge of a mission dominates the posterior. `update` is the conjugate Gaussian
-update (Bishop, PRML eq. 3.50–3.51, with a diagonal heteroscedastic noise)::
+σ(edge) is the model's `ResidualSpread` when it has one, else ``noise_std``, with ``extra_std`` and an optional
+relative part ``relative_std``·|net| added in quadrature. `update` is the conjugate Gaussian update (Bishop, PRML
+eq. 3.50–3.51, with a diagonal heteroscedastic noise)::
 
     S_n⁻¹ = S₀⁻¹ + Φᵀ D⁻¹ Φ,    m_n = S_n (S₀⁻¹ m₀ + Φᵀ D⁻¹ (y − net)),    D = diag(σ²)
 
@@ -39,33 +36,27 @@ from joulepath.models.uncertainty import ResidualSpread, shift_net, spread_featu
 
 Basis = Callable[[EdgeBatch, EnergyPrediction], np.ndarray]
 
-DEFAULT_PRIOR_STD = np.array([10.0, 2.0])
-"""Prior σ of `default_basis`'s weights: the offset [J per edge] (±10 J, as before) and the weight of net / 10 J (a
-weight w scales the net energy by 1 + w/10: ±20 % at one σ). Selected, with `DEFAULT_RELATIVE_STD`, by replaying
-the recorded edges of the mission benchmark's seeds 270–274 (payload), 280–284 (rolling resistance), 290–295
-(Gravelpit) and the default rover's (``benchmarks/adaptation.py``, ``replay``), and checked on fresh payload missions,
-seeds 275–279 (docs/battery.md). An offset σ of 6 J gave a lower payload replay error but let the predictive σ of a
-mission shrink too little (tests/planning/test_mission.py)."""
+DEFAULT_PRIOR_STD = np.array([10.0, 5.0, 5.0])
+"""Prior σ of the default basis's weights: offset [J per edge], and the weights of E_c / 10 J and E_r / 10 J — a
+weight w scales E_c by 1 + w/10, so 5 is ±50 % at one σ (a payload of half the rover's mass, ground twice as soft).
+It was 1.0 (±10 %) until the mission benchmark showed a 12 kg payload (×1.4 on E_c) being learned as an offset."""
 
-DEFAULT_RELATIVE_STD = 0.3
-"""``relative_std`` by default: a measurement's noise σ holds 0.3·|predicted net| in quadrature."""
-
-CONSUMPTION_PRIOR_STD = np.array([10.0, 5.0, 5.0])
-"""Prior σ for `consumption_basis`: ±10 J of offset per edge and ±50 % on E_c and E_r at one σ (the default of
-the previous adaptation)."""
+NET_PRIOR_STD = np.array([10.0, 2.0])
+"""Prior σ for `net_basis`: ±10 J of offset per edge, ±20 % on the net energy at one σ (the candidate selected on
+replays of the mission benchmark's seeds 270–284 with ``relative_std`` 0.3; docs/battery.md)."""
 
 
 def default_basis(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarray:
-    """(n, 2) float64: [1, net / 10 J] of the wrapped model's prediction (an offset per edge and a scale)."""
-    net = np.asarray(prediction.net, dtype=np.float64).reshape(-1)
-    return np.stack([np.ones_like(net), net / 10.0], axis=1)
-
-
-def consumption_basis(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarray:
     """(n, 3) float64: [1, E_c / 10 J, E_r / 10 J] of the wrapped model's prediction."""
     c = np.asarray(prediction.energy_consumed, dtype=np.float64).reshape(-1)
     r = np.asarray(prediction.energy_recovered, dtype=np.float64).reshape(-1)
     return np.stack([np.ones_like(c), c / 10.0, r / 10.0], axis=1)
+
+
+def net_basis(edges: EdgeBatch, prediction: EnergyPrediction) -> np.ndarray:
+    """(n, 2) float64: [1, net / 10 J] of the wrapped model's prediction (an offset per edge and a scale)."""
+    net = np.asarray(prediction.net, dtype=np.float64).reshape(-1)
+    return np.stack([np.ones_like(net), net / 10.0], axis=1)
 
 
 class AdaptiveEnergyModel:
@@ -83,19 +74,19 @@ class AdaptiveEnergyModel:
         σ [J] added in quadrature to every measurement's noise: what a measurement holds beyond what the spread
         describes (the `DriveOverhead` spread τ when the measurements come from closed-loop drives, not edges
         driven alone). Also part of the predictive variance.
-    relative_std : float or None
+    relative_std : float
         κ: κ·|net| [J] (the wrapped model's net prediction) is added in quadrature to every measurement's noise
-        and to the predictive variance; None: `DEFAULT_RELATIVE_STD` (0.3). 0: the noise of the spread alone.
+        and to the predictive variance (default 0: the spread's noise alone).
     prior_std : float or (k,) float or None
         Prior standard deviation of each weight (S₀ = diag(prior_std²)); None: `DEFAULT_PRIOR_STD` for the
-        default basis (±10 J of offset per edge and ±20 % on the net at one σ), `CONSUMPTION_PRIOR_STD` for
-        `consumption_basis`, 1.0 for any other.
+        default basis (±10 J of offset per edge and ±50 % on E_c and E_r at one σ), `NET_PRIOR_STD` for
+        `net_basis`, 1.0 for any other.
     basis : callable or None
-        ``basis(edges, prediction) -> (n, k)``; None: `default_basis` (k = 2).
+        ``basis(edges, prediction) -> (n, k)``; None: `default_basis` (k = 3).
     prior_mean : (k,) float or None
         m₀ (default zeros: no correction).
     k : int or None
-        Number of weights; None: 2 for the default basis, 3 for `consumption_basis` and any other.
+        Number of weights; None: 2 for `net_basis`, 3 for the default basis and any other.
 
     Attributes
     ----------
@@ -110,18 +101,18 @@ class AdaptiveEnergyModel:
     def __init__(self, model: EnergyModel, *, spread: ResidualSpread | None = None, noise_std: float = 5.0,
                  prior_std: float | np.ndarray | None = None, basis: Basis | None = None,
                  prior_mean: np.ndarray | None = None, k: int | None = None, extra_std: float = 0.0,
-                 relative_std: float | None = None) -> None:
+                 relative_std: float = 0.0) -> None:
         self.model = model
         self.spread = spread
         self.noise_std = float(noise_std)
         self.extra_std = float(extra_std)
-        self.relative_std = DEFAULT_RELATIVE_STD if relative_std is None else float(relative_std)
+        self.relative_std = float(relative_std)
         self.basis: Basis = basis or default_basis
         if k is None:
-            k = DEFAULT_PRIOR_STD.size if self.basis is default_basis else 3
+            k = NET_PRIOR_STD.size if self.basis is net_basis else 3
         if prior_std is None:
             prior_std = (DEFAULT_PRIOR_STD if self.basis is default_basis
-                         else CONSUMPTION_PRIOR_STD if self.basis is consumption_basis else 1.0)
+                         else NET_PRIOR_STD if self.basis is net_basis else 1.0)
         ps = np.broadcast_to(np.asarray(prior_std, dtype=np.float64), (k,)).copy()
         self.prior_mean = np.zeros(k) if prior_mean is None else np.asarray(prior_mean, dtype=np.float64).reshape(k)
         self.prior_cov = np.diag(ps**2)
