@@ -29,6 +29,12 @@ Resumable per mission: every finished mission is written into ``--out`` at once 
 re-run; a campaign resumes from its stored posterior. Run it under ``nice -n 19``::
 
     PYTHONPATH=src nice -n 19 python benchmarks/adaptation.py --out benchmarks/results/adaptation.json
+
+Fresh seeds for a candidate adaptation (``EXTRA_ADAPTATIONS``), never used to select it (docs/battery.md, "A second
+round")::
+
+    PYTHONPATH=src nice -n 19 python benchmarks/adaptation.py --situations payload_12kg --seed-offset 30 \\
+        --missions 20 --variants plain adapt adapt_net --skip-per-edge --out benchmarks/results/adaptation_fresh.json
 """
 
 from __future__ import annotations
