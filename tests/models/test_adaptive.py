@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from joulepath.features.edges import EdgeBatch
-from joulepath.models.adaptive import AdaptiveEnergyModel, default_basis
+from joulepath.models.adaptive import AdaptiveEnergyModel, default_basis, net_basis
 from joulepath.models.base import EnergyPrediction
 
 
@@ -66,6 +66,40 @@ def test_update_matches_closed_form_posterior_on_linear_gaussian_toy():
     np.testing.assert_allclose(big.mean_, w_true, atol=0.15)
 
 
+@pytest.mark.parametrize("basis", [default_basis, net_basis, _pose_basis])
+def test_update_with_relative_noise_matches_the_heteroscedastic_closed_form(basis):
+    """With the relative noise κ·|net| the measurement noise is D = diag(σ² + τ² + κ²·net²): the posterior is the
+    weighted closed form, for the default basis, `net_basis` and a custom one."""
+    rng = np.random.default_rng(5)
+    base = PoseModel()
+    edges = _edges(rng, 25)
+    p = base.predict(edges)
+    phi = basis(edges, p)
+    y = 1.3 * p.net + 2.0 + rng.normal(0, 2.0, 25)
+    sigma, tau, kappa = 2.0, 1.5, 0.3
+    prior_std = np.full(phi.shape[1], 4.0)
+    d_inv = 1.0 / (sigma**2 + tau**2 + (kappa * p.net) ** 2)
+    s_n = np.linalg.inv(np.diag(1.0 / prior_std**2) + (phi * d_inv[:, None]).T @ phi)
+    m_n = s_n @ (phi.T @ (d_inv * (y - p.net)))
+    ad = AdaptiveEnergyModel(base, noise_std=sigma, extra_std=tau, relative_std=kappa, prior_std=prior_std,
+                             basis=basis, k=phi.shape[1]).update(edges, y)
+    np.testing.assert_allclose(ad.mean_, m_n, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ad.cov_, s_n, rtol=1e-9, atol=1e-14)
+    new = _edges(rng, 6)
+    pn = base.predict(new)
+    qn = basis(new, pn)
+    mean, var, _ = ad.predict_net(new)
+    np.testing.assert_allclose(mean, pn.net + qn @ m_n, rtol=1e-10)
+    np.testing.assert_allclose(var, sigma**2 + tau**2 + (kappa * pn.net) ** 2
+                               + np.einsum("ij,jk,ik->i", qn, s_n, qn), rtol=1e-10)
+    # and with no data it is the prior, whatever the basis
+    prior = AdaptiveEnergyModel(base, noise_std=sigma, extra_std=tau, relative_std=kappa, prior_std=prior_std,
+                                basis=basis, k=phi.shape[1])
+    np.testing.assert_array_equal(prior.predict(new).net, pn.net)
+    np.testing.assert_allclose(prior.predict_net(new)[1], sigma**2 + tau**2 + (kappa * pn.net) ** 2
+                               + qn**2 @ prior_std**2, rtol=1e-12)
+
+
 def test_no_data_is_the_prior_and_reset_returns_to_it():
     rng = np.random.default_rng(1)
     base = PoseModel()
@@ -102,6 +136,22 @@ def test_payload_like_scaling_is_learned_and_energies_stay_non_negative():
     assert np.all(q.energy_consumed >= 0) and np.all(q.energy_recovered >= 0)
     mean, _, _ = ad.predict_net(test)
     np.testing.assert_allclose(q.net, mean, rtol=1e-12)
+
+
+@pytest.mark.parametrize(("scale", "offset"), [(1.48, 0.0), (1.0, 16.0)])
+def test_net_basis_learns_a_payload_scale_and_a_rolling_offset(scale, offset):
+    """A 12 kg payload scales the whole net energy (gravity and rolling work ∝ mass: ×1.48 for 25 → 37 kg); three
+    times the rolling resistance adds 2·Crr·m·g·L/η ≈ 16 J to every 1.375 m edge. `net_basis` with its prior
+    (k = 2) learns either from 20 edges to within a fifth of the unadapted error."""
+    rng = np.random.default_rng(6)
+    base = PoseModel()
+    train, test = _edges(rng, 20), _edges(rng, 50)
+    p, pt = base.predict(train), base.predict(test)
+    ad = AdaptiveEnergyModel(base, noise_std=3.0, basis=net_basis, relative_std=0.3)
+    assert ad.mean_.shape == (2,)
+    ad.update(train, scale * p.net + offset + rng.normal(0, 3.0, 20))
+    truth = scale * pt.net + offset
+    assert np.mean(np.abs(ad.predict(test).net - truth)) < 0.2 * np.mean(np.abs(pt.net - truth))
 
 
 def test_faulted_measurements_are_skipped_and_shapes_checked():
