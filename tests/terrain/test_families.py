@@ -199,3 +199,18 @@ def test_survey_window_is_the_real_survey_scaled():
         generate("survey", size=4.0, source=7)
     with pytest.raises(JoulepathError, match="too small"):
         generate("survey", size=200.0, resolution=0.5, source=0)
+
+
+def test_shipped_surveys_are_the_unmodified_real_samples(monkeypatch):
+    """The package's survey copies are byte-identical to the project's real samples (the sha256 of
+    shared/data/real/README.md), and the family reads them without any environment set."""
+    import hashlib
+
+    expected = {"hirise_mars_crater_wall_1m.npy": "68b6b598a61e06532d5d1ee3ce444c60cd37779ad5a8534fdf67f92ddddff544",
+                "Pozo_USGS_UTM11_NAD83_cat17_clg_cl2_1m.tif":
+                    "5ac1ea42352f1dde2a25f68d9151d7f2888fca14502ef37a83239654b6f79e8c"}
+    assert set(families.SURVEYS) == set(expected)
+    for name, digest in expected.items():
+        assert hashlib.sha256((families.SURVEY_DIR / name).read_bytes()).hexdigest() == digest
+    monkeypatch.delenv("JOULEPATH_REAL_DATA", raising=False)
+    assert families.real_data_dir() == families.SURVEY_DIR

@@ -251,14 +251,14 @@ class StepsParams:
 
 @dataclass(frozen=True)
 class SurveyParams:
-    """``survey``: a window of a real elevation survey (``shared/data/real``) with seeded micro-roughness added.
+    """``survey``: a window of a real elevation survey (shipped, `SURVEY_DIR`) with seeded micro-roughness added.
 
     ``source`` 0 = the HiRISE Mars crater wall (120 × 70 m at 1 m), 1 = the Pozo (Santa Cruz Island) lidar terrain
     model (654 × 590 m at 1 m, nodata outside the catchment). A window of the map's size is cut at a random
     position holding data only (a map larger than the survey is refused), its relief scaled by ``relief_scale``
     (the surveys' mean slope is ~22°; the default halves it), interpolated to the resolution by cubic splines and
-    roughened with ``texture`` m of fine texture (0.1–1 m) and rocks as in `MetParams`. The files are read from
-    ``$JOULEPATH_REAL_DATA`` or the first ``shared/data/real`` above this package; nothing is downloaded.
+    roughened with ``texture`` m of fine texture (0.1–1 m) and rocks as in `MetParams`. The files are the copies
+    shipped in the package (`SURVEY_DIR`; ``$JOULEPATH_REAL_DATA`` for another directory); nothing is downloaded.
     """
 
     source: int = 0
@@ -388,7 +388,8 @@ bank slope [rad], the steps' spacing [m]."""
 FRACTION_PARAMS = frozenset({"down_fraction"})
 """Parameters that are fractions, in [0, 1]."""
 SURVEYS = ("hirise_mars_crater_wall_1m.npy", "Pozo_USGS_UTM11_NAD83_cat17_clg_cl2_1m.tif")
-"""The real surveys of ``shared/data/real`` the ``survey`` family cuts windows from, by ``source`` index."""
+"""The real surveys (the project's ``shared/data/real`` samples, shipped in `SURVEY_DIR`) the ``survey`` family cuts
+windows from, by ``source`` index."""
 MAX_DENSITY = 100.0
 """Largest accepted ``*_density`` [features per m²] (the defaults are 0.01–10)."""
 MAX_VALUE = 200.0
@@ -760,16 +761,15 @@ def _steps(p: StepsParams, n: int, res: float, rng: np.random.Generator) -> np.n
     return z - z.mean()
 
 
+SURVEY_DIR = Path(__file__).parent / "surveys"
+"""The surveys shipped with the package (byte copies of the project's real samples; README there)."""
+
+
 def real_data_dir() -> Path:
-    """Directory of the real surveys: ``$JOULEPATH_REAL_DATA``, else the first ``shared/data/real`` found in a
-    directory above this package (JoulepathError if neither exists)."""
+    """Directory of the real surveys `SURVEYS`: ``$JOULEPATH_REAL_DATA`` when set, else the copies shipped in the
+    package (`SURVEY_DIR`)."""
     env = os.environ.get("JOULEPATH_REAL_DATA")
-    if env:
-        return Path(env)
-    for parent in Path(__file__).resolve().parents:
-        if (parent / "shared" / "data" / "real").is_dir():
-            return parent / "shared" / "data" / "real"
-    raise JoulepathError("family 'survey': no shared/data/real above the package; set JOULEPATH_REAL_DATA")
+    return Path(env) if env else SURVEY_DIR
 
 
 @lru_cache(maxsize=4)
