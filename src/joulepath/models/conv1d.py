@@ -291,18 +291,9 @@ class Conv1DEnergyModel:
             best = (math.inf, 0, copy.deepcopy(net.state_dict()))
             first, stopped, spent = 1, False, 0.0
             if state is not None:
-                if not 0 <= state.epoch <= int(self.epochs):
-                    raise ValueError(f"cannot resume after epoch {state.epoch} of {self.epochs}")
-                try:
-                    net.load_state_dict(state.net)
-                    opt.load_state_dict(copy.deepcopy(state.optimizer))
-                    torch.set_rng_state(state.torch_rng)
-                    gen.set_state(state.shuffle_rng)
-                except (RuntimeError, KeyError, TypeError, ValueError) as exc:
-                    from joulepath.models.resume import ResumeError
+                from joulepath.models.resume import restore_training
 
-                    raise ResumeError(f"the saved training state does not fit this model ({type(exc).__name__}: "
-                                      f"{' '.join(str(exc).split())[:160]})") from None
+                restore_training(state, int(self.epochs), net, opt, gen)
                 best = (state.best_loss, state.best_epoch, copy.deepcopy(state.best_net))
                 history = [dict(h) for h in state.history]
                 first, stopped, spent = state.epoch + 1, state.stopped, state.seconds

@@ -344,7 +344,7 @@ class HeteroscedasticConv1D:
         """
         import torch
 
-        from joulepath.models.resume import ResumeError, TrainingState
+        from joulepath.models.resume import TrainingState, restore_training
 
         helper = Conv1DEnergyModel(variant=self.variant)
         x = _check_grids(grids)
@@ -405,16 +405,7 @@ class HeteroscedasticConv1D:
             opt = torch.optim.RMSprop(net.parameters(), lr=self.learning_rate)
             gen = torch.Generator().manual_seed(self.seed)
             if state is not None:
-                if not 0 <= state.epoch <= int(self.epochs):
-                    raise ValueError(f"cannot resume after epoch {state.epoch} of {self.epochs}")
-                try:
-                    net.load_state_dict(state.net)
-                    opt.load_state_dict(copy.deepcopy(state.optimizer))
-                    torch.set_rng_state(state.torch_rng)
-                    gen.set_state(state.shuffle_rng)
-                except (RuntimeError, KeyError, TypeError, ValueError) as exc:
-                    raise ResumeError(f"the saved training state does not fit this model ({type(exc).__name__}: "
-                                      f"{' '.join(str(exc).split())[:160]})") from None
+                restore_training(state, int(self.epochs), net, opt, gen)
                 history = [dict(h) for h in state.history]
                 first, spent = state.epoch + 1, state.seconds
             for epoch in range(first, int(self.epochs) + 1):

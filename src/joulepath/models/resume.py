@@ -113,6 +113,31 @@ class TrainingState:
                    stopped=bool(d["stopped"]), seconds=float(d["seconds"]))
 
 
+def restore_training(state: TrainingState, epochs: int, net: Any, optimizer: Any, shuffle: Any) -> None:
+    """Load a saved ``state`` into a fresh ``net``, its ``optimizer`` and the ``shuffle`` generator, and the global
+    torch RNG (the one restore both training loops share).
+
+    Raises
+    ------
+    ValueError
+        ``state.epoch`` is outside 0 … ``epochs``.
+    ResumeError
+        The saved weights or optimizer state do not fit this model.
+    """
+    import torch
+
+    if not 0 <= state.epoch <= int(epochs):
+        raise ValueError(f"cannot resume after epoch {state.epoch} of {epochs}")
+    try:
+        net.load_state_dict(state.net)
+        optimizer.load_state_dict(copy.deepcopy(state.optimizer))
+        torch.set_rng_state(state.torch_rng)
+        shuffle.set_state(state.shuffle_rng)
+    except (RuntimeError, KeyError, TypeError, ValueError) as exc:
+        raise ResumeError(f"the saved training state does not fit this model ({type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())[:160]})") from None
+
+
 def resume_path(out: str | Path) -> Path:
     """The resume file of checkpoint ``out``: ``OUT.ckpt`` → ``OUT.ckpt.resume`` (same directory)."""
     out = Path(out)
